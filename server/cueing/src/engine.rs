@@ -1,0 +1,161 @@
+//! The engine: one session's cueing pipeline, one sample at a time (DESIGN.md §4).
+//!
+//! validate → washout (which conditions its input) → envelope → kinematics → simulated cues →
+//! fidelity. A refused sample never reaches the washout: the engine answers it with the last
+//! safe command, marked with the reason, and counts it. The first accepted sample only sets the
+//! clock: it is answered with the neutral pose. `step` allocates nothing, reads no clock and no
+//! randomness, so the same samples and configuration give bit-identical commands on every run.
+
+use nalgebra::Vector3;
+
+use crate::config::{ConfigError, CueingConfig, PlatformConfig};
+use crate::cues::{CueModel, Cues};
+use crate::dof::Dof6;
+use crate::envelope::{Envelope, LimitFlags};
+use crate::fidelity::{FidelityAccumulator, FidelityReport, Observation};
+use crate::input::{RejectReason, Validator, VehicleSample};
+use crate::platform::Platform;
+use crate::platform::stewart::LegLengths;
+use crate::washout::{self, Washout};
+
+/// One command: the platform's target for one sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// Time of the sample it answers, s.
+    pub time_s: f64,
+    /// Pose of the motion reference point relative to neutral (m, rad).
+    pub pose: Dof6,
+    /// Its rate (m/s, rad/s).
+    pub velocity: Dof6,
+    /// Its acceleration (m/s², rad/s²).
+    pub acceleration: Dof6,
+    /// Actuator lengths, m.
+    pub actuators_m: LegLengths,
+    /// Cues at the pilot head if the servos follow.
+    pub cues: Cues,
+    /// What the envelope limited (empty on a hold).
+    pub flags: LimitFlags,
+    /// Why the sample was refused; `None` when it was accepted.
+    pub rejection: Option<RejectReason>,
+}
+
+/// A running cueing pipeline.
+pub struct Engine {
+    validator: Validator,
+    washout: Box<dyn Washout>,
+    envelope: Envelope,
+    platform: Platform,
+    cue_model: CueModel,
+    fidelity: FidelityAccumulator,
+    last: Command,
+}
+
+impl Engine {
+    /// Builds the pipeline at neutral; checks both configurations first.
+    pub fn new(cueing: &CueingConfig, platform: &PlatformConfig) -> Result<Self, ConfigError> {
+        cueing.validate()?;
+        platform.validate()?;
+        let platform = Platform::new(platform);
+        let mut cue_model = CueModel::new(platform.pilot_head_m);
+        let neutral = [0.0; 6];
+        let last = Command {
+            time_s: 0.0,
+            pose: neutral,
+            velocity: neutral,
+            acceleration: neutral,
+            actuators_m: platform.kinematics.actuators(&neutral),
+            cues: cue_model.cues(&neutral, &neutral, &neutral, None),
+            flags: LimitFlags::default(),
+            rejection: None,
+        };
+        Ok(Self {
+            validator: Validator::new(cueing.input_bounds().clone()),
+            washout: washout::from_config(cueing),
+            envelope: Envelope::new(platform.limits),
+            fidelity: FidelityAccumulator::new(&platform.limits),
+            platform,
+            cue_model,
+            last,
+        })
+    }
+
+    /// Runs one sample through the pipeline.
+    pub fn step(&mut self, sample: &VehicleSample) -> Command {
+        let dt = match self.validator.check(sample) {
+            Ok(dt) => dt,
+            Err(reason) => {
+                self.fidelity.reject(&reason);
+                let time_s = if sample.time_s.is_finite() {
+                    sample.time_s
+                } else {
+                    self.last.time_s
+                };
+                return Command {
+                    time_s,
+                    flags: LimitFlags::default(),
+                    rejection: Some(reason),
+                    ..self.last
+                };
+            }
+        };
+        let command = match dt {
+            None => Command {
+                time_s: sample.time_s,
+                ..self.last
+            },
+            Some(dt_s) => {
+                let desired = self.washout.step(sample, dt_s);
+                let e = self.envelope.step(&desired, dt_s, &self.platform);
+                Command {
+                    time_s: sample.time_s,
+                    pose: e.pose,
+                    velocity: e.velocity,
+                    acceleration: e.acceleration,
+                    actuators_m: e.actuators_m,
+                    cues: self
+                        .cue_model
+                        .cues(&e.pose, &e.velocity, &e.acceleration, Some(dt_s)),
+                    flags: e.flags,
+                    rejection: None,
+                }
+            }
+        };
+        self.fidelity.observe(&Observation {
+            dt_s: dt,
+            vehicle_force: &sample.specific_force,
+            vehicle_rate: &sample.angular_velocity,
+            simulated_force: &command.cues.specific_force,
+            simulated_rate: &command.cues.angular_velocity,
+            pose: &command.pose,
+            flags: command.flags,
+            task_error: sample.task_error,
+        });
+        self.last = command;
+        command
+    }
+
+    /// The fidelity report so far.
+    pub fn report(&self) -> FidelityReport {
+        self.fidelity.report()
+    }
+
+    /// The platform model.
+    pub fn platform(&self) -> &Platform {
+        &self.platform
+    }
+}
+
+impl VehicleSample {
+    /// A vehicle at rest at `time_s`: `f = (0, 0, −g)`, no rotation.
+    pub fn at_rest(time_s: f64) -> Self {
+        Self {
+            time_s,
+            specific_force: crate::frames::specific_force_at_rest(),
+            angular_velocity: Vector3::zeros(),
+            attitude: None,
+            on_ground: false,
+            ground_speed_m_s: 0.0,
+            task_error: None,
+        }
+    }
+}

@@ -1,0 +1,326 @@
+//! The fidelity report (DESIGN.md §7): how well the simulated cues match the vehicle's.
+//!
+//! Per channel (fx, fy, fz in m/s²; p, q, r in rad/s) over the accepted samples: RMS and maximum
+//! absolute error of simulated against vehicle cue, and the time the error stays above the
+//! perception threshold of Machado & Góes Table 1 (an error below it passes unnoticed). The
+//! performance indicators of Pouliot, Nahon & Gosselin sec. 4.1: PI1 is the mean absolute cue
+//! error and PI2 the mean absolute error of the cues' rate of change (first backward difference),
+//! each channel normalised by the platform's limit — acceleration limit for forces, angular
+//! velocity limit for rates — and the six channels averaged with equal weight. Also: use of each
+//! DOF as a percentage of its position limit, counts of limited and refused samples (by DOF and
+//! by reason), and the task error's mean and standard deviation where the simulator sends one
+//! (Schmidt & Conrad 1970, sec. 5.3).
+//!
+//! Accumulating is allocation-free; only building the [`FidelityReport`] allocates.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::dof::{Dof, Dof6};
+use crate::envelope::LimitFlags;
+use crate::input::RejectReason;
+use crate::platform::Limits;
+
+/// Channel names, in order.
+pub const CHANNELS: [&str; 6] = ["fx", "fy", "fz", "p", "q", "r"];
+
+/// Perception thresholds of Machado & Góes Table 1 per channel: surge, sway, heave specific force
+/// (m/s²), then roll, pitch, yaw rate (3.0, 3.6, 2.6 deg/s, in rad/s).
+pub const PERCEPTION_THRESHOLDS: [f64; 6] = [
+    0.17,
+    0.17,
+    0.28,
+    3.0 * std::f64::consts::PI / 180.0,
+    3.6 * std::f64::consts::PI / 180.0,
+    2.6 * std::f64::consts::PI / 180.0,
+];
+
+/// Refusal kinds, for counting without allocating.
+const REJECT_KINDS: [&str; 5] = [
+    "not_finite",
+    "out_of_bounds",
+    "time_not_increasing",
+    "step_too_short",
+    "time_jump",
+];
+
+fn reject_kind(reason: &RejectReason) -> usize {
+    match reason {
+        RejectReason::NotFinite { .. } => 0,
+        RejectReason::OutOfBounds { .. } => 1,
+        RejectReason::TimeNotIncreasing { .. } => 2,
+        RejectReason::StepTooShort { .. } => 3,
+        RejectReason::TimeJump { .. } => 4,
+    }
+}
+
+/// Running sums of the report.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FidelityAccumulator {
+    normalisation: [f64; 6],
+    position_limits: Dof6,
+    accepted: u64,
+    rejected_by_kind: [u64; 5],
+    limited: u64,
+    limited_by_flag: [u64; 7],
+    duration_s: f64,
+    sum_squared_error: [f64; 6],
+    max_abs_error: [f64; 6],
+    time_above_threshold_s: [f64; 6],
+    sum_normalised_error: [f64; 6],
+    sum_normalised_rate_error: [f64; 6],
+    rate_samples: u64,
+    previous: Option<([f64; 6], [f64; 6])>,
+    max_abs_pose: Dof6,
+    task_error: Welford,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Welford {
+    count: u64,
+    mean: f64,
+    m2: f64,
+}
+
+impl Welford {
+    fn push(&mut self, x: f64) {
+        self.count += 1;
+        let delta = x - self.mean;
+        self.mean += delta / self.count as f64;
+        self.m2 += delta * (x - self.mean);
+    }
+}
+
+fn channels(force: &Vector3<f64>, rate: &Vector3<f64>) -> [f64; 6] {
+    [force.x, force.y, force.z, rate.x, rate.y, rate.z]
+}
+
+/// One accepted step as the report sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct Observation<'a> {
+    /// Step since the previous accepted sample, s (`None` for the first).
+    pub dt_s: Option<f64>,
+    /// Vehicle specific force, m/s².
+    pub vehicle_force: &'a Vector3<f64>,
+    /// Vehicle angular velocity, rad/s.
+    pub vehicle_rate: &'a Vector3<f64>,
+    /// Simulated specific force, m/s².
+    pub simulated_force: &'a Vector3<f64>,
+    /// Simulated angular velocity, rad/s.
+    pub simulated_rate: &'a Vector3<f64>,
+    /// Commanded pose.
+    pub pose: &'a Dof6,
+    /// What the envelope limited.
+    pub flags: LimitFlags,
+    /// The sample's task error, if any.
+    pub task_error: Option<f64>,
+}
+
+impl FidelityAccumulator {
+    /// Empty, normalised by `limits` (Pouliot sec. 4.1).
+    pub fn new(limits: &Limits) -> Self {
+        let a = limits.acceleration;
+        let v = limits.velocity;
+        Self {
+            normalisation: [a[0], a[1], a[2], v[3], v[4], v[5]],
+            position_limits: limits.position,
+            accepted: 0,
+            rejected_by_kind: [0; 5],
+            limited: 0,
+            limited_by_flag: [0; 7],
+            duration_s: 0.0,
+            sum_squared_error: [0.0; 6],
+            max_abs_error: [0.0; 6],
+            time_above_threshold_s: [0.0; 6],
+            sum_normalised_error: [0.0; 6],
+            sum_normalised_rate_error: [0.0; 6],
+            rate_samples: 0,
+            previous: None,
+            max_abs_pose: [0.0; 6],
+            task_error: Welford::default(),
+        }
+    }
+
+    /// Counts a refused sample.
+    pub fn reject(&mut self, reason: &RejectReason) {
+        self.rejected_by_kind[reject_kind(reason)] += 1;
+    }
+
+    /// Adds an accepted step.
+    pub fn observe(&mut self, o: &Observation<'_>) {
+        self.accepted += 1;
+        let vehicle = channels(o.vehicle_force, o.vehicle_rate);
+        let simulated = channels(o.simulated_force, o.simulated_rate);
+        let dt = o.dt_s.unwrap_or(0.0);
+        self.duration_s += dt;
+        for k in 0..6 {
+            let error = (simulated[k] - vehicle[k]).abs();
+            self.sum_squared_error[k] += error * error;
+            self.max_abs_error[k] = self.max_abs_error[k].max(error);
+            if error > PERCEPTION_THRESHOLDS[k] {
+                self.time_above_threshold_s[k] += dt;
+            }
+            self.sum_normalised_error[k] += error / self.normalisation[k];
+        }
+        if let (Some((prev_vehicle, prev_simulated)), Some(dt)) = (self.previous, o.dt_s) {
+            self.rate_samples += 1;
+            for k in 0..6 {
+                let vehicle_rate = (vehicle[k] - prev_vehicle[k]) / dt;
+                let simulated_rate = (simulated[k] - prev_simulated[k]) / dt;
+                self.sum_normalised_rate_error[k] +=
+                    (simulated_rate - vehicle_rate).abs() / self.normalisation[k];
+            }
+        }
+        self.previous = Some((vehicle, simulated));
+        if !o.flags.is_empty() {
+            self.limited += 1;
+            for (bit, count) in self.limited_by_flag.iter_mut().enumerate() {
+                if o.flags.contains(1 << bit) {
+                    *count += 1;
+                }
+            }
+        }
+        for i in 0..6 {
+            self.max_abs_pose[i] = self.max_abs_pose[i].max(o.pose[i].abs());
+        }
+        if let Some(e) = o.task_error {
+            self.task_error.push(e);
+        }
+    }
+
+    /// The report so far.
+    pub fn report(&self) -> FidelityReport {
+        let n = self.accepted.max(1) as f64;
+        let channels = (0..6)
+            .map(|k| ChannelReport {
+                channel: CHANNELS[k].to_owned(),
+                rms_error: (self.sum_squared_error[k] / n).sqrt(),
+                max_abs_error: self.max_abs_error[k],
+                perception_threshold: PERCEPTION_THRESHOLDS[k],
+                time_above_threshold_s: self.time_above_threshold_s[k],
+            })
+            .collect();
+        let pi1 = self.sum_normalised_error.iter().sum::<f64>() / (6.0 * n);
+        let pi2 = self.sum_normalised_rate_error.iter().sum::<f64>()
+            / (6.0 * self.rate_samples.max(1) as f64);
+        let workspace = Dof::ALL
+            .iter()
+            .map(|d| DofUse {
+                dof: d.name().to_owned(),
+                max_abs: self.max_abs_pose[d.index()],
+                percent_of_limit: 100.0 * self.max_abs_pose[d.index()]
+                    / self.position_limits[d.index()],
+                limited_samples: self.limited_by_flag[d.index()],
+            })
+            .collect();
+        let task_error = (self.task_error.count > 0).then(|| TaskErrorStats {
+            samples: self.task_error.count,
+            mean: self.task_error.mean,
+            std_dev: if self.task_error.count > 1 {
+                (self.task_error.m2 / (self.task_error.count - 1) as f64).sqrt()
+            } else {
+                0.0
+            },
+        });
+        FidelityReport {
+            samples: self.accepted + self.rejected_by_kind.iter().sum::<u64>(),
+            accepted: self.accepted,
+            rejected: self.rejected_by_kind.iter().sum(),
+            rejected_by_reason: REJECT_KINDS
+                .iter()
+                .zip(self.rejected_by_kind)
+                .map(|(kind, count)| ReasonCount {
+                    reason: (*kind).to_owned(),
+                    count,
+                })
+                .collect(),
+            limited: self.limited,
+            limited_by_actuator_stroke: self.limited_by_flag[6],
+            duration_s: self.duration_s,
+            pi1,
+            pi2,
+            channels,
+            workspace,
+            task_error,
+        }
+    }
+}
+
+/// The fidelity of one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FidelityReport {
+    /// Samples received.
+    pub samples: u64,
+    /// Samples that reached the filters.
+    pub accepted: u64,
+    /// Samples refused.
+    pub rejected: u64,
+    /// Refusals by reason.
+    pub rejected_by_reason: Vec<ReasonCount>,
+    /// Accepted samples on which the envelope limited anything.
+    pub limited: u64,
+    /// Samples whose pose was pulled toward neutral to keep the actuators in stroke.
+    pub limited_by_actuator_stroke: u64,
+    /// Time covered by the accepted samples, s.
+    pub duration_s: f64,
+    /// Pouliot et al. PI1: mean absolute cue error, normalised by the platform limits.
+    pub pi1: f64,
+    /// Pouliot et al. PI2: mean absolute error of the cues' rate of change, normalised likewise
+    /// (per second).
+    pub pi2: f64,
+    /// Per-channel errors.
+    pub channels: Vec<ChannelReport>,
+    /// Per-DOF use of the workspace.
+    pub workspace: Vec<DofUse>,
+    /// Task error statistics, where the simulator sent task errors.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task_error: Option<TaskErrorStats>,
+}
+
+/// One refusal reason and its count.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReasonCount {
+    /// `not_finite`, `out_of_bounds`, `time_not_increasing`, `step_too_short` or `time_jump`.
+    pub reason: String,
+    /// How many samples.
+    pub count: u64,
+}
+
+/// Errors of one cue channel.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChannelReport {
+    /// `fx`, `fy`, `fz` (m/s²) or `p`, `q`, `r` (rad/s).
+    pub channel: String,
+    /// RMS of simulated − vehicle.
+    pub rms_error: f64,
+    /// Largest |simulated − vehicle|.
+    pub max_abs_error: f64,
+    /// Machado & Góes Table 1 threshold, same unit.
+    pub perception_threshold: f64,
+    /// Time the error was above the threshold, s.
+    pub time_above_threshold_s: f64,
+}
+
+/// Use of one DOF.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DofUse {
+    /// `x` … `yaw`.
+    pub dof: String,
+    /// Largest |pose| commanded, m or rad.
+    pub max_abs: f64,
+    /// `max_abs` as % of the position limit.
+    pub percent_of_limit: f64,
+    /// Samples on which the envelope limited this DOF.
+    pub limited_samples: u64,
+}
+
+/// Task-error statistics (Schmidt & Conrad 1970, sec. 5.3: mean and variance of tracking error).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskErrorStats {
+    /// Samples with a task error.
+    pub samples: u64,
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation.
+    pub std_dev: f64,
+}

@@ -1,0 +1,105 @@
+//! Frames and Euler-angle kinematics (DESIGN.md §3; Schmidt & Conrad 1970, sec. 2.2–2.3).
+//!
+//! Orientation is roll φ, pitch θ, yaw ψ in the Z-Y-X sequence: `R_IS = Rz(ψ)·Ry(θ)·Rx(φ)` maps
+//! platform-frame vectors into the fixed frame I (x forward, y right, z down). Specific force felt
+//! on the platform is `f_S = R_ISᵀ·(a_I − g_I)` with `g_I = (0, 0, +g)`.
+
+use nalgebra::{Matrix3, Vector3};
+
+/// Standard gravity, m/s².
+pub const STANDARD_GRAVITY: f64 = 9.806_65;
+
+/// Gravity in the fixed frame I (z down), m/s².
+pub fn gravity_in_fixed() -> Vector3<f64> {
+    Vector3::new(0.0, 0.0, STANDARD_GRAVITY)
+}
+
+/// Specific force at rest, level: `(0, 0, −g)`, m/s². The "1 g" reference of conditioning.
+pub fn specific_force_at_rest() -> Vector3<f64> {
+    -gravity_in_fixed()
+}
+
+/// `R_IS = Rz(ψ)·Ry(θ)·Rx(φ)` for Euler angles `[roll, pitch, yaw]` in rad.
+pub fn fixed_from_platform(euler_rad: &[f64; 3]) -> Matrix3<f64> {
+    let [phi, theta, psi] = *euler_rad;
+    let (sf, cf) = phi.sin_cos();
+    let (st, ct) = theta.sin_cos();
+    let (sp, cp) = psi.sin_cos();
+    Matrix3::new(
+        cp * ct,
+        cp * st * sf - sp * cf,
+        cp * st * cf + sp * sf,
+        sp * ct,
+        sp * st * sf + cp * cf,
+        sp * st * cf - cp * sf,
+        -st,
+        ct * sf,
+        ct * cf,
+    )
+}
+
+/// Euler-angle rates `[φ̇, θ̇, ψ̇]` from body rates `ω = (p, q, r)` at orientation `euler_rad`:
+/// `φ̇ = p + (q·sφ + r·cφ)·tθ`, `θ̇ = q·cφ − r·sφ`, `ψ̇ = (q·sφ + r·cφ)/cθ`.
+///
+/// Singular at θ = ±90°; platform pitch limits are far inside that (config refuses ≥ 90°).
+pub fn euler_rates_from_body_rates(euler_rad: &[f64; 3], body_rad_s: &Vector3<f64>) -> [f64; 3] {
+    let (sf, cf) = euler_rad[0].sin_cos();
+    let (st, ct) = euler_rad[1].sin_cos();
+    let (p, q, r) = (body_rad_s.x, body_rad_s.y, body_rad_s.z);
+    let qr = q * sf + r * cf;
+    [p + qr * st / ct, q * cf - r * sf, qr / ct]
+}
+
+/// Body rates `ω = (p, q, r)` from Euler-angle rates: the inverse of
+/// [`euler_rates_from_body_rates`], regular everywhere.
+pub fn body_rates_from_euler_rates(
+    euler_rad: &[f64; 3],
+    euler_rates_rad_s: &[f64; 3],
+) -> Vector3<f64> {
+    let (sf, cf) = euler_rad[0].sin_cos();
+    let (st, ct) = euler_rad[1].sin_cos();
+    let [dphi, dtheta, dpsi] = *euler_rates_rad_s;
+    Vector3::new(
+        dphi - dpsi * st,
+        dtheta * cf + dpsi * sf * ct,
+        -dtheta * sf + dpsi * cf * ct,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn axis_rotation(axis: usize, angle: f64) -> Matrix3<f64> {
+        let (s, c) = angle.sin_cos();
+        match axis {
+            0 => Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c),
+            1 => Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
+            _ => Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0),
+        }
+    }
+
+    #[test]
+    fn rotation_is_z_y_x_product() {
+        let e = [0.3, -0.2, 1.1];
+        let expected = axis_rotation(2, e[2]) * axis_rotation(1, e[1]) * axis_rotation(0, e[0]);
+        assert!((fixed_from_platform(&e) - expected).abs().max() < 1e-15);
+    }
+
+    #[test]
+    fn tilt_gives_the_design_signs() {
+        // DESIGN §3: f_x = g·sinθ (pitch up), f_y = −g·sinφ·cosθ.
+        let (phi, theta) = (0.1, 0.2);
+        let f = fixed_from_platform(&[phi, theta, 0.4]).transpose() * (-gravity_in_fixed());
+        assert!((f.x - STANDARD_GRAVITY * theta.sin()).abs() < 1e-12);
+        assert!((f.y + STANDARD_GRAVITY * phi.sin() * theta.cos()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn euler_rate_transforms_are_inverse() {
+        let e = [0.3, -0.4, 2.0];
+        let w = Vector3::new(0.2, -0.1, 0.5);
+        let rates = euler_rates_from_body_rates(&e, &w);
+        assert!((body_rates_from_euler_rates(&e, &rates) - w).abs().max() < 1e-15);
+    }
+}

@@ -1,0 +1,32 @@
+//! `motion-cueing`: the motion-cueing engine of the service. Pure, synchronous, deterministic.
+//!
+//! A remote simulator's vehicle state (specific force and angular rates at the pilot's head)
+//! goes in, one sample at a time; a platform command comes out: pose, velocity and acceleration
+//! of the motion reference point, actuator lengths, and the cues the pilot will feel. The crate
+//! depends on nalgebra and serde only — no I/O, no clocks, no async — so the same samples and
+//! configuration give bit-identical commands live, replayed or in a test.
+//!
+//! The pipeline (DESIGN.md §4) and where each stage lives:
+//! [`input`] validation → [`condition`] scaling and soft limits → [`washout`] (classical:
+//! [`washout::classical`], built from [`filter`]s) → [`envelope`] (per-DOF limits, braking
+//! boundary, actuator stroke) → [`platform`] kinematics → [`cues`] → [`fidelity`]. [`engine`]
+//! strings them together; [`config`] and [`presets`] describe them in TOML.
+
+pub mod condition;
+pub mod config;
+pub mod cues;
+pub mod dof;
+pub mod engine;
+pub mod envelope;
+pub mod fidelity;
+pub mod filter;
+pub mod frames;
+pub mod input;
+pub mod platform;
+pub mod presets;
+pub mod washout;
+
+pub use config::{ConfigError, CueingConfig, PlatformConfig};
+pub use engine::{Command, Engine};
+pub use fidelity::FidelityReport;
+pub use input::{RejectReason, VehicleSample};

@@ -1,0 +1,149 @@
+//! Named presets, shipped as the TOML files under `presets/` (each says where its numbers come
+//! from). `motion-server presets show NAME` prints the file itself, so a preset is also the
+//! template for a user's own configuration.
+
+/// What a preset configures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum PresetKind {
+    /// A washout (`--cueing`).
+    Cueing,
+    /// A platform (`--platform`).
+    Platform,
+}
+
+impl PresetKind {
+    /// `cueing` or `platform`.
+    pub fn name(self) -> &'static str {
+        match self {
+            PresetKind::Cueing => "cueing",
+            PresetKind::Platform => "platform",
+        }
+    }
+}
+
+/// One preset.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Preset {
+    /// What it configures.
+    pub kind: PresetKind,
+    /// Its name, e.g. `moog-mb-e`.
+    pub name: &'static str,
+    /// The TOML document.
+    pub toml: &'static str,
+}
+
+impl Preset {
+    /// The preset's one-line `description`.
+    pub fn description(&self) -> &'static str {
+        self.toml
+            .lines()
+            .find_map(|line| line.strip_prefix("description = \""))
+            .and_then(|rest| rest.strip_suffix('"'))
+            .unwrap_or("")
+    }
+}
+
+const PRESETS: &[Preset] = &[
+    Preset {
+        kind: PresetKind::Cueing,
+        name: "moog-mb-e",
+        toml: include_str!("../presets/cueing/moog-mb-e.toml"),
+    },
+    Preset {
+        kind: PresetKind::Cueing,
+        name: "classical-third-order",
+        toml: include_str!("../presets/cueing/classical-third-order.toml"),
+    },
+    Preset {
+        kind: PresetKind::Platform,
+        name: "stewart-utias",
+        toml: include_str!("../presets/platform/stewart-utias.toml"),
+    },
+    Preset {
+        kind: PresetKind::Platform,
+        name: "moog-mb-e-6dof-24",
+        toml: include_str!("../presets/platform/moog-mb-e-6dof-24.toml"),
+    },
+];
+
+/// Every preset, cueing first.
+pub fn all() -> &'static [Preset] {
+    PRESETS
+}
+
+/// The preset of `kind` named `name`.
+pub fn find(kind: PresetKind, name: &str) -> Option<&'static Preset> {
+    PRESETS.iter().find(|p| p.kind == kind && p.name == name)
+}
+
+/// The default washout: `moog-mb-e`.
+pub const DEFAULT_CUEING: &str = "moog-mb-e";
+/// The default platform: `stewart-utias`.
+pub const DEFAULT_PLATFORM: &str = "stewart-utias";
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{CueingConfig, PlatformConfig};
+
+    #[test]
+    fn every_preset_is_valid_and_described() {
+        for p in all() {
+            let ok = match p.kind {
+                PresetKind::Cueing => {
+                    CueingConfig::from_toml(p.toml).map(|c| c.description().is_some())
+                }
+                PresetKind::Platform => {
+                    PlatformConfig::from_toml(p.toml).map(|c| c.description().is_some())
+                }
+            };
+            assert_eq!(ok, Ok(true), "{}", p.name);
+            assert!(!p.description().is_empty(), "{}", p.name);
+        }
+    }
+
+    #[test]
+    fn stewart_utias_has_pouliot_table_3_limits() {
+        let p = PlatformConfig::from_toml(
+            find(PresetKind::Platform, "stewart-utias")
+                .expect("preset")
+                .toml,
+        )
+        .expect("valid");
+        let l = p.limits();
+        assert_eq!(l.position, [0.65, 0.59, 0.52, 20.8, 21.3, 20.0]);
+        assert_eq!(l.velocity, [0.8, 0.8, 0.8, 34.4, 34.4, 34.4]);
+        assert_eq!(l.acceleration, [10.0, 10.0, 10.0, 400.0, 400.0, 400.0]);
+    }
+
+    #[test]
+    fn every_single_dof_extreme_of_each_platform_is_within_stroke() {
+        for p in all().iter().filter(|p| p.kind == PresetKind::Platform) {
+            let platform =
+                crate::platform::Platform::new(&PlatformConfig::from_toml(p.toml).expect("valid"));
+            for dof in 0..6 {
+                for sign in [-1.0, 1.0] {
+                    let mut pose = [0.0; 6];
+                    pose[dof] = sign * platform.limits.position[dof];
+                    let legs = platform.kinematics.actuators(&pose);
+                    assert!(
+                        platform.kinematics.is_feasible(&legs),
+                        "{} dof {dof} {sign}: {legs:?}",
+                        p.name
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn moog_stroke_is_24_inches() {
+        let PlatformConfig::Hexapod(h) = PlatformConfig::from_toml(
+            find(PresetKind::Platform, "moog-mb-e-6dof-24")
+                .expect("preset")
+                .toml,
+        )
+        .expect("valid");
+        assert!((h.hexapod.leg_max_m - h.hexapod.leg_min_m - 24.0 * 0.0254).abs() < 1e-3);
+    }
+}

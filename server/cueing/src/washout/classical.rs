@@ -1,0 +1,140 @@
+//! Classical washout (Reid & Nahon, as drawn in Pouliot, Nahon & Gosselin 1996, Fig. 2; filter
+//! forms of Machado & Góes eqs. 4–5; Schmidt & Conrad 1970, sec. 3).
+//!
+//! Three parallel channels:
+//! - **Translational** (Pouliot boxes 1–4): the conditioned specific force is rotated into the
+//!   fixed frame with the current simulator orientation, gravity is added (`a_I = R_IS·f + g_I`),
+//!   and each axis passes a 2nd-order high-pass `s²/(s² + 2ζωs + ω²)`, optionally preceded by a
+//!   1st-order break `s/(s + ω_b)` (3rd order). Position and velocity are the filter's own states
+//!   (see [`crate::filter`]), so a held input settles at `f/ω²` (2nd order) or returns to 0
+//!   (3rd order) without drift.
+//! - **Tilt coordination** (boxes 5–6): the conditioned `f_x`, `f_y` (body axes) pass a 2nd-order
+//!   low-pass `ω²/(s² + 2ζωs + ω²)` and become tilt angles `θ = asin(f_x/g)`,
+//!   `φ = −asin(f_y/(g·cos θ))` (DESIGN.md §3 signs), each moved toward its target at no more
+//!   than the tilt-rate limit so the rotation stays below the perception threshold.
+//! - **Rotational** (boxes 7–10): the conditioned body rates become Euler-angle rates at the
+//!   current orientation (`T_s` of Pouliot box 8), pass a 2nd-order high-pass and are integrated
+//!   once — the filter's integral state — so a rate pulse returns the angle to 0.
+//!
+//! The simulator orientation is the rotational angle plus the tilt angle. The channels run in
+//! the order rotational → tilt → translational, so the translational channel rotates with this
+//! step's orientation and the rotational channel with the previous step's (no algebraic loop).
+
+use nalgebra::Vector3;
+
+use crate::condition::{SoftLimit, condition_specific_force};
+use crate::config::ClassicalConfig;
+use crate::filter::{FirstOrder, SecondOrder};
+use crate::frames::{
+    STANDARD_GRAVITY, euler_rates_from_body_rates, fixed_from_platform, gravity_in_fixed,
+};
+use crate::input::VehicleSample;
+use crate::washout::{DesiredMotion, Washout};
+
+/// Classical washout state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Classical {
+    force_limit: SoftLimit,
+    rate_limit: SoftLimit,
+    /// Optional 1st-order break per axis (3rd-order translational high-pass).
+    translational_break: [Option<FirstOrder>; 3],
+    translational: [SecondOrder; 3],
+    tilt: Option<Tilt>,
+    rotational: [SecondOrder; 3],
+    /// Simulator orientation `[roll, pitch, yaw]` after the last step, rad.
+    orientation_rad: [f64; 3],
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Tilt {
+    low_pass: [SecondOrder; 2],
+    rate_limit_rad_s: f64,
+    /// `[roll, pitch]` tilt angles, rad.
+    angles_rad: [f64; 2],
+}
+
+impl Classical {
+    /// From a validated configuration, at neutral.
+    pub fn new(config: &ClassicalConfig) -> Self {
+        let t = &config.translational;
+        let r = &config.rotational;
+        let tilt = config.tilt.enabled.then(|| Tilt {
+            low_pass: std::array::from_fn(|i| {
+                SecondOrder::new(config.tilt.lp_omega[i], config.tilt.lp_zeta[i])
+            }),
+            rate_limit_rad_s: config.tilt.rate_limit_deg_s.to_radians(),
+            angles_rad: [0.0; 2],
+        });
+        Self {
+            force_limit: SoftLimit::new(t.scale, t.limit),
+            rate_limit: SoftLimit::new(r.scale, r.limit),
+            translational_break: std::array::from_fn(|i| {
+                (t.hp_break[i] > 0.0).then(|| FirstOrder::new(t.hp_break[i]))
+            }),
+            translational: std::array::from_fn(|i| SecondOrder::new(t.hp_omega[i], t.hp_zeta[i])),
+            tilt,
+            rotational: std::array::from_fn(|i| SecondOrder::new(r.hp_omega[i], r.hp_zeta[i])),
+            orientation_rad: [0.0; 3],
+        }
+    }
+}
+
+impl Tilt {
+    /// Advances the tilt with body-axis `f_x`, `f_y`; returns the tilt rates `[roll, pitch]`.
+    fn step(&mut self, f_x: f64, f_y: f64, dt_s: f64) -> [f64; 2] {
+        let fx_low = self.low_pass[0].step(f_x, dt_s).low_pass;
+        let fy_low = self.low_pass[1].step(f_y, dt_s).low_pass;
+        let pitch = (fx_low / STANDARD_GRAVITY).clamp(-1.0, 1.0).asin();
+        let roll = -(fy_low / (STANDARD_GRAVITY * pitch.cos()))
+            .clamp(-1.0, 1.0)
+            .asin();
+        let max_change = self.rate_limit_rad_s * dt_s;
+        let mut rates = [0.0; 2];
+        for (i, target) in [roll, pitch].into_iter().enumerate() {
+            let change = (target - self.angles_rad[i]).clamp(-max_change, max_change);
+            self.angles_rad[i] += change;
+            rates[i] = change / dt_s;
+        }
+        rates
+    }
+}
+
+impl Washout for Classical {
+    fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> DesiredMotion {
+        let mut out = DesiredMotion::default();
+        let force = condition_specific_force(&self.force_limit, &sample.specific_force);
+        let body_rates = self.rate_limit.apply(&sample.angular_velocity);
+
+        // Rotational channel, at the previous orientation.
+        let euler_rates = euler_rates_from_body_rates(&self.orientation_rad, &body_rates);
+        for (i, filter) in self.rotational.iter_mut().enumerate() {
+            let o = filter.step(euler_rates[i], dt_s);
+            out.position[3 + i] = o.high_pass_integral;
+            out.velocity[3 + i] = o.high_pass;
+        }
+
+        // Tilt coordination adds to roll and pitch.
+        if let Some(tilt) = &mut self.tilt {
+            let rates = tilt.step(force.x, force.y, dt_s);
+            for i in 0..2 {
+                out.position[3 + i] += tilt.angles_rad[i];
+                out.velocity[3 + i] += rates[i];
+            }
+        }
+        self.orientation_rad = [out.position[3], out.position[4], out.position[5]];
+
+        // Translational channel, in the fixed frame at this step's orientation.
+        let accel_in_fixed: Vector3<f64> =
+            fixed_from_platform(&self.orientation_rad) * force + gravity_in_fixed();
+        for i in 0..3 {
+            let u = match &mut self.translational_break[i] {
+                Some(b) => b.step_high_pass(accel_in_fixed[i], dt_s),
+                None => accel_in_fixed[i],
+            };
+            let o = self.translational[i].step(u, dt_s);
+            out.position[i] = o.high_pass_double_integral;
+            out.velocity[i] = o.high_pass_integral;
+        }
+        out
+    }
+}
