@@ -1,0 +1,39 @@
+//! Helpers shared by the engine's integration tests.
+#![allow(dead_code)]
+
+use motion_cueing::presets::{PresetKind, find};
+use motion_cueing::{CueingConfig, Engine, PlatformConfig, VehicleSample};
+
+/// A preset's TOML with `edits` applied as (from, to) replacements; panics if one does not apply.
+pub fn preset_with(kind: PresetKind, name: &str, edits: &[(&str, &str)]) -> String {
+    let mut text = find(kind, name).expect("preset exists").toml.to_owned();
+    for (from, to) in edits {
+        assert!(text.contains(from), "{name} has no `{from}`");
+        text = text.replace(from, to);
+    }
+    text
+}
+
+/// An engine from cueing and platform TOML.
+pub fn engine(cueing: &str, platform: &str) -> Engine {
+    Engine::new(
+        &CueingConfig::from_toml(cueing).expect("valid cueing"),
+        &PlatformConfig::from_toml(platform).expect("valid platform"),
+    )
+    .expect("valid engine")
+}
+
+/// The default presets.
+pub fn default_engine() -> Engine {
+    engine(
+        find(PresetKind::Cueing, "moog-mb-e").expect("preset").toml,
+        find(PresetKind::Platform, "stewart-utias").expect("preset").toml,
+    )
+}
+
+/// A sample at rest with `f_x` added, at `time_s`.
+pub fn surge(time_s: f64, fx: f64) -> VehicleSample {
+    let mut s = VehicleSample::at_rest(time_s);
+    s.specific_force.x = fx;
+    s
+}

@@ -1,0 +1,42 @@
+//! Same input and configuration → bit-identical commands (DESIGN.md §4), including across
+//! refused samples and irregular steps.
+
+mod common;
+
+use motion_cueing::{Command, VehicleSample};
+
+fn bits(c: &Command) -> Vec<u64> {
+    c.pose
+        .iter()
+        .chain(&c.velocity)
+        .chain(&c.acceleration)
+        .chain(&c.actuators_m)
+        .chain(c.cues.specific_force.iter())
+        .chain(c.cues.angular_velocity.iter())
+        .map(|v| v.to_bits())
+        .chain([u64::from(c.flags.0), u64::from(c.rejection.is_some())])
+        .collect()
+}
+
+fn run() -> Vec<Vec<u64>> {
+    let mut engine = common::default_engine();
+    let mut t = 0.0;
+    (0..5000u32)
+        .map(|k| {
+            t += 0.004 + 0.002 * f64::from(k % 3);
+            let mut s = VehicleSample::at_rest(t);
+            let phase = f64::from(k) * 0.01;
+            s.specific_force = [3.0 * phase.sin(), 2.0 * (1.3 * phase).cos(), -9.8 + phase.sin()].into();
+            s.angular_velocity = [0.3 * (0.7 * phase).sin(), 0.2 * phase.cos(), 0.1].into();
+            if k % 97 == 0 {
+                s.specific_force.x = f64::NAN;
+            }
+            bits(&engine.step(&s))
+        })
+        .collect()
+}
+
+#[test]
+fn two_runs_are_bit_identical() {
+    assert_eq!(run(), run());
+}

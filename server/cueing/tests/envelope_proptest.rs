@@ -1,0 +1,103 @@
+//! Whatever arrives, no command leaves the envelope (DESIGN.md §4, step 4): arbitrary sample
+//! sequences — NaN, ±Inf, huge values, repeated, backward and jumping time — give commands that
+//! are finite and inside every position, velocity and acceleration limit, with the actuators in
+//! stroke, on both platform presets and both cueing presets.
+
+mod common;
+
+use motion_cueing::presets::{PresetKind, find};
+use motion_cueing::{Command, Engine, VehicleSample};
+use proptest::prelude::*;
+
+fn wild() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        4 => -30.0..30.0f64,
+        1 => Just(f64::NAN),
+        1 => Just(f64::INFINITY),
+        1 => Just(f64::NEG_INFINITY),
+        1 => Just(1e300),
+        1 => -1e4..1e4f64,
+        1 => Just(0.0),
+    ]
+}
+
+fn time_step() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        6 => 0.001..0.05f64,
+        1 => Just(0.0),
+        1 => -0.5..0.0f64,
+        1 => 0.1..10.0f64,
+        1 => Just(f64::NAN),
+        1 => 0.0..0.0002f64,
+    ]
+}
+
+#[derive(Debug, Clone)]
+struct Step {
+    dt: f64,
+    force: [f64; 3],
+    rate: [f64; 3],
+}
+
+fn step() -> impl Strategy<Value = Step> {
+    (time_step(), [wild(), wild(), wild()], [wild(), wild(), wild()]).prop_map(|(dt, force, rate)| Step { dt, force, rate })
+}
+
+fn check(engine: &Engine, c: &Command) -> Result<(), TestCaseError> {
+    let limits = engine.platform().limits;
+    for i in 0..6 {
+        prop_assert!(c.pose[i].is_finite() && c.velocity[i].is_finite() && c.acceleration[i].is_finite());
+        prop_assert!(c.pose[i].abs() <= limits.position[i], "pose[{i}] = {}", c.pose[i]);
+        prop_assert!(c.velocity[i].abs() <= limits.velocity[i], "velocity[{i}] = {}", c.velocity[i]);
+        prop_assert!(c.acceleration[i].abs() <= limits.acceleration[i], "acceleration[{i}] = {}", c.acceleration[i]);
+    }
+    prop_assert!(engine.platform().kinematics.is_feasible(&c.actuators_m), "legs {:?}", c.actuators_m);
+    prop_assert!(c.cues.specific_force.iter().chain(c.cues.angular_velocity.iter()).all(|v| v.is_finite()));
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+
+    #[test]
+    fn every_command_is_inside_the_envelope(
+        steps in proptest::collection::vec(step(), 1..400),
+        cueing in prop_oneof![Just("moog-mb-e"), Just("classical-third-order")],
+        platform in prop_oneof![Just("stewart-utias"), Just("moog-mb-e-6dof-24")],
+    ) {
+        let mut engine = common::engine(
+            find(PresetKind::Cueing, cueing).expect("preset").toml,
+            find(PresetKind::Platform, platform).expect("preset").toml,
+        );
+        let mut t = 0.0;
+        let mut rejected = 0u64;
+        for s in &steps {
+            t += s.dt;
+            let mut sample = VehicleSample::at_rest(t);
+            sample.specific_force = s.force.into();
+            sample.angular_velocity = s.rate.into();
+            let c = engine.step(&sample);
+            rejected += u64::from(c.rejection.is_some());
+            check(&engine, &c)?;
+        }
+        let report = engine.report();
+        prop_assert_eq!(report.samples, steps.len() as u64);
+        prop_assert_eq!(report.rejected, rejected, "every refusal is counted");
+    }
+}
+
+/// A valid but violent input — full-scale force and rate reversals every step — drives every DOF
+/// into its limits; the commands still stay inside.
+#[test]
+fn bang_bang_input_stays_inside() {
+    let mut engine = common::default_engine();
+    for k in 0..20_000u32 {
+        let sign = if (k / 37) % 2 == 0 { 1.0 } else { -1.0 };
+        let mut s = VehicleSample::at_rest(f64::from(k) * 0.005);
+        s.specific_force = [40.0 * sign, -40.0 * sign, -9.8 + 30.0 * sign].into();
+        s.angular_velocity = [3.0 * sign, -3.0 * sign, 3.0 * sign].into();
+        let c = engine.step(&s);
+        check(&engine, &c).expect("inside the envelope");
+    }
+    assert!(engine.report().limited > 1000, "the envelope did work");
+}
