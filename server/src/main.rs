@@ -1,1 +1,133 @@
-fn main() {}
+//! `motion-server`: the motion-cueing service's command line.
+//!
+//! - `motion-server presets` lists every preset; `motion-server presets show NAME` prints one as
+//!   TOML that can be saved, edited and passed back with `--cueing FILE.toml` / `--platform`.
+//! - `motion-server replay --input FILE.csv --out OUT.csv` runs logged vehicle states through a
+//!   washout and platform offline, writes the commands and the fidelity report.
+//!
+//! With no subcommand it prints this help.
+
+use std::fs::File;
+use std::path::PathBuf;
+
+use anyhow::{Context as _, bail};
+use clap::{CommandFactory as _, Parser, Subcommand};
+use motion_cueing::Engine;
+use motion_cueing::presets::{self, DEFAULT_CUEING, DEFAULT_PLATFORM, PresetKind};
+use motion_server::{config_source, replay, report_table};
+
+/// Refused rows reported one by one on stderr before only the count is kept.
+const REFUSALS_SHOWN: u64 = 20;
+
+#[derive(Parser)]
+#[command(
+    name = "motion-server",
+    version,
+    about = "Networked motion-cueing service"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List the presets, or print one as TOML.
+    Presets {
+        #[command(subcommand)]
+        action: Option<PresetsAction>,
+    },
+    /// Replay vehicle states from a CSV file offline and write the platform commands.
+    Replay(ReplayArgs),
+}
+
+#[derive(Subcommand)]
+enum PresetsAction {
+    /// Print a preset as TOML (cueing or platform, by name).
+    Show {
+        /// Preset name, e.g. moog-mb-e or stewart-utias.
+        name: String,
+    },
+}
+
+#[derive(clap::Args)]
+struct ReplayArgs {
+    /// Vehicle states: CSV with a header, columns t,fx,fy,fz,p,q,r (+ optional
+    /// phi,theta,psi,on_ground,ground_speed,task_error) in any order.
+    #[arg(long)]
+    input: PathBuf,
+    /// Where to write the commands (CSV).
+    #[arg(long)]
+    out: PathBuf,
+    /// Washout: a preset name or a TOML file.
+    #[arg(long, default_value = DEFAULT_CUEING)]
+    cueing: String,
+    /// Platform: a preset name or a TOML file.
+    #[arg(long, default_value = DEFAULT_PLATFORM)]
+    platform: String,
+    /// Also write the fidelity report as JSON here.
+    #[arg(long)]
+    report: Option<PathBuf>,
+}
+
+fn main() -> anyhow::Result<()> {
+    match Cli::parse().command {
+        None => {
+            Cli::command().print_help()?;
+            Ok(())
+        }
+        Some(Command::Presets { action: None }) => {
+            for p in presets::all() {
+                println!("{:<9} {:<24} {}", p.kind.name(), p.name, p.description());
+            }
+            Ok(())
+        }
+        Some(Command::Presets {
+            action: Some(PresetsAction::Show { name }),
+        }) => {
+            let preset = [PresetKind::Cueing, PresetKind::Platform]
+                .into_iter()
+                .find_map(|kind| presets::find(kind, &name))
+                .with_context(|| {
+                    format!("no preset named `{name}`; `motion-server presets` lists them")
+                })?;
+            print!("{}", preset.toml);
+            Ok(())
+        }
+        Some(Command::Replay(args)) => run_replay(&args),
+    }
+}
+
+fn run_replay(args: &ReplayArgs) -> anyhow::Result<()> {
+    let cueing = config_source::cueing(&args.cueing)?;
+    let platform = config_source::platform(&args.platform)?;
+    let mut engine = Engine::new(&cueing, &platform)?;
+    let input =
+        File::open(&args.input).with_context(|| format!("opening {}", args.input.display()))?;
+    let output =
+        File::create(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let mut refused = 0u64;
+    let report = replay::replay_csv(input, output, &mut engine, |line, reason| {
+        refused += 1;
+        if refused <= REFUSALS_SHOWN {
+            eprintln!("{}: line {line}: refused: {reason}", args.input.display());
+        }
+    })
+    .with_context(|| format!("replaying {}", args.input.display()))?;
+    if refused > REFUSALS_SHOWN {
+        eprintln!(
+            "{}: {} more refused rows not shown",
+            args.input.display(),
+            refused - REFUSALS_SHOWN
+        );
+    }
+    if let Some(path) = &args.report {
+        let json = serde_json::to_string_pretty(&report)?;
+        std::fs::write(path, json + "\n").with_context(|| format!("writing {}", path.display()))?;
+    }
+    eprint!("{}", report_table::render(&report));
+    if report.accepted == 0 {
+        bail!("no row of {} was accepted", args.input.display());
+    }
+    Ok(())
+}

@@ -252,7 +252,9 @@ mod tests {
     use crate::presets::{PresetKind, find};
 
     fn utias() -> Platform {
-        let text = find(PresetKind::Platform, "stewart-utias").expect("preset").toml;
+        let text = find(PresetKind::Platform, "stewart-utias")
+            .expect("preset")
+            .toml;
         Platform::new(&PlatformConfig::from_toml(text).expect("valid"))
     }
 
@@ -281,19 +283,35 @@ mod tests {
     #[test]
     fn a_desired_excursion_past_the_limit_brakes_inside_the_boundary_and_rejoins() {
         let platform = utias();
-        let (p_max, v_max, a_max) = (platform.limits.position[0], platform.limits.velocity[0], platform.limits.acceleration[0]);
+        let (p_max, v_max, a_max) = (
+            platform.limits.position[0],
+            platform.limits.velocity[0],
+            platform.limits.acceleration[0],
+        );
         let mut envelope = Envelope::new(platform.limits);
         let dt = 0.005;
         let mut reached = 0.0_f64;
         for k in 1..=2000 {
             // Desired: ramp out at 0.6 m/s to 2 m (far past 0.65 m), hold, then back to 0.1 m.
             let t = f64::from(k) * dt;
-            let (p_d, v_d) = if t < 2.0 / 0.6 { (0.6 * t, 0.6) } else if t < 6.0 { (2.0, 0.0) } else { (0.1, 0.0) };
+            let (p_d, v_d) = if t < 2.0 / 0.6 {
+                (0.6 * t, 0.6)
+            } else if t < 6.0 {
+                (2.0, 0.0)
+            } else {
+                (0.1, 0.0)
+            };
             let out = envelope.step(&desired_surge(p_d, v_d), dt, &platform);
             let (p, v, a) = (out.pose[0], out.velocity[0], out.acceleration[0]);
-            assert!(p.abs() <= p_max && v.abs() <= v_max && a.abs() <= a_max, "t={t}: {p} {v} {a}");
+            assert!(
+                p.abs() <= p_max && v.abs() <= v_max && a.abs() <= a_max,
+                "t={t}: {p} {v} {a}"
+            );
             // Schmidt & Conrad Fig. 2.4 boundary: it can always stop before the limit.
-            assert!(p + v * v.abs() / (2.0 * a_max) <= p_max * (1.0 + 1e-12), "t={t}: p={p} v={v}");
+            assert!(
+                p + v * v.abs() / (2.0 * a_max) <= p_max * (1.0 + 1e-12),
+                "t={t}: p={p} v={v}"
+            );
             reached = reached.max(p);
             if t > 9.0 {
                 assert!(out.flags.is_empty(), "rejoined pass-through by t={t}");
@@ -311,13 +329,27 @@ mod tests {
         let target: Dof6 = std::array::from_fn(|i| 0.99 * platform.limits.position[i]);
         let mut last = None;
         for _ in 0..4000 {
-            let d = DesiredMotion { position: target, velocity: [0.0; 6] };
+            let d = DesiredMotion {
+                position: target,
+                velocity: [0.0; 6],
+            };
             let out = envelope.step(&d, 0.005, &platform);
-            assert!(platform.kinematics.is_feasible(&out.actuators_m), "{:?}", out.actuators_m);
+            assert!(
+                platform.kinematics.is_feasible(&out.actuators_m),
+                "{:?}",
+                out.actuators_m
+            );
             last = Some(out);
         }
         let last = last.expect("ran");
         assert!(last.flags.contains(LimitFlags::ACTUATOR_STROKE));
-        assert!(last.pose.iter().zip(&target).all(|(p, t)| p.abs() < t.abs()), "{:?}", last.pose);
+        assert!(
+            last.pose
+                .iter()
+                .zip(&target)
+                .all(|(p, t)| p.abs() < t.abs()),
+            "{:?}",
+            last.pose
+        );
     }
 }

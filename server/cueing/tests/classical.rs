@@ -6,9 +6,9 @@
 mod common;
 
 use common::{engine, preset_with, surge};
+use motion_cueing::VehicleSample;
 use motion_cueing::frames::STANDARD_GRAVITY;
 use motion_cueing::presets::PresetKind;
-use motion_cueing::VehicleSample;
 
 const DT: f64 = 0.005;
 
@@ -49,7 +49,10 @@ fn surge_step_follows_the_analytic_response_and_settles_at_f_over_omega_squared(
         assert!(c.flags.is_empty(), "envelope transparent at t={t}");
         x = c.pose[0];
         // Exact discretisation: rounding only (1e-12 m).
-        assert!((x - fx * critically_damped_step(omega, t)).abs() < 1e-12, "t={t}: {x}");
+        assert!(
+            (x - fx * critically_damped_step(omega, t)).abs() < 1e-12,
+            "t={t}: {x}"
+        );
         assert_eq!(c.pose[1..], [0.0; 5], "no other DOF moves");
     }
     assert!((x - fx / (omega * omega)).abs() < 1e-12, "settled at {x}");
@@ -73,7 +76,11 @@ fn third_order_break_washes_the_surge_step_back_to_neutral() {
 #[test]
 fn sustained_surge_is_held_by_tilt_within_the_rate_limit() {
     let (scale, fx) = (0.5, 2.0);
-    let cueing = preset_with(PresetKind::Cueing, "moog-mb-e", &[("limit = [5.0, 5.0, 5.0]", "limit = [1e6, 1e6, 1e6]")]);
+    let cueing = preset_with(
+        PresetKind::Cueing,
+        "moog-mb-e",
+        &[("limit = [5.0, 5.0, 5.0]", "limit = [1e6, 1e6, 1e6]")],
+    );
     let mut e = engine(&cueing, &utias());
     e.step(&VehicleSample::at_rest(0.0));
     let rate_limit = 3.0_f64.to_radians();
@@ -82,15 +89,26 @@ fn sustained_surge_is_held_by_tilt_within_the_rate_limit() {
     for k in 1..=6000 {
         let c = e.step(&surge(f64::from(k) * DT, fx));
         let pitch = c.pose[4];
-        assert!((pitch - previous_pitch).abs() <= rate_limit * DT * (1.0 + 1e-9), "tilt rate at step {k}");
+        assert!(
+            (pitch - previous_pitch).abs() <= rate_limit * DT * (1.0 + 1e-9),
+            "tilt rate at step {k}"
+        );
         previous_pitch = pitch;
         last = Some(c);
     }
     let c = last.expect("ran");
     let expected = (scale * fx / STANDARD_GRAVITY).asin();
     // 30 s after the step the low-pass (e^-2.95·30) and the washout have settled: 1e-9 rad.
-    assert!((c.pose[4] - expected).abs() < 1e-9, "pitch {} vs {expected}", c.pose[4]);
-    assert!((c.cues.specific_force.x - scale * fx).abs() < 1e-9, "sim fx {}", c.cues.specific_force.x);
+    assert!(
+        (c.pose[4] - expected).abs() < 1e-9,
+        "pitch {} vs {expected}",
+        c.pose[4]
+    );
+    assert!(
+        (c.cues.specific_force.x - scale * fx).abs() < 1e-9,
+        "sim fx {}",
+        c.cues.specific_force.x
+    );
 }
 
 #[test]
@@ -107,7 +125,10 @@ fn a_roll_rate_pulse_returns_roll_to_neutral() {
         roll = c.pose[3];
         peak = peak.max(roll);
         if t <= 0.1 {
-            assert!(c.cues.angular_velocity.x > 0.0, "onset felt in the right direction");
+            assert!(
+                c.cues.angular_velocity.x > 0.0,
+                "onset felt in the right direction"
+            );
         }
     }
     assert!(peak > 0.02, "rolled right first: {peak}");

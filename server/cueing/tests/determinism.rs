@@ -26,7 +26,12 @@ fn run() -> Vec<Vec<u64>> {
             t += 0.004 + 0.002 * f64::from(k % 3);
             let mut s = VehicleSample::at_rest(t);
             let phase = f64::from(k) * 0.01;
-            s.specific_force = [3.0 * phase.sin(), 2.0 * (1.3 * phase).cos(), -9.8 + phase.sin()].into();
+            s.specific_force = [
+                3.0 * phase.sin(),
+                2.0 * (1.3 * phase).cos(),
+                -9.8 + phase.sin(),
+            ]
+            .into();
             s.angular_velocity = [0.3 * (0.7 * phase).sin(), 0.2 * phase.cos(), 0.1].into();
             if k % 97 == 0 {
                 s.specific_force.x = f64::NAN;

@@ -40,19 +40,48 @@ struct Step {
 }
 
 fn step() -> impl Strategy<Value = Step> {
-    (time_step(), [wild(), wild(), wild()], [wild(), wild(), wild()]).prop_map(|(dt, force, rate)| Step { dt, force, rate })
+    (
+        time_step(),
+        [wild(), wild(), wild()],
+        [wild(), wild(), wild()],
+    )
+        .prop_map(|(dt, force, rate)| Step { dt, force, rate })
 }
 
 fn check(engine: &Engine, c: &Command) -> Result<(), TestCaseError> {
     let limits = engine.platform().limits;
     for i in 0..6 {
-        prop_assert!(c.pose[i].is_finite() && c.velocity[i].is_finite() && c.acceleration[i].is_finite());
-        prop_assert!(c.pose[i].abs() <= limits.position[i], "pose[{i}] = {}", c.pose[i]);
-        prop_assert!(c.velocity[i].abs() <= limits.velocity[i], "velocity[{i}] = {}", c.velocity[i]);
-        prop_assert!(c.acceleration[i].abs() <= limits.acceleration[i], "acceleration[{i}] = {}", c.acceleration[i]);
+        prop_assert!(
+            c.pose[i].is_finite() && c.velocity[i].is_finite() && c.acceleration[i].is_finite()
+        );
+        prop_assert!(
+            c.pose[i].abs() <= limits.position[i],
+            "pose[{i}] = {}",
+            c.pose[i]
+        );
+        prop_assert!(
+            c.velocity[i].abs() <= limits.velocity[i],
+            "velocity[{i}] = {}",
+            c.velocity[i]
+        );
+        prop_assert!(
+            c.acceleration[i].abs() <= limits.acceleration[i],
+            "acceleration[{i}] = {}",
+            c.acceleration[i]
+        );
     }
-    prop_assert!(engine.platform().kinematics.is_feasible(&c.actuators_m), "legs {:?}", c.actuators_m);
-    prop_assert!(c.cues.specific_force.iter().chain(c.cues.angular_velocity.iter()).all(|v| v.is_finite()));
+    prop_assert!(
+        engine.platform().kinematics.is_feasible(&c.actuators_m),
+        "legs {:?}",
+        c.actuators_m
+    );
+    prop_assert!(
+        c.cues
+            .specific_force
+            .iter()
+            .chain(c.cues.angular_velocity.iter())
+            .all(|v| v.is_finite())
+    );
     Ok(())
 }
 

@@ -43,8 +43,10 @@ fn allocations() -> u64 {
 fn steps_allocate_nothing() {
     for platform in ["stewart-utias", "moog-mb-e-6dof-24"] {
         let mut engine = Engine::new(
-            &CueingConfig::from_toml(find(PresetKind::Cueing, "moog-mb-e").expect("preset").toml).expect("valid"),
-            &PlatformConfig::from_toml(find(PresetKind::Platform, platform).expect("preset").toml).expect("valid"),
+            &CueingConfig::from_toml(find(PresetKind::Cueing, "moog-mb-e").expect("preset").toml)
+                .expect("valid"),
+            &PlatformConfig::from_toml(find(PresetKind::Platform, platform).expect("preset").toml)
+                .expect("valid"),
         )
         .expect("engine");
         let before = allocations();
@@ -63,7 +65,14 @@ fn steps_allocate_nothing() {
             limited += u32::from(!c.flags.is_empty());
             rejected += u32::from(c.rejection.is_some());
         }
-        assert_eq!(allocations() - before, 0, "{platform}: allocations during steps");
-        assert!(limited > 0 && rejected > 0, "exercised the limiting and refusing paths");
+        assert_eq!(
+            allocations() - before,
+            0,
+            "{platform}: allocations during steps"
+        );
+        assert!(
+            limited > 0 && rejected > 0,
+            "exercised the limiting and refusing paths"
+        );
     }
 }

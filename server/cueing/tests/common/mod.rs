@@ -27,7 +27,9 @@ pub fn engine(cueing: &str, platform: &str) -> Engine {
 pub fn default_engine() -> Engine {
     engine(
         find(PresetKind::Cueing, "moog-mb-e").expect("preset").toml,
-        find(PresetKind::Platform, "stewart-utias").expect("preset").toml,
+        find(PresetKind::Platform, "stewart-utias")
+            .expect("preset")
+            .toml,
     )
 }
 

@@ -1,0 +1,223 @@
+//! Reading vehicle states from CSV.
+//!
+//! A header row names the columns, in any order: `t,fx,fy,fz,p,q,r` are required;
+//! `phi,theta,psi,on_ground,ground_speed,task_error` are optional (the attitude is used only when
+//! all three angles are present). Units and axes as in `client/maneuvers/README.md`. A field that
+//! is not a number, a missing required column or a short row is a malformed file: the error names
+//! the line and the column. `NaN` and `inf` *are* numbers — such a row reaches the engine, which
+//! refuses and counts it.
+
+use std::io::Read;
+
+use motion_cueing::VehicleSample;
+
+/// A CSV file that cannot be read as vehicle states.
+#[derive(Debug, thiserror::Error)]
+pub enum CsvError {
+    /// The header lacks a required column.
+    #[error("line 1: missing required column `{column}` (header has: {header})")]
+    MissingColumn {
+        /// The column.
+        column: &'static str,
+        /// The header as read.
+        header: String,
+    },
+    /// A field is not what its column needs.
+    #[error("line {line}, column `{column}`: {message}")]
+    Field {
+        /// 1-based line.
+        line: u64,
+        /// Column name.
+        column: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The CSV layer failed (I/O, bad UTF-8, ragged row).
+    #[error("line {line}: {source}")]
+    Csv {
+        /// 1-based line, 0 when unknown.
+        line: u64,
+        /// The parser's error.
+        source: csv::Error,
+    },
+}
+
+const REQUIRED: [&str; 7] = ["t", "fx", "fy", "fz", "p", "q", "r"];
+const OPTIONAL: [&str; 6] = [
+    "phi",
+    "theta",
+    "psi",
+    "on_ground",
+    "ground_speed",
+    "task_error",
+];
+
+/// Column positions of one file.
+#[derive(Debug, Clone)]
+struct Columns {
+    required: [usize; 7],
+    optional: [Option<usize>; 6],
+}
+
+/// Vehicle states read one row at a time.
+pub struct CsvSamples<R: Read> {
+    reader: csv::Reader<R>,
+    columns: Columns,
+    record: csv::StringRecord,
+}
+
+impl<R: Read> CsvSamples<R> {
+    /// Reads and checks the header.
+    pub fn new(input: R) -> Result<Self, CsvError> {
+        let mut reader = csv::ReaderBuilder::new()
+            .trim(csv::Trim::All)
+            .from_reader(input);
+        let header = reader
+            .headers()
+            .map_err(|source| CsvError::Csv { line: 1, source })?
+            .clone();
+        let find = |name: &str| header.iter().position(|h| h == name);
+        let mut required = [0; 7];
+        for (slot, name) in required.iter_mut().zip(REQUIRED) {
+            *slot = find(name).ok_or_else(|| CsvError::MissingColumn {
+                column: name,
+                header: header.iter().collect::<Vec<_>>().join(","),
+            })?;
+        }
+        let optional = OPTIONAL.map(find);
+        Ok(Self {
+            reader,
+            columns: Columns { required, optional },
+            record: csv::StringRecord::new(),
+        })
+    }
+
+    /// The next state and its 1-based line, or `None` at the end.
+    pub fn next_sample(&mut self) -> Result<Option<(u64, VehicleSample)>, CsvError> {
+        let more = self
+            .reader
+            .read_record(&mut self.record)
+            .map_err(|source| {
+                let line = source.position().map_or(0, |p| p.line());
+                CsvError::Csv { line, source }
+            })?;
+        if !more {
+            return Ok(None);
+        }
+        let line = self.record.position().map_or(0, |p| p.line());
+        let c = &self.columns;
+        let number = |index: usize, name: &str| -> Result<f64, CsvError> {
+            let text = self.record.get(index).unwrap_or("");
+            text.parse::<f64>().map_err(|_| CsvError::Field {
+                line,
+                column: name.to_owned(),
+                message: format!("`{text}` is not a number"),
+            })
+        };
+        let optional_number = |slot: usize| -> Result<Option<f64>, CsvError> {
+            match c.optional[slot] {
+                Some(index) if !self.record.get(index).unwrap_or("").is_empty() => {
+                    number(index, OPTIONAL[slot]).map(Some)
+                }
+                _ => Ok(None),
+            }
+        };
+        let r: [f64; 7] = {
+            let mut r = [0.0; 7];
+            for (i, value) in r.iter_mut().enumerate() {
+                *value = number(c.required[i], REQUIRED[i])?;
+            }
+            r
+        };
+        let attitude = match (
+            optional_number(0)?,
+            optional_number(1)?,
+            optional_number(2)?,
+        ) {
+            (Some(phi), Some(theta), Some(psi)) => Some([phi, theta, psi]),
+            _ => None,
+        };
+        let on_ground = match c.optional[3].and_then(|i| self.record.get(i)) {
+            None | Some("") | Some("0") | Some("false") => false,
+            Some("1") | Some("true") => true,
+            Some(other) => {
+                return Err(CsvError::Field {
+                    line,
+                    column: "on_ground".into(),
+                    message: format!("`{other}` is not 0, 1, true or false"),
+                });
+            }
+        };
+        let sample = VehicleSample {
+            time_s: r[0],
+            specific_force: [r[1], r[2], r[3]].into(),
+            angular_velocity: [r[4], r[5], r[6]].into(),
+            attitude,
+            on_ground,
+            ground_speed_m_s: optional_number(4)?.unwrap_or(0.0),
+            task_error: optional_number(5)?,
+        };
+        Ok(Some((line, sample)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn all(text: &str) -> Result<Vec<(u64, VehicleSample)>, CsvError> {
+        let mut samples = CsvSamples::new(text.as_bytes())?;
+        let mut out = Vec::new();
+        while let Some(s) = samples.next_sample()? {
+            out.push(s);
+        }
+        Ok(out)
+    }
+
+    #[test]
+    fn columns_in_any_order_with_optional_ones() {
+        let rows = all("r,q,p,fz,fy,fx,t,on_ground,phi,theta,psi\n0.3,0.2,0.1,-9.8,0.5,1.5,0.0,1,0.01,0.02,0.03\n").expect("valid");
+        let (line, s) = rows[0];
+        assert_eq!(line, 2);
+        assert_eq!(s.specific_force.as_slice(), [1.5, 0.5, -9.8]);
+        assert_eq!(s.angular_velocity.as_slice(), [0.1, 0.2, 0.3]);
+        assert_eq!(s.attitude, Some([0.01, 0.02, 0.03]));
+        assert!(s.on_ground);
+    }
+
+    #[test]
+    fn a_missing_column_is_named() {
+        let err = all("t,fx,fy,fz,p,q\n0,0,0,0,0,0\n")
+            .map(|_| ())
+            .expect_err("no r")
+            .to_string();
+        assert_eq!(
+            err,
+            "line 1: missing required column `r` (header has: t,fx,fy,fz,p,q)"
+        );
+    }
+
+    #[test]
+    fn a_bad_field_names_line_and_column() {
+        let err = all("t,fx,fy,fz,p,q,r\n0,0,0,-9.8,0,0,0\n0.005,0,zero,-9.8,0,0,0\n")
+            .map(|_| ())
+            .expect_err("bad")
+            .to_string();
+        assert_eq!(err, "line 3, column `fy`: `zero` is not a number");
+    }
+
+    #[test]
+    fn a_short_row_names_the_line() {
+        let err = all("t,fx,fy,fz,p,q,r\n0,0,0,-9.8,0,0\n")
+            .map(|_| ())
+            .expect_err("short")
+            .to_string();
+        assert!(err.starts_with("line 2:"), "{err}");
+    }
+
+    #[test]
+    fn nan_is_a_number_for_the_engine_to_refuse() {
+        let rows = all("t,fx,fy,fz,p,q,r\n0,NaN,0,-9.8,0,0,inf\n").expect("parses");
+        assert!(rows[0].1.specific_force.x.is_nan() && rows[0].1.angular_velocity.z.is_infinite());
+    }
+}

@@ -1,0 +1,35 @@
+//! Writing commands as CSV.
+//!
+//! One row per input row: `t`, the pose of the motion reference point relative to neutral
+//! (`x,y,z` m, `roll,pitch,yaw` rad), leg lengths `l1..l6` (m), the simulated cues
+//! `sim_fx,sim_fy,sim_fz` (m/s²) and `sim_p,sim_q,sim_r` (rad/s), `limited` (bit flags: bit 0 x …
+//! bit 5 yaw, bit 6 pulled toward neutral for actuator stroke) and `rejected` (1 where the input
+//! row was refused and the previous command held). Numbers are written in Rust's shortest
+//! round-trip form, so the same commands always give the same bytes and parse back exactly.
+
+use std::io::Write;
+
+use motion_cueing::Command;
+
+/// The output header.
+pub const HEADER: &str = "t,x,y,z,roll,pitch,yaw,l1,l2,l3,l4,l5,l6,sim_fx,sim_fy,sim_fz,sim_p,sim_q,sim_r,limited,rejected";
+
+/// Writes the header row.
+pub fn write_header(out: &mut impl Write) -> std::io::Result<()> {
+    writeln!(out, "{HEADER}")
+}
+
+/// Writes one command row.
+pub fn write_row(out: &mut impl Write, c: &Command) -> std::io::Result<()> {
+    write!(out, "{}", c.time_s)?;
+    let values = c
+        .pose
+        .iter()
+        .chain(&c.actuators_m)
+        .chain(c.cues.specific_force.iter())
+        .chain(c.cues.angular_velocity.iter());
+    for v in values {
+        write!(out, ",{v}")?;
+    }
+    writeln!(out, ",{},{}", c.flags.0, u8::from(c.rejection.is_some()))
+}

@@ -1,0 +1,190 @@
+//! The `motion-server` binary as a user runs it.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn motion_server(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_motion-server"))
+        .args(args)
+        .output()
+        .expect("runs")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// A fresh directory under the target dir, removed on drop.
+struct TempDir(PathBuf);
+
+impl TempDir {
+    fn new(name: &str) -> Self {
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+            .join(format!("{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        Self(dir)
+    }
+    fn path(&self, file: &str) -> String {
+        self.0.join(file).to_string_lossy().into_owned()
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+fn maneuver(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../client/maneuvers")
+        .join(name)
+        .to_string_lossy()
+        .into_owned()
+}
+
+#[test]
+fn presets_lists_every_preset_with_a_description() {
+    let o = motion_server(&["presets"]);
+    assert!(o.status.success());
+    let text = stdout(&o);
+    for name in [
+        "moog-mb-e",
+        "classical-third-order",
+        "stewart-utias",
+        "moog-mb-e-6dof-24",
+    ] {
+        let line = text
+            .lines()
+            .find(|l| l.split_whitespace().nth(1) == Some(name))
+            .unwrap_or_else(|| panic!("{name} listed"));
+        assert!(
+            line.split_whitespace().count() > 3,
+            "{name} has a description: {line}"
+        );
+    }
+}
+
+#[test]
+fn a_shown_preset_can_be_edited_and_passed_back() {
+    let dir = TempDir::new("presets-show");
+    let out = dir.path("out.csv");
+    let input = maneuver("b747_turbulence.csv");
+    let baseline = motion_server(&["replay", "--input", &input, "--out", &out]);
+    assert!(baseline.status.success(), "{}", stderr(&baseline));
+    let baseline = std::fs::read(&out).expect("output");
+    for (name, flag, from, to) in [
+        (
+            "moog-mb-e",
+            "--cueing",
+            "scale = [0.5, 0.5, 0.5]",
+            "scale = [0.4, 0.4, 0.4]",
+        ),
+        (
+            "stewart-utias",
+            "--platform",
+            "position = [0.65, 0.59, 0.52,",
+            "position = [0.01, 0.01, 0.01,",
+        ),
+    ] {
+        let shown = motion_server(&["presets", "show", name]);
+        assert!(shown.status.success());
+        let text = stdout(&shown);
+        assert!(text.contains(from), "{name} shows `{from}`");
+        let file = dir.path(&format!("{name}.toml"));
+        std::fs::write(&file, text.replace(from, to)).expect("write");
+        let o = motion_server(&["replay", "--input", &input, "--out", &out, flag, &file]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        let edited = std::fs::read(&out).expect("output");
+        assert!(edited != baseline, "the edit in {name} took effect");
+    }
+}
+
+#[test]
+fn replay_writes_commands_and_the_report() {
+    let dir = TempDir::new("replay");
+    let (out, report) = (dir.path("out.csv"), dir.path("report.json"));
+    let o = motion_server(&[
+        "replay",
+        "--input",
+        &maneuver("b747_throttle_impulse.csv"),
+        "--out",
+        &out,
+        "--report",
+        &report,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("PI1"),
+        "table on stderr: {}",
+        stderr(&o)
+    );
+    let csv = std::fs::read_to_string(&out).expect("output");
+    assert!(csv.starts_with(
+        "t,x,y,z,roll,pitch,yaw,l1,l2,l3,l4,l5,l6,sim_fx,sim_fy,sim_fz,sim_p,sim_q,sim_r,limited,rejected\n"
+    ));
+    assert_eq!(csv.lines().count(), 8002, "header + one row per input row");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).expect("report")).expect("JSON");
+    assert_eq!(json["accepted"], 8001);
+    assert_eq!(json["rejected"], 0);
+    assert!(json["pi1"].as_f64().is_some_and(|v| v > 0.0));
+    assert_eq!(json["channels"].as_array().map(Vec::len), Some(6));
+    assert_eq!(json["workspace"].as_array().map(Vec::len), Some(6));
+}
+
+#[test]
+fn errors_name_what_is_wrong() {
+    let dir = TempDir::new("errors");
+    let bad_csv = dir.path("bad.csv");
+    std::fs::write(&bad_csv, "t,fx,fy,fz,p,q\n0,0,0,-9.8,0,0\n").expect("write");
+    let o = motion_server(&["replay", "--input", &bad_csv, "--out", &dir.path("o.csv")]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("missing required column `r`"),
+        "{}",
+        stderr(&o)
+    );
+
+    let bad_toml = dir.path("bad.toml");
+    let text = stdout(&motion_server(&["presets", "show", "moog-mb-e"]))
+        .replace("hp_zeta = [0.9, 0.9, 0.9]", "hp_zeta = [0.9, 0.9]");
+    std::fs::write(&bad_toml, text).expect("write");
+    let turbulence = maneuver("b747_turbulence.csv");
+    let o = motion_server(&[
+        "replay",
+        "--input",
+        &turbulence,
+        "--out",
+        &dir.path("o.csv"),
+        "--cueing",
+        &bad_toml,
+    ]);
+    assert!(!o.status.success());
+    let err = stderr(&o);
+    assert!(
+        err.contains("bad.toml") && err.contains("hp_zeta") && err.contains("length"),
+        "{err}"
+    );
+
+    let o = motion_server(&[
+        "replay",
+        "--input",
+        &turbulence,
+        "--out",
+        &dir.path("o.csv"),
+        "--platform",
+        "hexapod",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("no platform preset named `hexapod`"),
+        "{}",
+        stderr(&o)
+    );
+}
