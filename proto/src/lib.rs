@@ -70,15 +70,25 @@ mod tests {
     }
 
     #[test]
-    fn descriptor_set_names_the_messages() {
-        let set = prost_types_free_check(super::FILE_DESCRIPTOR_SET);
-        for name in ["VehicleState", "PlatformCommand", "Dof6", "Phase"] {
-            assert!(set.contains(name), "descriptor set lacks {name}");
+    fn descriptor_set_describes_the_messages() {
+        let set =
+            prost_types::FileDescriptorSet::decode(super::FILE_DESCRIPTOR_SET).expect("decodes");
+        let file = set
+            .file
+            .iter()
+            .find(|f| f.name() == "motion/v1/types.proto")
+            .expect("types.proto");
+        assert_eq!(file.package(), "motion.v1");
+        let messages: Vec<&str> = file.message_type.iter().map(|m| m.name()).collect();
+        for name in [
+            "VehicleState",
+            "PlatformCommand",
+            "Dof6",
+            "Vector3",
+            "EulerAngles",
+        ] {
+            assert!(messages.contains(&name), "{name} in {messages:?}");
         }
-    }
-
-    /// The descriptor set is protobuf; message names appear in it as plain UTF-8 strings.
-    fn prost_types_free_check(bytes: &[u8]) -> String {
-        String::from_utf8_lossy(bytes).into_owned()
+        assert_eq!(file.enum_type[0].name(), "Phase");
     }
 }

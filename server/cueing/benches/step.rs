@@ -1,1 +1,78 @@
-fn main() {}
+//! One engine step — classical washout + envelope + hexapod inverse kinematics + cues + fidelity
+//! — on a real maneuver (JSBSim 747 turn entries, bundled in `client/maneuvers/`), against a
+//! baseline measured in the same run: the hexapod inverse kinematics alone on the same poses.
+//!
+//! `cargo bench -p motion-cueing` prints the time per step; steps/s = 1 / that.
+
+use std::hint::black_box;
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use motion_cueing::presets::{PresetKind, find};
+use motion_cueing::{CueingConfig, Engine, PlatformConfig, VehicleSample};
+
+const MANEUVER: &str = include_str!("../../../client/maneuvers/b747_turn_entries.csv");
+
+fn samples() -> Vec<VehicleSample> {
+    MANEUVER
+        .lines()
+        .skip(1)
+        .map(|line| {
+            let v: Vec<f64> = line
+                .split(',')
+                .map(|f| f.parse().expect("bundled data is numeric"))
+                .collect();
+            let mut s = VehicleSample::at_rest(v[0]);
+            s.specific_force = [v[1], v[2], v[3]].into();
+            s.angular_velocity = [v[4], v[5], v[6]].into();
+            s
+        })
+        .collect()
+}
+
+fn engine() -> Engine {
+    Engine::new(
+        &CueingConfig::from_toml(find(PresetKind::Cueing, "moog-mb-e").expect("preset").toml)
+            .expect("valid"),
+        &PlatformConfig::from_toml(
+            find(PresetKind::Platform, "stewart-utias")
+                .expect("preset")
+                .toml,
+        )
+        .expect("valid"),
+    )
+    .expect("engine")
+}
+
+fn bench(c: &mut Criterion) {
+    let samples = samples();
+    let mut group = c.benchmark_group("step");
+    group.throughput(Throughput::Elements(samples.len() as u64));
+
+    group.bench_function("engine_step_classical_stewart", |b| {
+        b.iter_batched_ref(
+            engine,
+            |e| {
+                for s in &samples {
+                    black_box(e.step(black_box(s)));
+                }
+            },
+            criterion::BatchSize::LargeInput,
+        );
+    });
+
+    // Baseline: the inverse kinematics alone, on the poses the engine commands.
+    let mut e = engine();
+    let poses: Vec<_> = samples.iter().map(|s| e.step(s).pose).collect();
+    let platform = e.platform().clone();
+    group.bench_function("baseline_hexapod_ik_only", |b| {
+        b.iter(|| {
+            for p in &poses {
+                black_box(platform.kinematics.actuators(black_box(p)));
+            }
+        });
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -639,6 +639,34 @@ mod tests {
     }
 
     #[test]
+    fn platform_unknown_key_and_wrong_length_are_named() {
+        let text = presets::find(presets::PresetKind::Platform, "stewart-utias")
+            .expect("preset")
+            .toml;
+        let typo = text.replace("leg_min_m = 1.70", "leg_minimum_m = 1.70");
+        let err = PlatformConfig::from_toml(&typo)
+            .expect_err("unknown key")
+            .to_string();
+        assert!(err.contains("leg_minimum_m"), "{err}");
+        let short = text.replace(
+            "velocity = [0.8, 0.8, 0.8, 34.4, 34.4, 34.4]",
+            "velocity = [0.8, 0.8, 0.8]",
+        );
+        let err = PlatformConfig::from_toml(&short)
+            .expect_err("wrong length")
+            .to_string();
+        assert!(
+            err.contains("velocity") && err.contains("length 6"),
+            "{err}"
+        );
+        let kind = text.replace("kind = \"hexapod\"", "kind = \"gimbal\"");
+        let err = PlatformConfig::from_toml(&kind)
+            .expect_err("unknown kind")
+            .to_string();
+        assert!(err.contains("gimbal") && err.contains("hexapod"), "{err}");
+    }
+
+    #[test]
     fn platform_with_neutral_outside_stroke_is_refused() {
         let text = presets::find(presets::PresetKind::Platform, "stewart-utias")
             .expect("preset")

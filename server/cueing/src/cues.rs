@@ -9,7 +9,7 @@
 use nalgebra::Vector3;
 
 use crate::dof::Dof6;
-use crate::frames::{body_rates_from_euler_rates, fixed_from_platform, gravity_in_fixed};
+use crate::frames::{Attitude, gravity_in_fixed};
 
 /// The cues felt at the pilot head.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,16 +36,15 @@ impl CueModel {
         }
     }
 
-    /// Cues of a command; `dt_s` is the step since the previous command (`None` at the first).
+    /// Cues of a command at `attitude` (its pose's orientation); `dt_s` is the step since the previous command (`None` at the first).
     pub fn cues(
         &mut self,
-        pose: &Dof6,
+        attitude: &Attitude,
         velocity: &Dof6,
         acceleration: &Dof6,
         dt_s: Option<f64>,
     ) -> Cues {
-        let euler = [pose[3], pose[4], pose[5]];
-        let rate = body_rates_from_euler_rates(&euler, &[velocity[3], velocity[4], velocity[5]]);
+        let rate = attitude.body_rates_from_euler_rates(&[velocity[3], velocity[4], velocity[5]]);
         let angular_acceleration = match dt_s {
             Some(dt) => (rate - self.previous_rate) / dt,
             None => Vector3::zeros(),
@@ -54,8 +53,9 @@ impl CueModel {
         let accel_in_fixed = Vector3::new(acceleration[0], acceleration[1], acceleration[2]);
         let r = &self.head_in_platform_m;
         let lever = angular_acceleration.cross(r) + rate.cross(&rate.cross(r));
-        let specific_force =
-            fixed_from_platform(&euler).transpose() * (accel_in_fixed - gravity_in_fixed()) + lever;
+        let specific_force = attitude.fixed_from_platform().transpose()
+            * (accel_in_fixed - gravity_in_fixed())
+            + lever;
         Cues {
             specific_force,
             angular_velocity: rate,
@@ -70,7 +70,7 @@ mod tests {
 
     #[test]
     fn neutral_at_rest_feels_one_g_up() {
-        let cues = CueModel::new([0.0; 3]).cues(&[0.0; 6], &[0.0; 6], &[0.0; 6], None);
+        let cues = CueModel::new([0.0; 3]).cues(&Attitude::neutral(), &[0.0; 6], &[0.0; 6], None);
         assert_eq!(
             cues.specific_force,
             Vector3::new(0.0, 0.0, -STANDARD_GRAVITY)
@@ -81,11 +81,16 @@ mod tests {
     #[test]
     fn surge_acceleration_and_pitch_tilt_are_felt_as_fx() {
         let mut model = CueModel::new([0.0; 3]);
-        let surge = model.cues(&[0.0; 6], &[0.0; 6], &[1.5, 0.0, 0.0, 0.0, 0.0, 0.0], None);
+        let surge = model.cues(
+            &Attitude::neutral(),
+            &[0.0; 6],
+            &[1.5, 0.0, 0.0, 0.0, 0.0, 0.0],
+            None,
+        );
         assert!((surge.specific_force.x - 1.5).abs() < 1e-15);
         let theta: f64 = 0.1;
         let tilt = model.cues(
-            &[0.0, 0.0, 0.0, 0.0, theta, 0.0],
+            &Attitude::new(&[0.0, theta, 0.0]),
             &[0.0; 6],
             &[0.0; 6],
             None,
@@ -98,8 +103,8 @@ mod tests {
         // Yaw at 1 rad/s with the head 0.5 m forward: centripetal −ω²·r = −0.5 m/s² along x.
         let mut model = CueModel::new([0.5, 0.0, 0.0]);
         let v = [0.0, 0.0, 0.0, 0.0, 0.0, 1.0];
-        model.cues(&[0.0; 6], &v, &[0.0; 6], None);
-        let cues = model.cues(&[0.0; 6], &v, &[0.0; 6], Some(0.01));
+        model.cues(&Attitude::neutral(), &v, &[0.0; 6], None);
+        let cues = model.cues(&Attitude::neutral(), &v, &[0.0; 6], Some(0.01));
         assert!((cues.specific_force.x + 0.5).abs() < 1e-12);
     }
 }

@@ -13,6 +13,7 @@ use crate::cues::{CueModel, Cues};
 use crate::dof::Dof6;
 use crate::envelope::{Envelope, LimitFlags};
 use crate::fidelity::{FidelityAccumulator, FidelityReport, Observation};
+use crate::frames::Attitude;
 use crate::input::{RejectReason, Validator, VehicleSample};
 use crate::platform::Platform;
 use crate::platform::stewart::LegLengths;
@@ -64,7 +65,7 @@ impl Engine {
             velocity: neutral,
             acceleration: neutral,
             actuators_m: platform.kinematics.actuators(&neutral),
-            cues: cue_model.cues(&neutral, &neutral, &neutral, None),
+            cues: cue_model.cues(&Attitude::neutral(), &neutral, &neutral, None),
             flags: LimitFlags::default(),
             rejection: None,
         };
@@ -112,9 +113,12 @@ impl Engine {
                     velocity: e.velocity,
                     acceleration: e.acceleration,
                     actuators_m: e.actuators_m,
-                    cues: self
-                        .cue_model
-                        .cues(&e.pose, &e.velocity, &e.acceleration, Some(dt_s)),
+                    cues: self.cue_model.cues(
+                        &e.attitude,
+                        &e.velocity,
+                        &e.acceleration,
+                        Some(dt_s),
+                    ),
                     flags: e.flags,
                     rejection: None,
                 }

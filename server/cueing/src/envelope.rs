@@ -20,6 +20,7 @@
 //! per-DOF limit, so the final command is inside the whole envelope.
 
 use crate::dof::Dof6;
+use crate::frames::Attitude;
 use crate::platform::stewart::LegLengths;
 use crate::platform::{Limits, Platform};
 use crate::washout::DesiredMotion;
@@ -63,6 +64,8 @@ pub struct Enveloped {
     pub acceleration: Dof6,
     /// Actuator lengths for the pose, m.
     pub actuators_m: LegLengths,
+    /// The pose's orientation, with its trigonometry done once for kinematics and cues.
+    pub attitude: Attitude,
     /// What was limited.
     pub flags: LimitFlags,
 }
@@ -105,6 +108,7 @@ impl Envelope {
             velocity: [0.0; 6],
             acceleration: [0.0; 6],
             actuators_m: [0.0; 6],
+            attitude: Attitude::neutral(),
             flags: LimitFlags::default(),
         };
         for i in 0..6 {
@@ -129,7 +133,8 @@ impl Envelope {
             out.velocity[i] = state.velocity;
             out.acceleration[i] = acceleration;
         }
-        out.actuators_m = platform.kinematics.actuators(&out.pose);
+        out.attitude = Attitude::new(&[out.pose[3], out.pose[4], out.pose[5]]);
+        out.actuators_m = platform.kinematics.actuators_at(&out.pose, &out.attitude);
         if !platform.kinematics.is_feasible(&out.actuators_m) {
             let scale = largest_feasible_scale(platform, &out.pose);
             for i in 0..6 {
@@ -141,7 +146,8 @@ impl Envelope {
                 state.velocity = out.velocity[i];
                 state.governed = true;
             }
-            out.actuators_m = platform.kinematics.actuators(&out.pose);
+            out.attitude = Attitude::new(&[out.pose[3], out.pose[4], out.pose[5]]);
+            out.actuators_m = platform.kinematics.actuators_at(&out.pose, &out.attitude);
             out.flags.0 |= LimitFlags::ACTUATOR_STROKE;
         }
         out

@@ -57,7 +57,8 @@ fn reject_kind(reason: &RejectReason) -> usize {
 /// Running sums of the report.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FidelityAccumulator {
-    normalisation: [f64; 6],
+    /// 1 / the platform limit that normalises each channel.
+    inverse_normalisation: [f64; 6],
     position_limits: Dof6,
     accepted: u64,
     rejected_by_kind: [u64; 5],
@@ -122,7 +123,7 @@ impl FidelityAccumulator {
         let a = limits.acceleration;
         let v = limits.velocity;
         Self {
-            normalisation: [a[0], a[1], a[2], v[3], v[4], v[5]],
+            inverse_normalisation: [a[0], a[1], a[2], v[3], v[4], v[5]].map(f64::recip),
             position_limits: limits.position,
             accepted: 0,
             rejected_by_kind: [0; 5],
@@ -160,15 +161,18 @@ impl FidelityAccumulator {
             if error > PERCEPTION_THRESHOLDS[k] {
                 self.time_above_threshold_s[k] += dt;
             }
-            self.sum_normalised_error[k] += error / self.normalisation[k];
+            self.sum_normalised_error[k] += error * self.inverse_normalisation[k];
         }
         if let (Some((prev_vehicle, prev_simulated)), Some(dt)) = (self.previous, o.dt_s) {
             self.rate_samples += 1;
+            let inverse_dt = dt.recip();
             for k in 0..6 {
-                let vehicle_rate = (vehicle[k] - prev_vehicle[k]) / dt;
-                let simulated_rate = (simulated[k] - prev_simulated[k]) / dt;
+                // |Δsimulated/Δt − Δvehicle/Δt|, first backward differences (Pouliot eqs. 10–11).
+                let rate_error = ((simulated[k] - prev_simulated[k])
+                    - (vehicle[k] - prev_vehicle[k]))
+                    * inverse_dt;
                 self.sum_normalised_rate_error[k] +=
-                    (simulated_rate - vehicle_rate).abs() / self.normalisation[k];
+                    rate_error.abs() * self.inverse_normalisation[k];
             }
         }
         self.previous = Some((vehicle, simulated));

@@ -3,8 +3,12 @@
 //! Each step holds the newest input constant over the interval that ends at its sample
 //! (zero-order hold on `(t_{k-1}, t_k]`) and advances the state with the exact solution of the
 //! continuous system for that interval, `x_k = Φ(dt)·x_{k-1} + Γ(dt)·u_k`. The coefficients are
-//! recomputed only when `dt` changes, so a regular stream costs one multiply-add per state, and an
-//! irregular one stays exact (DESIGN.md §4).
+//! recomputed only when `dt` changes by more than [`SAME_STEP`] (relative), so a regular stream
+//! costs one multiply-add per state, and an irregular one stays exact (DESIGN.md §4). The
+//! tolerance absorbs the last-bit jitter of steps computed as differences of time stamps
+//! (`0.0150 − 0.0100` is not exactly `0.0100 − 0.0050` in binary); reusing coefficients for a step
+//! that differs by 1e-9 shifts the filter's time base by at most that fraction and keeps its fixed
+//! point, since Φ and Γ remain a consistent pair.
 //!
 //! [`SecondOrder`] realises `ω²/(s² + 2ζωs + ω²)` in controllable canonical form whose two states
 //! are the *double integral* and the *integral* of the high-pass output `s²/(s² + 2ζωs + ω²)`.
@@ -14,6 +18,13 @@
 //! velocity and stays there — no velocity bias, no position drift (Schmidt & Conrad 1970, sec.
 //! 3.1: steady position `K·f/ω²`). The high-pass and low-pass outputs are the Machado & Góes
 //! eqs. 4–5.
+
+/// Steps within this relative difference share coefficients (see the module docs).
+pub const SAME_STEP: f64 = 1e-9;
+
+fn same_step(cached_s: f64, dt_s: f64) -> bool {
+    (cached_s - dt_s).abs() <= SAME_STEP * dt_s
+}
 
 /// Coefficients of a 1st-order section for one `dt`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -51,7 +62,7 @@ impl FirstOrder {
 
     /// Advances by `dt_s` with input `u` held over the interval; returns the low-pass output.
     pub fn step_low_pass(&mut self, u: f64, dt_s: f64) -> f64 {
-        if self.cache.dt_s != dt_s {
+        if !same_step(self.cache.dt_s, dt_s) {
             self.cache = FirstOrderCoefficients {
                 dt_s,
                 decay: (-self.cutoff_rad_s * dt_s).exp(),
@@ -117,7 +128,7 @@ impl SecondOrder {
 
     /// Advances by `dt_s` with input `u` held over the interval.
     pub fn step(&mut self, u: f64, dt_s: f64) -> SecondOrderOutput {
-        if self.cache.dt_s != dt_s {
+        if !same_step(self.cache.dt_s, dt_s) {
             self.cache = self.coefficients(dt_s);
         }
         let [[p11, p12], [p21, p22]] = self.cache.phi;
@@ -323,6 +334,39 @@ mod tests {
                 "w={w}: high {peak_high} vs {high}"
             );
         }
+    }
+
+    #[test]
+    fn frequency_response_holds_for_irregular_steps() {
+        // Steps jittering between 2 and 8 ms (a simulator on a busy host). The low-pass has no
+        // feed-through, so its amplitude stays within 2e-3 of |H(jw)| whatever the step.
+        let (omega, zeta, w) = (2.95, 1.0, 3.0);
+        let mut f = SecondOrder::new(omega, zeta);
+        let mut lp = FirstOrder::new(omega);
+        let (mut t, mut peak2, mut peak1): (f64, f64, f64) = (0.0, 0.0, 0.0);
+        let mut k = 0u32;
+        while t < 60.0 {
+            let dt = 0.002 + 0.006 * f64::from((k * 7919) % 101) / 100.0;
+            t += dt;
+            k += 1;
+            let u = (w * t).sin();
+            let second = f.step(u, dt).low_pass;
+            let first = lp.step_low_pass(u, dt);
+            if t > 40.0 {
+                peak2 = peak2.max(second.abs());
+                peak1 = peak1.max(first.abs());
+            }
+        }
+        let d = ((omega * omega - w * w).powi(2) + (2.0 * zeta * omega * w).powi(2)).sqrt();
+        let (expected2, expected1) = (omega * omega / d, omega / (omega * omega + w * w).sqrt());
+        assert!(
+            (peak2 - expected2).abs() < 2e-3 * expected2,
+            "2nd order: {peak2} vs {expected2}"
+        );
+        assert!(
+            (peak1 - expected1).abs() < 2e-3 * expected1,
+            "1st order: {peak1} vs {expected1}"
+        );
     }
 
     #[test]

@@ -19,51 +19,69 @@ pub fn specific_force_at_rest() -> Vector3<f64> {
     -gravity_in_fixed()
 }
 
-/// `R_IS = Rz(ψ)·Ry(θ)·Rx(φ)` for Euler angles `[roll, pitch, yaw]` in rad.
-pub fn fixed_from_platform(euler_rad: &[f64; 3]) -> Matrix3<f64> {
-    let [phi, theta, psi] = *euler_rad;
-    let (sf, cf) = phi.sin_cos();
-    let (st, ct) = theta.sin_cos();
-    let (sp, cp) = psi.sin_cos();
-    Matrix3::new(
-        cp * ct,
-        cp * st * sf - sp * cf,
-        cp * st * cf + sp * sf,
-        sp * ct,
-        sp * st * sf + cp * cf,
-        sp * st * cf - cp * sf,
-        -st,
-        ct * sf,
-        ct * cf,
-    )
+/// An orientation `[roll, pitch, yaw]` (rad) with its sines, cosines and rotation matrix
+/// computed once, for the several transforms one step needs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Attitude {
+    sin: [f64; 3],
+    cos: [f64; 3],
+    fixed_from_platform: Matrix3<f64>,
 }
 
-/// Euler-angle rates `[φ̇, θ̇, ψ̇]` from body rates `ω = (p, q, r)` at orientation `euler_rad`:
-/// `φ̇ = p + (q·sφ + r·cφ)·tθ`, `θ̇ = q·cφ − r·sφ`, `ψ̇ = (q·sφ + r·cφ)/cθ`.
-///
-/// Singular at θ = ±90°; platform pitch limits are far inside that (config refuses ≥ 90°).
-pub fn euler_rates_from_body_rates(euler_rad: &[f64; 3], body_rad_s: &Vector3<f64>) -> [f64; 3] {
-    let (sf, cf) = euler_rad[0].sin_cos();
-    let (st, ct) = euler_rad[1].sin_cos();
-    let (p, q, r) = (body_rad_s.x, body_rad_s.y, body_rad_s.z);
-    let qr = q * sf + r * cf;
-    [p + qr * st / ct, q * cf - r * sf, qr / ct]
-}
+impl Attitude {
+    /// The orientation with Euler angles `[roll, pitch, yaw]`, rad.
+    pub fn new(euler_rad: &[f64; 3]) -> Self {
+        let [(sf, cf), (st, ct), (sp, cp)] = euler_rad.map(f64::sin_cos);
+        let fixed_from_platform = Matrix3::new(
+            cp * ct,
+            cp * st * sf - sp * cf,
+            cp * st * cf + sp * sf,
+            sp * ct,
+            sp * st * sf + cp * cf,
+            sp * st * cf - cp * sf,
+            -st,
+            ct * sf,
+            ct * cf,
+        );
+        Self {
+            sin: [sf, st, sp],
+            cos: [cf, ct, cp],
+            fixed_from_platform,
+        }
+    }
 
-/// Body rates `ω = (p, q, r)` from Euler-angle rates: the inverse of
-/// [`euler_rates_from_body_rates`], regular everywhere.
-pub fn body_rates_from_euler_rates(
-    euler_rad: &[f64; 3],
-    euler_rates_rad_s: &[f64; 3],
-) -> Vector3<f64> {
-    let (sf, cf) = euler_rad[0].sin_cos();
-    let (st, ct) = euler_rad[1].sin_cos();
-    let [dphi, dtheta, dpsi] = *euler_rates_rad_s;
-    Vector3::new(
-        dphi - dpsi * st,
-        dtheta * cf + dpsi * sf * ct,
-        -dtheta * sf + dpsi * cf * ct,
-    )
+    /// The neutral orientation.
+    pub fn neutral() -> Self {
+        Self::new(&[0.0; 3])
+    }
+
+    /// `R_IS = Rz(ψ)·Ry(θ)·Rx(φ)`: platform-frame vectors into the fixed frame I.
+    pub fn fixed_from_platform(&self) -> &Matrix3<f64> {
+        &self.fixed_from_platform
+    }
+
+    /// Euler-angle rates `[φ̇, θ̇, ψ̇]` from body rates `ω = (p, q, r)`:
+    /// `φ̇ = p + (q·sφ + r·cφ)·tθ`, `θ̇ = q·cφ − r·sφ`, `ψ̇ = (q·sφ + r·cφ)/cθ`.
+    ///
+    /// Singular at θ = ±90°; platform pitch limits are far inside that (config refuses ≥ 90°).
+    pub fn euler_rates_from_body_rates(&self, body_rad_s: &Vector3<f64>) -> [f64; 3] {
+        let ([sf, st, _], [cf, ct, _]) = (self.sin, self.cos);
+        let (p, q, r) = (body_rad_s.x, body_rad_s.y, body_rad_s.z);
+        let qr = q * sf + r * cf;
+        [p + qr * st / ct, q * cf - r * sf, qr / ct]
+    }
+
+    /// Body rates `ω = (p, q, r)` from Euler-angle rates: the inverse of
+    /// [`Attitude::euler_rates_from_body_rates`], regular everywhere.
+    pub fn body_rates_from_euler_rates(&self, euler_rates_rad_s: &[f64; 3]) -> Vector3<f64> {
+        let ([sf, st, _], [cf, ct, _]) = (self.sin, self.cos);
+        let [dphi, dtheta, dpsi] = *euler_rates_rad_s;
+        Vector3::new(
+            dphi - dpsi * st,
+            dtheta * cf + dpsi * sf * ct,
+            -dtheta * sf + dpsi * cf * ct,
+        )
+    }
 }
 
 #[cfg(test)]
@@ -83,14 +101,22 @@ mod tests {
     fn rotation_is_z_y_x_product() {
         let e = [0.3, -0.2, 1.1];
         let expected = axis_rotation(2, e[2]) * axis_rotation(1, e[1]) * axis_rotation(0, e[0]);
-        assert!((fixed_from_platform(&e) - expected).abs().max() < 1e-15);
+        assert!(
+            (Attitude::new(&e).fixed_from_platform() - expected)
+                .abs()
+                .max()
+                < 1e-15
+        );
     }
 
     #[test]
     fn tilt_gives_the_design_signs() {
         // DESIGN §3: f_x = g·sinθ (pitch up), f_y = −g·sinφ·cosθ.
         let (phi, theta) = (0.1, 0.2);
-        let f = fixed_from_platform(&[phi, theta, 0.4]).transpose() * (-gravity_in_fixed());
+        let f = Attitude::new(&[phi, theta, 0.4])
+            .fixed_from_platform()
+            .transpose()
+            * (-gravity_in_fixed());
         assert!((f.x - STANDARD_GRAVITY * theta.sin()).abs() < 1e-12);
         assert!((f.y + STANDARD_GRAVITY * phi.sin() * theta.cos()).abs() < 1e-12);
     }
@@ -99,7 +125,13 @@ mod tests {
     fn euler_rate_transforms_are_inverse() {
         let e = [0.3, -0.4, 2.0];
         let w = Vector3::new(0.2, -0.1, 0.5);
-        let rates = euler_rates_from_body_rates(&e, &w);
-        assert!((body_rates_from_euler_rates(&e, &rates) - w).abs().max() < 1e-15);
+        let attitude = Attitude::new(&e);
+        let rates = attitude.euler_rates_from_body_rates(&w);
+        assert!(
+            (attitude.body_rates_from_euler_rates(&rates) - w)
+                .abs()
+                .max()
+                < 1e-15
+        );
     }
 }

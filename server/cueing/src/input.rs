@@ -108,23 +108,23 @@ impl Validator {
             }
             Some(previous_s) => Some(s.time_s - previous_s),
         };
-        if let Some(dt_s) = dt {
-            if dt_s < self.bounds.min_dt_s {
-                return Err(RejectReason::StepTooShort {
-                    dt_s,
-                    bound_s: self.bounds.min_dt_s,
-                });
-            }
+        if let Some(dt_s) = dt
+            && dt_s < self.bounds.min_dt_s
+        {
+            return Err(RejectReason::StepTooShort {
+                dt_s,
+                bound_s: self.bounds.min_dt_s,
+            });
         }
         // From here on the time is usable as the next reference, whatever the values say.
         self.previous_time_s = Some(s.time_s);
-        if let Some(dt_s) = dt {
-            if dt_s > self.bounds.max_dt_s {
-                return Err(RejectReason::TimeJump {
-                    dt_s,
-                    bound_s: self.bounds.max_dt_s,
-                });
-            }
+        if let Some(dt_s) = dt
+            && dt_s > self.bounds.max_dt_s
+        {
+            return Err(RejectReason::TimeJump {
+                dt_s,
+                bound_s: self.bounds.max_dt_s,
+            });
         }
         finite_vector("specific_force", &s.specific_force)?;
         finite_vector("angular_velocity", &s.angular_velocity)?;

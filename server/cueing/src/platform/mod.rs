@@ -4,6 +4,7 @@ pub mod stewart;
 
 use crate::config::PlatformConfig;
 use crate::dof::Dof6;
+use crate::frames::Attitude;
 use stewart::{Hexapod, LegLengths};
 
 /// Per-DOF limits in SI (m, m/s, m/s², rad, rad/s, rad/s²), symmetric about neutral.
@@ -27,8 +28,13 @@ pub enum Kinematics {
 impl Kinematics {
     /// Actuator lengths for a pose.
     pub fn actuators(&self, pose: &Dof6) -> LegLengths {
+        self.actuators_at(pose, &Attitude::new(&[pose[3], pose[4], pose[5]]))
+    }
+
+    /// Actuator lengths for a pose whose orientation is already at hand as `attitude`.
+    pub fn actuators_at(&self, pose: &Dof6, attitude: &Attitude) -> LegLengths {
         match self {
-            Kinematics::Hexapod(h) => h.leg_lengths(pose),
+            Kinematics::Hexapod(h) => h.leg_lengths_at(pose, attitude),
         }
     }
 

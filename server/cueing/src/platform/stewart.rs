@@ -9,7 +9,7 @@ use nalgebra::Vector3;
 
 use crate::config::HexapodGeometry;
 use crate::dof::Dof6;
-use crate::frames::fixed_from_platform;
+use crate::frames::Attitude;
 
 /// Six leg lengths, m.
 pub type LegLengths = [f64; 6];
@@ -36,7 +36,12 @@ impl Hexapod {
 
     /// Leg lengths for a pose `[x, y, z, roll, pitch, yaw]` (m, rad) relative to neutral.
     pub fn leg_lengths(&self, pose: &Dof6) -> LegLengths {
-        let rotation = fixed_from_platform(&[pose[3], pose[4], pose[5]]);
+        self.leg_lengths_at(pose, &Attitude::new(&[pose[3], pose[4], pose[5]]))
+    }
+
+    /// Leg lengths for a pose whose orientation is already at hand as `attitude`.
+    pub fn leg_lengths_at(&self, pose: &Dof6, attitude: &Attitude) -> LegLengths {
+        let rotation = attitude.fixed_from_platform();
         let position = Vector3::new(pose[0], pose[1], pose[2]);
         std::array::from_fn(|i| {
             (rotation * self.platform_in_platform[i] + position - self.base_in_fixed[i]).norm()

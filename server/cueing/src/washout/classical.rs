@@ -25,9 +25,7 @@ use nalgebra::Vector3;
 use crate::condition::{SoftLimit, condition_specific_force};
 use crate::config::ClassicalConfig;
 use crate::filter::{FirstOrder, SecondOrder};
-use crate::frames::{
-    STANDARD_GRAVITY, euler_rates_from_body_rates, fixed_from_platform, gravity_in_fixed,
-};
+use crate::frames::{Attitude, STANDARD_GRAVITY, gravity_in_fixed};
 use crate::input::VehicleSample;
 use crate::washout::{DesiredMotion, Washout};
 
@@ -41,8 +39,8 @@ pub struct Classical {
     translational: [SecondOrder; 3],
     tilt: Option<Tilt>,
     rotational: [SecondOrder; 3],
-    /// Simulator orientation `[roll, pitch, yaw]` after the last step, rad.
-    orientation_rad: [f64; 3],
+    /// Simulator orientation after the last step.
+    attitude: Attitude,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -74,7 +72,7 @@ impl Classical {
             translational: std::array::from_fn(|i| SecondOrder::new(t.hp_omega[i], t.hp_zeta[i])),
             tilt,
             rotational: std::array::from_fn(|i| SecondOrder::new(r.hp_omega[i], r.hp_zeta[i])),
-            orientation_rad: [0.0; 3],
+            attitude: Attitude::neutral(),
         }
     }
 }
@@ -106,7 +104,7 @@ impl Washout for Classical {
         let body_rates = self.rate_limit.apply(&sample.angular_velocity);
 
         // Rotational channel, at the previous orientation.
-        let euler_rates = euler_rates_from_body_rates(&self.orientation_rad, &body_rates);
+        let euler_rates = self.attitude.euler_rates_from_body_rates(&body_rates);
         for (i, filter) in self.rotational.iter_mut().enumerate() {
             let o = filter.step(euler_rates[i], dt_s);
             out.position[3 + i] = o.high_pass_integral;
@@ -116,16 +114,16 @@ impl Washout for Classical {
         // Tilt coordination adds to roll and pitch.
         if let Some(tilt) = &mut self.tilt {
             let rates = tilt.step(force.x, force.y, dt_s);
-            for i in 0..2 {
-                out.position[3 + i] += tilt.angles_rad[i];
-                out.velocity[3 + i] += rates[i];
+            for (i, (angle, rate)) in tilt.angles_rad.iter().zip(rates).enumerate() {
+                out.position[3 + i] += angle;
+                out.velocity[3 + i] += rate;
             }
         }
-        self.orientation_rad = [out.position[3], out.position[4], out.position[5]];
+        self.attitude = Attitude::new(&[out.position[3], out.position[4], out.position[5]]);
 
         // Translational channel, in the fixed frame at this step's orientation.
         let accel_in_fixed: Vector3<f64> =
-            fixed_from_platform(&self.orientation_rad) * force + gravity_in_fixed();
+            self.attitude.fixed_from_platform() * force + gravity_in_fixed();
         for i in 0..3 {
             let u = match &mut self.translational_break[i] {
                 Some(b) => b.step_high_pass(accel_in_fixed[i], dt_s),
