@@ -22,20 +22,20 @@ pub enum SourceError {
         known: String,
     },
     /// The file could not be read.
-    #[error("reading {path}: {source}")]
+    #[error("reading {path}: {error}")]
     Read {
         /// The file.
         path: String,
         /// Why.
-        source: std::io::Error,
+        error: std::io::Error,
     },
     /// The TOML is invalid.
-    #[error("{origin}: {source}")]
+    #[error("{origin}: {error}")]
     Invalid {
         /// The preset or file it came from.
         origin: String,
         /// What is wrong.
-        source: ConfigError,
+        error: ConfigError,
     },
 }
 
@@ -45,11 +45,10 @@ fn is_file(spec: &str) -> bool {
 
 fn text_of(kind: PresetKind, spec: &str) -> Result<(String, String), SourceError> {
     if is_file(spec) {
-        let text =
-            std::fs::read_to_string(Path::new(spec)).map_err(|source| SourceError::Read {
-                path: spec.to_owned(),
-                source,
-            })?;
+        let text = std::fs::read_to_string(Path::new(spec)).map_err(|error| SourceError::Read {
+            path: spec.to_owned(),
+            error,
+        })?;
         return Ok((text, spec.to_owned()));
     }
     match presets::find(kind, spec) {
@@ -73,13 +72,13 @@ fn text_of(kind: PresetKind, spec: &str) -> Result<(String, String), SourceError
 /// The cueing configuration a preset name or TOML file describes.
 pub fn cueing(spec: &str) -> Result<CueingConfig, SourceError> {
     let (text, origin) = text_of(PresetKind::Cueing, spec)?;
-    CueingConfig::from_toml(&text).map_err(|source| SourceError::Invalid { origin, source })
+    CueingConfig::from_toml(&text).map_err(|error| SourceError::Invalid { origin, error })
 }
 
 /// The platform configuration a preset name or TOML file describes.
 pub fn platform(spec: &str) -> Result<PlatformConfig, SourceError> {
     let (text, origin) = text_of(PresetKind::Platform, spec)?;
-    PlatformConfig::from_toml(&text).map_err(|source| SourceError::Invalid { origin, source })
+    PlatformConfig::from_toml(&text).map_err(|error| SourceError::Invalid { origin, error })
 }
 
 #[cfg(test)]

@@ -33,12 +33,12 @@ pub enum CsvError {
         message: String,
     },
     /// The CSV layer failed (I/O, bad UTF-8, ragged row).
-    #[error("line {line}: {source}")]
+    #[error("line {line}: {error}")]
     Csv {
         /// 1-based line, 0 when unknown.
         line: u64,
         /// The parser's error.
-        source: csv::Error,
+        error: csv::Error,
     },
 }
 
@@ -74,7 +74,7 @@ impl<R: Read> CsvSamples<R> {
             .from_reader(input);
         let header = reader
             .headers()
-            .map_err(|source| CsvError::Csv { line: 1, source })?
+            .map_err(|error| CsvError::Csv { line: 1, error })?
             .clone();
         let find = |name: &str| header.iter().position(|h| h == name);
         let mut required = [0; 7];
@@ -94,13 +94,10 @@ impl<R: Read> CsvSamples<R> {
 
     /// The next state and its 1-based line, or `None` at the end.
     pub fn next_sample(&mut self) -> Result<Option<(u64, VehicleSample)>, CsvError> {
-        let more = self
-            .reader
-            .read_record(&mut self.record)
-            .map_err(|source| {
-                let line = source.position().map_or(0, |p| p.line());
-                CsvError::Csv { line, source }
-            })?;
+        let more = self.reader.read_record(&mut self.record).map_err(|error| {
+            let line = error.position().map_or(0, |p| p.line());
+            CsvError::Csv { line, error }
+        })?;
         if !more {
             return Ok(None);
         }

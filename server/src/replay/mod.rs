@@ -22,7 +22,7 @@ pub enum ReplayError {
     Input(#[from] CsvError),
     /// The output could not be written.
     #[error("writing the output: {0}")]
-    Output(#[from] std::io::Error),
+    Output(std::io::Error),
 }
 
 /// Replays every row of `input` through `engine`, writing one command row per input row to
@@ -35,14 +35,14 @@ pub fn replay_csv(
 ) -> Result<FidelityReport, ReplayError> {
     let mut samples = CsvSamples::new(input)?;
     let mut out = std::io::BufWriter::new(output);
-    output::write_header(&mut out)?;
+    output::write_header(&mut out).map_err(ReplayError::Output)?;
     while let Some((line, sample)) = samples.next_sample()? {
         let command = engine.step(&sample);
         if let Some(reason) = &command.rejection {
             on_refused(line, reason);
         }
-        output::write_row(&mut out, &command)?;
+        output::write_row(&mut out, &command).map_err(ReplayError::Output)?;
     }
-    out.flush()?;
+    out.flush().map_err(ReplayError::Output)?;
     Ok(engine.report())
 }
