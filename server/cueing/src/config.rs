@@ -188,9 +188,8 @@ impl CueingConfig {
     }
 
     /// Renders the configuration as TOML that [`CueingConfig::from_toml`] reads back.
-    pub fn to_toml(&self) -> String {
-        toml::to_string(self)
-            .unwrap_or_else(|e| unreachable!("a validated config always serialises: {e}"))
+    pub fn to_toml(&self) -> Result<String, ConfigError> {
+        toml::to_string(self).map_err(|e| ConfigError::Toml(e.to_string()))
     }
 
     /// Checks every value against its bound.
@@ -356,9 +355,8 @@ impl PlatformConfig {
     }
 
     /// Renders the configuration as TOML that [`PlatformConfig::from_toml`] reads back.
-    pub fn to_toml(&self) -> String {
-        toml::to_string(self)
-            .unwrap_or_else(|e| unreachable!("a validated config always serialises: {e}"))
+    pub fn to_toml(&self) -> Result<String, ConfigError> {
+        toml::to_string(self).map_err(|e| ConfigError::Toml(e.to_string()))
     }
 
     /// Checks every value against its bound.
@@ -619,7 +617,8 @@ mod tests {
                 presets::PresetKind::Cueing => {
                     let c = CueingConfig::from_toml(preset.toml).expect("valid");
                     assert_eq!(
-                        CueingConfig::from_toml(&c.to_toml()).expect("round trip"),
+                        CueingConfig::from_toml(&c.to_toml().expect("renders"))
+                            .expect("round trip"),
                         c,
                         "{}",
                         preset.name
@@ -628,7 +627,8 @@ mod tests {
                 presets::PresetKind::Platform => {
                     let p = PlatformConfig::from_toml(preset.toml).expect("valid");
                     assert_eq!(
-                        PlatformConfig::from_toml(&p.to_toml()).expect("round trip"),
+                        PlatformConfig::from_toml(&p.to_toml().expect("renders"))
+                            .expect("round trip"),
                         p,
                         "{}",
                         preset.name

@@ -6,8 +6,6 @@
 //! clock: it is answered with the neutral pose. `step` allocates nothing, reads no clock and no
 //! randomness, so the same samples and configuration give bit-identical commands on every run.
 
-use nalgebra::Vector3;
-
 use crate::config::{ConfigError, CueingConfig, PlatformConfig};
 use crate::cues::{CueModel, Cues};
 use crate::dof::Dof6;
@@ -146,20 +144,5 @@ impl Engine {
     /// The platform model.
     pub fn platform(&self) -> &Platform {
         &self.platform
-    }
-}
-
-impl VehicleSample {
-    /// A vehicle at rest at `time_s`: `f = (0, 0, −g)`, no rotation.
-    pub fn at_rest(time_s: f64) -> Self {
-        Self {
-            time_s,
-            specific_force: crate::frames::specific_force_at_rest(),
-            angular_velocity: Vector3::zeros(),
-            attitude: None,
-            on_ground: false,
-            ground_speed_m_s: 0.0,
-            task_error: None,
-        }
     }
 }

@@ -11,6 +11,7 @@
 use nalgebra::Vector3;
 
 use crate::config::InputBounds;
+use crate::frames::specific_force_at_rest;
 
 /// One sample of the vehicle's motion at the pilot's head (vehicle body axes, SI).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -29,6 +30,21 @@ pub struct VehicleSample {
     pub ground_speed_m_s: f64,
     /// Task error, in the task's unit, if the simulator sends it.
     pub task_error: Option<f64>,
+}
+
+impl VehicleSample {
+    /// A vehicle at rest at `time_s`: `f = (0, 0, −g)`, no rotation.
+    pub fn at_rest(time_s: f64) -> Self {
+        Self {
+            time_s,
+            specific_force: specific_force_at_rest(),
+            angular_velocity: Vector3::zeros(),
+            attitude: None,
+            on_ground: false,
+            ground_speed_m_s: 0.0,
+            task_error: None,
+        }
+    }
 }
 
 /// Why a sample was refused.

@@ -69,6 +69,15 @@ fn check(engine: &Engine, c: &Command) -> Result<(), TestCaseError> {
             "acceleration[{i}] = {}",
             c.acceleration[i]
         );
+        // Schmidt & Conrad Fig. 2.4: braking at the limit stops it inside the travel (1e-9 for
+        // the rounding of the quadratic that enforces it).
+        let stop = c.pose[i] + c.velocity[i] * c.velocity[i].abs() / (2.0 * limits.acceleration[i]);
+        prop_assert!(
+            stop.abs() <= limits.position[i] * (1.0 + 1e-9),
+            "dof {i} cannot stop: p={} v={}",
+            c.pose[i],
+            c.velocity[i]
+        );
     }
     prop_assert!(
         engine.platform().kinematics.is_feasible(&c.actuators_m),
@@ -86,7 +95,7 @@ fn check(engine: &Engine, c: &Command) -> Result<(), TestCaseError> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
 
     #[test]
     fn every_command_is_inside_the_envelope(
@@ -101,8 +110,9 @@ proptest! {
         let mut t = 0.0;
         let mut rejected = 0u64;
         for s in &steps {
-            t += s.dt;
-            let mut sample = VehicleSample::at_rest(t);
+            // A NaN step makes this sample's time NaN without poisoning the clock of the rest.
+            let time_s = if s.dt.is_nan() { f64::NAN } else { t += s.dt; t };
+            let mut sample = VehicleSample::at_rest(time_s);
             sample.specific_force = s.force.into();
             sample.angular_velocity = s.rate.into();
             let c = engine.step(&sample);
