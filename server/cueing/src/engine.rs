@@ -123,6 +123,7 @@ impl Engine {
             }
         };
         self.fidelity.observe(&Observation {
+            time_s: sample.time_s,
             dt_s: dt,
             vehicle_force: &sample.specific_force,
             vehicle_rate: &sample.angular_velocity,

@@ -5,19 +5,32 @@
 //! DOF could not stop before its position limit — the braking boundary of Schmidt & Conrad 1970,
 //! sec. 2.4, Fig. 2.4 (boundary 1): moving toward a limit, `v² ≤ 2·a_max·(p_max − |p|)`.
 //!
-//! While the washout's desired trajectory satisfies all of that, the envelope passes it through
-//! unchanged (the command *is* the washout output, and the reported acceleration is the average
-//! over the step, `(v_d − v_prev)/dt`). When it does not, the DOF is *governed*: its acceleration
-//! is a critically damped tracking law toward the desired trajectory (clamped into the limits),
-//! cut to the interval that keeps speed, braking boundary and position satisfied after the step,
-//! and integrated exactly. Once the desired trajectory is feasible again and the command is within
-//! `REJOIN_FRACTION` of the position limit from it, the DOF rejoins pass-through.
+//! While the washout's desired trajectory satisfies all of that — and its position step agrees
+//! with its velocities, `|p_d − p − (v + v_d)·dt/2| ≤ a_max·dt²/2` (plus rounding), so pass-through
+//! never hides a jump — the envelope passes it through unchanged: the command *is* the washout
+//! output, and the reported acceleration is the average over the step, `(v_d − v_prev)/dt`. When
+//! it does not, the DOF is *governed*: its acceleration is a critically damped tracking law
+//! toward the desired trajectory (natural frequency `2·√(a_max/p_max)`, capped at `0.5/dt` so the
+//! explicit update stays stable for any accepted step), clamped into the interval that keeps
+//! speed, braking boundary and position satisfied after the step, and integrated exactly. Once
+//! the desired trajectory is feasible again and the command is within `REJOIN_FRACTION` of the
+//! position limit from it, the DOF rejoins pass-through.
 //!
-//! The platform's own feasibility comes last: if the actuators cannot reach the pose (hexapod
-//! legs out of stroke), the whole pose — with its velocity and acceleration — is scaled toward
-//! neutral by the largest factor that is feasible (bisection; neutral is feasible by
-//! construction), and every DOF is governed from there. Scaling by a factor in [0, 1] keeps every
-//! per-DOF limit, so the final command is inside the whole envelope.
+//! The platform's own feasibility comes last, with the same braking idea in actuator space. If
+//! every DOF braked at its limit from the command, DOF i would travel at most
+//! `d_i = v_i²/(2·a_max,i) + |v_i|·dt/2` (the last term covers the final step, which stops from
+//! below `a_max·dt` in one step and so travels a little farther than the continuous stop).
+//! A leg's length is 1-Lipschitz in its platform joint's position, and that joint moves by at most
+//! `Σ d_xyz + r·Σ d_rot` (`r` the largest joint radius; a rotation by δ moves a point at radius `r`
+//! by at most `r·δ`). So a command is *allowed* when every leg is at least that far from both ends
+//! of its stroke: the platform can then always stop before a leg runs out — the braking boundary
+//! of the legs. The bound is additive along a braking path, so braking from an allowed command
+//! gives an allowed command (by induction from neutral at rest, every command can brake). When the
+//! per-DOF command is not allowed, the step is blended toward the braking step by the largest
+//! allowed fraction (bisection), so position, velocity and acceleration stay consistent and inside
+//! every per-DOF limit. Only if even braking were refused (rounding at the boundary) is the pose
+//! scaled toward neutral, which the configuration guarantees reachable, and reported at rest
+//! there: a last resort no test reaches.
 
 use crate::dof::Dof6;
 use crate::frames::Attitude;
@@ -50,7 +63,14 @@ impl LimitFlags {
 /// servo resolves.
 const REJOIN_FRACTION: f64 = 1e-4;
 
-/// Bisection steps when pulling an infeasible pose toward neutral: 2⁻⁴⁰ of the pose.
+/// Rounding allowance of the pass-through consistency check, as a fraction of the position
+/// limit.
+const CONSISTENCY_ROUNDING: f64 = 1e-9;
+
+/// Bisection steps when blending a refused step toward braking: λ to 2⁻²⁰ ≈ 1e-6.
+const BLEND_BISECTION_STEPS: u32 = 20;
+
+/// Bisection steps when pulling an unreachable pose toward neutral: 2⁻⁴⁰ of the pose.
 const SCALE_BISECTION_STEPS: u32 = 40;
 
 /// One step's command from the envelope.
@@ -89,6 +109,14 @@ pub struct Envelope {
     dofs: [DofState; 6],
 }
 
+/// One DOF's command after a step: position, velocity, and acceleration over the step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct DofCommand {
+    position: f64,
+    velocity: f64,
+    acceleration: f64,
+}
+
 impl Envelope {
     /// At neutral, at rest.
     pub fn new(limits: Limits) -> Self {
@@ -101,56 +129,159 @@ impl Envelope {
         }
     }
 
+    fn bounds(&self, i: usize) -> DofBounds {
+        DofBounds {
+            position: self.limits.position[i],
+            velocity: self.limits.velocity[i],
+            acceleration: self.limits.acceleration[i],
+        }
+    }
+
     /// Limits the desired motion over a step of `dt_s` (> 0) and checks it against the platform.
     pub fn step(&mut self, desired: &DesiredMotion, dt_s: f64, platform: &Platform) -> Enveloped {
-        let mut out = Enveloped {
-            pose: [0.0; 6],
-            velocity: [0.0; 6],
-            acceleration: [0.0; 6],
-            actuators_m: [0.0; 6],
-            attitude: Attitude::neutral(),
-            flags: LimitFlags::default(),
-        };
-        for i in 0..6 {
-            let bounds = DofBounds {
-                position: self.limits.position[i],
-                velocity: self.limits.velocity[i],
-                acceleration: self.limits.acceleration[i],
-            };
-            let state = &mut self.dofs[i];
-            let (acceleration, limited) = step_dof(
+        let mut flags = LimitFlags::default();
+        let bounds: [DofBounds; 6] = std::array::from_fn(|i| self.bounds(i));
+        let mut candidate = [DofCommand {
+            position: 0.0,
+            velocity: 0.0,
+            acceleration: 0.0,
+        }; 6];
+        let mut braking = candidate;
+        for (i, state) in self.dofs.iter_mut().enumerate() {
+            braking[i] = braking_step(state, &bounds[i], dt_s);
+            let omega = self.tracking_rad_s[i].min(0.5 / dt_s);
+            let (command, limited) = step_dof(
                 state,
-                &bounds,
-                self.tracking_rad_s[i],
+                &bounds[i],
+                omega,
                 desired.position[i],
                 desired.velocity[i],
                 dt_s,
             );
+            candidate[i] = command;
             if limited {
-                out.flags.0 |= 1 << i;
+                flags.0 |= 1 << i;
             }
-            out.pose[i] = state.position;
-            out.velocity[i] = state.velocity;
-            out.acceleration[i] = acceleration;
         }
-        out.attitude = Attitude::new(&[out.pose[3], out.pose[4], out.pose[5]]);
-        out.actuators_m = platform.kinematics.actuators_at(&out.pose, &out.attitude);
-        if !platform.kinematics.is_feasible(&out.actuators_m) {
-            let scale = largest_feasible_scale(platform, &out.pose);
-            for i in 0..6 {
-                out.pose[i] *= scale;
-                out.velocity[i] *= scale;
-                out.acceleration[i] *= scale;
-                let state = &mut self.dofs[i];
-                state.position = out.pose[i];
-                state.velocity = out.velocity[i];
-                state.governed = true;
+        let chosen = if self.allows(platform, &candidate, dt_s) {
+            candidate
+        } else {
+            flags.0 |= LimitFlags::ACTUATOR_STROKE;
+            if self.allows(platform, &braking, dt_s) {
+                blend(
+                    &braking,
+                    &candidate,
+                    self.largest_allowed_blend(platform, &braking, &candidate, dt_s),
+                )
+            } else {
+                scaled_to_rest(platform, &braking)
             }
-            out.attitude = Attitude::new(&[out.pose[3], out.pose[4], out.pose[5]]);
-            out.actuators_m = platform.kinematics.actuators_at(&out.pose, &out.attitude);
-            out.flags.0 |= LimitFlags::ACTUATOR_STROKE;
+        };
+        let stroke_limited = flags.contains(LimitFlags::ACTUATOR_STROKE);
+        for (state, c) in self.dofs.iter_mut().zip(&chosen) {
+            state.position = c.position;
+            state.velocity = c.velocity;
+            // Off the desired trajectory now: track it back.
+            state.governed |= stroke_limited;
         }
-        out
+        let pose = chosen.map(|c| c.position);
+        let attitude = Attitude::new(&[pose[3], pose[4], pose[5]]);
+        Enveloped {
+            pose,
+            velocity: chosen.map(|c| c.velocity),
+            acceleration: chosen.map(|c| c.acceleration),
+            actuators_m: platform.kinematics.actuators_at(&pose, &attitude),
+            attitude,
+            flags,
+        }
+    }
+
+    /// The command is inside every per-DOF limit, and its legs are farther from the ends of
+    /// their stroke than braking could move them (see the module docs).
+    fn allows(&self, platform: &Platform, command: &[DofCommand; 6], dt: f64) -> bool {
+        let mut travel = [0.0; 6];
+        for (i, c) in command.iter().enumerate() {
+            let b = self.bounds(i);
+            if !b.admits(c) {
+                return false;
+            }
+            travel[i] =
+                c.velocity * c.velocity / (2.0 * b.acceleration) + c.velocity.abs() * dt / 2.0;
+        }
+        let k = &platform.kinematics;
+        k.stroke_slack_m(&k.actuators(&command.map(|c| c.position)))
+            >= k.joint_travel_bound_m(&travel)
+    }
+
+    /// Largest `λ ∈ [0, 1]` with `blend(braking, candidate, λ)` allowed, `braking` being allowed.
+    fn largest_allowed_blend(
+        &self,
+        platform: &Platform,
+        braking: &[DofCommand; 6],
+        candidate: &[DofCommand; 6],
+        dt: f64,
+    ) -> f64 {
+        let (mut allowed, mut refused) = (0.0_f64, 1.0_f64);
+        for _ in 0..BLEND_BISECTION_STEPS {
+            let mid = 0.5 * (allowed + refused);
+            if self.allows(platform, &blend(braking, candidate, mid), dt) {
+                allowed = mid;
+            } else {
+                refused = mid;
+            }
+        }
+        allowed
+    }
+}
+
+/// `from + λ·(to − from)`, DOF by DOF and quantity by quantity.
+fn blend(from: &[DofCommand; 6], to: &[DofCommand; 6], lambda: f64) -> [DofCommand; 6] {
+    std::array::from_fn(|i| {
+        let (f, t) = (&from[i], &to[i]);
+        DofCommand {
+            position: f.position + lambda * (t.position - f.position),
+            velocity: f.velocity + lambda * (t.velocity - f.velocity),
+            acceleration: f.acceleration + lambda * (t.acceleration - f.acceleration),
+        }
+    })
+}
+
+/// The last resort: the braking pose pulled toward neutral until the actuators reach it (neutral
+/// always does), at rest.
+fn scaled_to_rest(platform: &Platform, braking: &[DofCommand; 6]) -> [DofCommand; 6] {
+    let pose = braking.map(|c| c.position);
+    let feasible = |scale: f64| {
+        let scaled: Dof6 = std::array::from_fn(|i| pose[i] * scale);
+        platform
+            .kinematics
+            .is_feasible(&platform.kinematics.actuators(&scaled))
+    };
+    let (mut allowed, mut refused) = (0.0_f64, 1.0_f64);
+    for _ in 0..SCALE_BISECTION_STEPS {
+        let mid = 0.5 * (allowed + refused);
+        if feasible(mid) {
+            allowed = mid;
+        } else {
+            refused = mid;
+        }
+    }
+    pose.map(|p| DofCommand {
+        position: p * allowed,
+        velocity: 0.0,
+        acceleration: 0.0,
+    })
+}
+
+/// The step that brakes a DOF as hard as allowed from its current state, stopping exactly when
+/// it can within the step. Braking never moves the stopping point outward.
+fn braking_step(state: &DofState, b: &DofBounds, dt: f64) -> DofCommand {
+    let (p, v) = (state.position, state.velocity);
+    let a = (-v / dt).clamp(-b.acceleration, b.acceleration);
+    let v_next = v + a * dt;
+    DofCommand {
+        position: (p + 0.5 * (v + v_next) * dt).clamp(-b.position, b.position),
+        velocity: v_next,
+        acceleration: a,
     }
 }
 
@@ -184,8 +315,19 @@ struct DofBounds {
     acceleration: f64,
 }
 
-/// One DOF over one step of `dt` toward the desired `(p_d, v_d)`; returns the acceleration over
-/// the step and whether the DOF was limited.
+impl DofBounds {
+    /// The command is inside this DOF's limits and braking boundary.
+    fn admits(&self, c: &DofCommand) -> bool {
+        c.position.abs() <= self.position
+            && c.velocity.abs() <= self.velocity
+            && c.acceleration.abs() <= self.acceleration
+            && can_stop(c.position, c.velocity, self.position, self.acceleration)
+    }
+}
+
+/// One DOF over one step of `dt` toward the desired `(p_d, v_d)` with tracking frequency
+/// `omega`: the command and whether the DOF was limited. Updates the pass-through bookkeeping in
+/// `state`, not its position and velocity (the platform check may still change the command).
 fn step_dof(
     state: &mut DofState,
     b: &DofBounds,
@@ -193,21 +335,24 @@ fn step_dof(
     p_d: f64,
     v_d: f64,
     dt: f64,
-) -> (f64, bool) {
+) -> (DofCommand, bool) {
     let (p, v) = (state.position, state.velocity);
-    let pass_acceleration = (v_d - v) / dt;
-    let feasible = p_d.abs() <= b.position
-        && v_d.abs() <= b.velocity
-        && pass_acceleration.abs() <= b.acceleration
-        && can_stop(p_d, v_d, b.position, b.acceleration);
+    let pass = DofCommand {
+        position: p_d,
+        velocity: v_d,
+        acceleration: (v_d - v) / dt,
+    };
+    // The position step must agree with the velocities to within what the acceleration limit
+    // allows inside one step (and rounding), or pass-through would hide a jump.
+    let consistent = (p_d - p - 0.5 * (v + v_d) * dt).abs()
+        <= 0.5 * b.acceleration * dt * dt + CONSISTENCY_ROUNDING * b.position;
+    let feasible = consistent && b.admits(&pass);
     let desired_acceleration = (v_d - state.desired_velocity) / dt;
     state.desired_velocity = v_d;
     let close = (p - p_d).abs() <= REJOIN_FRACTION * b.position;
     if feasible && (!state.governed || close) {
-        state.position = p_d;
-        state.velocity = v_d;
         state.governed = false;
-        return (pass_acceleration, false);
+        return (pass, false);
     }
 
     // Governed: critically damped tracking of the desired trajectory, inside the limits.
@@ -227,28 +372,13 @@ fn step_dof(
         // neutral produced): brake toward rest as hard as allowed.
         (-v / dt).clamp(-b.acceleration, b.acceleration)
     };
-    let v_next = (v + a * dt).clamp(-b.velocity, b.velocity);
-    state.position = (p + v * dt + 0.5 * a * dt * dt).clamp(-b.position, b.position);
-    state.velocity = v_next;
     state.governed = true;
-    (a, true)
-}
-
-fn largest_feasible_scale(platform: &Platform, pose: &Dof6) -> f64 {
-    let (mut feasible, mut infeasible) = (0.0_f64, 1.0_f64);
-    for _ in 0..SCALE_BISECTION_STEPS {
-        let mid = 0.5 * (feasible + infeasible);
-        let scaled: Dof6 = std::array::from_fn(|i| pose[i] * mid);
-        if platform
-            .kinematics
-            .is_feasible(&platform.kinematics.actuators(&scaled))
-        {
-            feasible = mid;
-        } else {
-            infeasible = mid;
-        }
-    }
-    feasible
+    let command = DofCommand {
+        position: (p + v * dt + 0.5 * a * dt * dt).clamp(-b.position, b.position),
+        velocity: (v + a * dt).clamp(-b.velocity, b.velocity),
+        acceleration: a,
+    };
+    (command, true)
 }
 
 #[cfg(test)]
@@ -328,34 +458,77 @@ mod tests {
     }
 
     #[test]
-    fn an_infeasible_combination_is_pulled_toward_neutral_into_stroke() {
+    fn an_unreachable_combination_stops_at_the_stroke_with_consistent_motion() {
         let platform = utias();
-        let mut envelope = Envelope::new(platform.limits);
-        // Every DOF at 99 % of its limit at once: inside each per-DOF limit, beyond the legs.
-        let target: Dof6 = std::array::from_fn(|i| 0.99 * platform.limits.position[i]);
-        let mut last = None;
-        for _ in 0..4000 {
+        let limits = platform.limits;
+        let mut envelope = Envelope::new(limits);
+        let dt = 0.005;
+        // Every DOF ramped to 99 % of its limit over 4 s, then held: inside each per-DOF limit,
+        // beyond what the legs reach together.
+        let target: Dof6 = std::array::from_fn(|i| 0.99 * limits.position[i]);
+        let mut previous = Enveloped {
+            pose: [0.0; 6],
+            velocity: [0.0; 6],
+            acceleration: [0.0; 6],
+            actuators_m: [0.0; 6],
+            attitude: Attitude::neutral(),
+            flags: LimitFlags::default(),
+        };
+        let mut stroke_limited = 0;
+        for k in 1..=4000 {
+            let t = f64::from(k) * dt;
+            let ramp = (t / 4.0).min(1.0);
+            let rate = if t < 4.0 { 0.25 } else { 0.0 };
             let d = DesiredMotion {
-                position: target,
-                velocity: [0.0; 6],
+                position: target.map(|p| p * ramp),
+                velocity: target.map(|p| p * rate),
             };
-            let out = envelope.step(&d, 0.005, &platform);
+            let out = envelope.step(&d, dt, &platform);
             assert!(
                 platform.kinematics.is_feasible(&out.actuators_m),
-                "{:?}",
+                "t={t}: {:?}",
                 out.actuators_m
             );
-            last = Some(out);
+            for i in 0..6 {
+                let (p0, v0, p, v, a) = (
+                    previous.pose[i],
+                    previous.velocity[i],
+                    out.pose[i],
+                    out.velocity[i],
+                    out.acceleration[i],
+                );
+                assert!(
+                    a.abs() <= limits.acceleration[i] && v.abs() <= limits.velocity[i],
+                    "t={t} dof {i}"
+                );
+                // The reported motion is the motion: v − v0 = a·dt, p − p0 = (v0 + v)·dt/2.
+                assert!(
+                    (v - v0 - a * dt).abs() < 1e-9,
+                    "t={t} dof {i}: velocity {v0} → {v}, a {a}"
+                );
+                assert!(
+                    (p - p0 - 0.5 * (v0 + v) * dt).abs()
+                        <= 0.5 * limits.acceleration[i] * dt * dt + 1e-9,
+                    "t={t} dof {i}"
+                );
+            }
+            stroke_limited += u32::from(out.flags.contains(LimitFlags::ACTUATOR_STROKE));
+            previous = out;
         }
-        let last = last.expect("ran");
-        assert!(last.flags.contains(LimitFlags::ACTUATOR_STROKE));
+        assert!(stroke_limited > 0, "the legs limited the motion");
         assert!(
-            last.pose
+            previous
+                .pose
                 .iter()
                 .zip(&target)
                 .all(|(p, t)| p.abs() < t.abs()),
             "{:?}",
-            last.pose
+            previous.pose
+        );
+        assert!(
+            previous.velocity.iter().all(|v| v.abs() < 1e-6),
+            "stopped at the stroke: {:?}",
+            previous.velocity
         );
     }
 }

@@ -71,7 +71,8 @@ pub struct FidelityAccumulator {
     sum_normalised_error: [f64; 6],
     sum_normalised_rate_error: [f64; 6],
     rate_samples: u64,
-    previous: Option<([f64; 6], [f64; 6])>,
+    /// Time, vehicle and simulated cues of the previous accepted sample.
+    previous: Option<(f64, [f64; 6], [f64; 6])>,
     max_abs_pose: Dof6,
     task_error: Welford,
 }
@@ -99,7 +100,10 @@ fn channels(force: &Vector3<f64>, rate: &Vector3<f64>) -> [f64; 6] {
 /// One accepted step as the report sees it.
 #[derive(Debug, Clone, Copy)]
 pub struct Observation<'a> {
-    /// Step since the previous accepted sample, s (`None` for the first).
+    /// The sample's time, s.
+    pub time_s: f64,
+    /// The step the engine advanced by, s (`None` for the first sample): the time this sample
+    /// stands for in time-above-threshold and duration.
     pub dt_s: Option<f64>,
     /// Vehicle specific force, m/s².
     pub vehicle_force: &'a Vector3<f64>,
@@ -163,7 +167,12 @@ impl FidelityAccumulator {
             }
             self.sum_normalised_error[k] += error * self.inverse_normalisation[k];
         }
-        if let (Some((prev_vehicle, prev_simulated)), Some(dt)) = (self.previous, o.dt_s) {
+        // Backward differences span the accepted samples, even across refused ones (not across a
+        // simulator reset, where time went back).
+        if let Some((prev_time, prev_vehicle, prev_simulated)) = self.previous
+            && o.time_s > prev_time
+        {
+            let dt = o.time_s - prev_time;
             self.rate_samples += 1;
             let inverse_dt = dt.recip();
             for k in 0..6 {
@@ -175,7 +184,7 @@ impl FidelityAccumulator {
                     rate_error.abs() * self.inverse_normalisation[k];
             }
         }
-        self.previous = Some((vehicle, simulated));
+        self.previous = Some((o.time_s, vehicle, simulated));
         if !o.flags.is_empty() {
             self.limited += 1;
             for (bit, count) in self.limited_by_flag.iter_mut().enumerate() {

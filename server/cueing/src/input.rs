@@ -5,8 +5,10 @@
 //! `[min_dt_s, max_dt_s]` from the previous received sample. A forward time jump is refused once:
 //! the jumped sample becomes the new time reference, so the stream recovers on the next sample
 //! instead of being refused forever. A sample refused for its values but with a good time also
-//! moves the reference, so the next valid sample steps over one interval, not two. Backward,
-//! repeated or non-finite times never move the reference. Every refusal names the field, the value and the bound.
+//! moves the reference, so the next valid sample steps over one interval, not two. A backward
+//! jump longer than `max_dt_s` (the simulator was reset) is likewise refused once and becomes the
+//! reference; a small step back or a repeated time (a stale sample) and a non-finite time never
+//! move it. Steps are compared with their bounds to a relative rounding tolerance of 1e-6. Every refusal names the field, the value and the bound.
 
 use nalgebra::Vector3;
 
@@ -94,6 +96,12 @@ pub enum RejectReason {
     },
 }
 
+/// Steps are compared with their bounds to this relative tolerance: a step computed as the
+/// difference of two time stamps carries their rounding (`0.8 − 0.7 = 0.10000000000000009`), and a
+/// 10 Hz stream must not be refused as jumping, nor a 10 kHz one as too fast. Time stamps of a day
+/// (1e5 s) at 0.1 ms steps still round to within 1e-7 of the step.
+const BOUND_ROUNDING: f64 = 1e-6;
+
 /// Checks samples against [`InputBounds`] and keeps the time reference.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Validator {
@@ -117,6 +125,12 @@ impl Validator {
         let dt = match self.previous_time_s {
             None => None,
             Some(previous_s) if s.time_s <= previous_s => {
+                // A simulator reset (time back by more than a step) is a jump too: refused
+                // once, then the new time is the reference. A small step back is a stale or
+                // reordered sample and moves nothing.
+                if previous_s - s.time_s > self.bounds.max_dt_s * (1.0 + BOUND_ROUNDING) {
+                    self.previous_time_s = Some(s.time_s);
+                }
                 return Err(RejectReason::TimeNotIncreasing {
                     time_s: s.time_s,
                     previous_s,
@@ -125,7 +139,7 @@ impl Validator {
             Some(previous_s) => Some(s.time_s - previous_s),
         };
         if let Some(dt_s) = dt
-            && dt_s < self.bounds.min_dt_s
+            && dt_s < self.bounds.min_dt_s * (1.0 - BOUND_ROUNDING)
         {
             return Err(RejectReason::StepTooShort {
                 dt_s,
@@ -135,7 +149,7 @@ impl Validator {
         // From here on the time is usable as the next reference, whatever the values say.
         self.previous_time_s = Some(s.time_s);
         if let Some(dt_s) = dt
-            && dt_s > self.bounds.max_dt_s
+            && dt_s > self.bounds.max_dt_s * (1.0 + BOUND_ROUNDING)
         {
             return Err(RejectReason::TimeJump {
                 dt_s,
@@ -283,5 +297,45 @@ mod tests {
             Err(RejectReason::TimeJump { .. })
         ));
         assert!(v.check(&at(5.01)).expect("recovers").is_some());
+    }
+
+    #[test]
+    fn steps_at_the_bounds_are_not_refused_for_rounding() {
+        // 10 Hz: 0.8 − 0.7 = 0.10000000000000009 is the 100 ms bound, not a jump.
+        let mut v = Validator::new(InputBounds::default());
+        for k in 0..200 {
+            assert!(v.check(&at(f64::from(k) * 0.1)).is_ok(), "10 Hz sample {k}");
+        }
+        // 10 kHz: steps of 1e-4 that round a little short are the 0.1 ms bound, not too short.
+        let mut v = Validator::new(InputBounds::default());
+        for k in 0..20_000 {
+            assert!(
+                v.check(&at(f64::from(k) * 1e-4)).is_ok(),
+                "10 kHz sample {k}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_simulator_reset_is_refused_once_then_followed() {
+        let mut v = Validator::new(InputBounds::default());
+        v.check(&at(100.0)).expect("first");
+        v.check(&at(100.01)).expect("valid");
+        // A stale sample slightly in the past is refused and changes nothing.
+        assert!(matches!(
+            v.check(&at(100.005)),
+            Err(RejectReason::TimeNotIncreasing { .. })
+        ));
+        assert!(v.check(&at(100.02)).expect("continues").is_some());
+        // The simulator restarts at 0: refused once, then its new clock is followed.
+        assert!(matches!(
+            v.check(&at(0.0)),
+            Err(RejectReason::TimeNotIncreasing { .. })
+        ));
+        let dt = v
+            .check(&at(0.01))
+            .expect("follows the new clock")
+            .expect("a step");
+        assert!((dt - 0.01).abs() < 1e-12);
     }
 }

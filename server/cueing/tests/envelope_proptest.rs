@@ -94,6 +94,37 @@ fn check(engine: &Engine, c: &Command) -> Result<(), TestCaseError> {
     Ok(())
 }
 
+/// Between two consecutive accepted commands the reported motion is the motion: the velocity
+/// changes by `a·dt` and the position by the trapezoid of the velocities, to within what the
+/// acceleration limit allows inside a step (pass-through of the washout's exact trajectory) and
+/// rounding. A pose that jumped would fail this.
+fn consistent(engine: &Engine, previous: &Command, c: &Command) -> Result<(), TestCaseError> {
+    if c.rejection.is_some() || c.time_s <= previous.time_s {
+        return Ok(());
+    }
+    let limits = engine.platform().limits;
+    let dt = c.time_s - previous.time_s;
+    for i in 0..6 {
+        let (p0, v0, p, v, a) = (
+            previous.pose[i],
+            previous.velocity[i],
+            c.pose[i],
+            c.velocity[i],
+            c.acceleration[i],
+        );
+        prop_assert!(
+            (v - v0 - a * dt).abs() <= 1e-9 * (1.0 + v.abs()),
+            "dof {i}: v {v0} → {v}, a {a}, dt {dt}"
+        );
+        let slack = 0.5 * limits.acceleration[i] * dt * dt + 1e-9 * limits.position[i];
+        prop_assert!(
+            (p - p0 - 0.5 * (v0 + v) * dt).abs() <= slack,
+            "dof {i}: p {p0} → {p}, v {v0} → {v}, dt {dt}"
+        );
+    }
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
 
@@ -109,6 +140,7 @@ proptest! {
         );
         let mut t = 0.0;
         let mut rejected = 0u64;
+        let mut previous: Option<Command> = None;
         for s in &steps {
             // A NaN step makes this sample's time NaN without poisoning the clock of the rest.
             let time_s = if s.dt.is_nan() { f64::NAN } else { t += s.dt; t };
@@ -118,6 +150,10 @@ proptest! {
             let c = engine.step(&sample);
             rejected += u64::from(c.rejection.is_some());
             check(&engine, &c)?;
+            if let Some(p) = &previous {
+                consistent(&engine, p, &c)?;
+            }
+            previous = c.rejection.is_none().then_some(c);
         }
         let report = engine.report();
         prop_assert_eq!(report.samples, steps.len() as u64);

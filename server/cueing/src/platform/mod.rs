@@ -40,8 +40,22 @@ impl Kinematics {
 
     /// True when the actuators can reach the pose.
     pub fn is_feasible(&self, actuators: &LegLengths) -> bool {
+        self.stroke_slack_m(actuators) >= 0.0
+    }
+
+    /// How far the nearest actuator is from either end of its stroke, m (negative when one is
+    /// out of stroke).
+    pub fn stroke_slack_m(&self, actuators: &LegLengths) -> f64 {
         match self {
-            Kinematics::Hexapod(h) => h.is_feasible(actuators),
+            Kinematics::Hexapod(h) => h.stroke_slack_m(actuators),
+        }
+    }
+
+    /// An upper bound on how far any actuator's length can change while the DOFs move by at most
+    /// `travel` (m, rad) each, m.
+    pub fn joint_travel_bound_m(&self, travel: &Dof6) -> f64 {
+        match self {
+            Kinematics::Hexapod(h) => h.joint_travel_bound_m(travel),
         }
     }
 }

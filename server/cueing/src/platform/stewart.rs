@@ -21,6 +21,8 @@ pub struct Hexapod {
     platform_in_platform: [Vector3<f64>; 6],
     leg_min_m: f64,
     leg_max_m: f64,
+    /// Largest distance of a platform joint from the motion reference point, m.
+    joint_radius_m: f64,
 }
 
 impl Hexapod {
@@ -31,6 +33,11 @@ impl Hexapod {
             platform_in_platform: geometry.platform_joints_m.map(Vector3::from),
             leg_min_m: geometry.leg_min_m,
             leg_max_m: geometry.leg_max_m,
+            joint_radius_m: geometry
+                .platform_joints_m
+                .iter()
+                .map(|j| Vector3::from(*j).norm())
+                .fold(0.0, f64::max),
         }
     }
 
@@ -48,10 +55,19 @@ impl Hexapod {
         })
     }
 
-    /// True when every leg is within stroke.
-    pub fn is_feasible(&self, legs: &LegLengths) -> bool {
-        legs.iter()
-            .all(|l| (self.leg_min_m..=self.leg_max_m).contains(l))
+    /// How far the nearest leg is from either end of its stroke, m (negative when out).
+    pub fn stroke_slack_m(&self, legs: &LegLengths) -> f64 {
+        legs.iter().fold(f64::INFINITY, |slack, l| {
+            slack.min(l - self.leg_min_m).min(self.leg_max_m - l)
+        })
+    }
+
+    /// An upper bound on how far any leg's length changes while the DOFs move by at most
+    /// `travel` each (m, rad): a leg's length is 1-Lipschitz in its platform joint's position,
+    /// which moves by at most `Σ travel_xyz + r·Σ travel_rot` for joints within radius `r` of the
+    /// motion reference point (a rotation by δ moves them by at most `r·δ`).
+    pub fn joint_travel_bound_m(&self, travel: &Dof6) -> f64 {
+        travel[..3].iter().sum::<f64>() + self.joint_radius_m * travel[3..].iter().sum::<f64>()
     }
 }
 
@@ -110,7 +126,45 @@ mod tests {
     #[test]
     fn feasibility_follows_the_stroke() {
         let hex = vertical_legs();
-        assert!(hex.is_feasible(&hex.leg_lengths(&[0.0, 0.0, -0.4, 0.0, 0.0, 0.0])));
-        assert!(!hex.is_feasible(&hex.leg_lengths(&[0.0, 0.0, -0.6, 0.0, 0.0, 0.0])));
+        assert!(
+            (hex.stroke_slack_m(&hex.leg_lengths(&[0.0, 0.0, -0.4, 0.0, 0.0, 0.0])) - 0.1).abs()
+                < 1e-12
+        );
+        assert!(
+            (hex.stroke_slack_m(&hex.leg_lengths(&[0.0, 0.0, -0.6, 0.0, 0.0, 0.0])) + 0.1).abs()
+                < 1e-12
+        );
+    }
+
+    #[test]
+    fn the_travel_bound_covers_every_leg_change() {
+        // Deterministic pseudo-random poses and displacements on the UTIAS geometry: no leg may
+        // change by more than the bound (the Lipschitz argument of `joint_travel_bound_m`).
+        let text = crate::presets::find(crate::presets::PresetKind::Platform, "stewart-utias")
+            .expect("preset")
+            .toml;
+        let crate::config::PlatformConfig::Hexapod(config) =
+            crate::config::PlatformConfig::from_toml(text).expect("valid");
+        let hex = Hexapod::new(&config.hexapod);
+        let mut seed = 0x2545_f491_u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed % 2_000_001) as f64 / 1_000_000.0 - 1.0
+        };
+        for _ in 0..2000 {
+            let pose: Dof6 = std::array::from_fn(|i| next() * if i < 3 { 0.5 } else { 0.3 });
+            let delta: Dof6 = std::array::from_fn(|_| next() * 0.05);
+            let moved: Dof6 = std::array::from_fn(|i| pose[i] + delta[i]);
+            let bound = hex.joint_travel_bound_m(&delta.map(f64::abs));
+            let (before, after) = (hex.leg_lengths(&pose), hex.leg_lengths(&moved));
+            for (b, a) in before.iter().zip(&after) {
+                assert!(
+                    (a - b).abs() <= bound,
+                    "{pose:?} + {delta:?}: {b} → {a}, bound {bound}"
+                );
+            }
+        }
     }
 }

@@ -82,18 +82,21 @@ impl Tilt {
     fn step(&mut self, f_x: f64, f_y: f64, dt_s: f64) -> [f64; 2] {
         let fx_low = self.low_pass[0].step(f_x, dt_s).low_pass;
         let fy_low = self.low_pass[1].step(f_y, dt_s).low_pass;
-        let pitch = (fx_low / STANDARD_GRAVITY).clamp(-1.0, 1.0).asin();
-        let roll = -(fy_low / (STANDARD_GRAVITY * pitch.cos()))
+        let max_change = self.rate_limit_rad_s * dt_s;
+        let move_toward = |angle: &mut f64, target: f64| {
+            let change = (target - *angle).clamp(-max_change, max_change);
+            *angle += change;
+            change / dt_s
+        };
+        let [roll, pitch] = &mut self.angles_rad;
+        let pitch_rate = move_toward(pitch, (fx_low / STANDARD_GRAVITY).clamp(-1.0, 1.0).asin());
+        // Roll from the pitch the cab actually has, so f_y = −g·sinφ·cosθ holds during a pitch
+        // build-up too.
+        let roll_target = -(fy_low / (STANDARD_GRAVITY * pitch.cos()))
             .clamp(-1.0, 1.0)
             .asin();
-        let max_change = self.rate_limit_rad_s * dt_s;
-        let mut rates = [0.0; 2];
-        for (i, target) in [roll, pitch].into_iter().enumerate() {
-            let change = (target - self.angles_rad[i]).clamp(-max_change, max_change);
-            self.angles_rad[i] += change;
-            rates[i] = change / dt_s;
-        }
-        rates
+        let roll_rate = move_toward(roll, roll_target);
+        [roll_rate, pitch_rate]
     }
 }
 
