@@ -531,4 +531,37 @@ mod tests {
             previous.velocity
         );
     }
+
+    #[test]
+    fn governed_tracking_does_not_chatter_at_the_longest_accepted_step() {
+        // Moog heave: 2·√(a/p) = 10.4 rad/s, so an explicit tracking step of 0.1 s would be
+        // unstable without the 0.5/dt cap; it would flip the acceleration between ±a_max.
+        let text = find(PresetKind::Platform, "moog-mb-e-6dof-24")
+            .expect("preset")
+            .toml;
+        let platform = Platform::new(&PlatformConfig::from_toml(text).expect("valid"));
+        let p_max = platform.limits.position[2];
+        let mut envelope = Envelope::new(platform.limits);
+        let dt = 0.1;
+        let (mut flips, mut last_v, mut rejoined_at) = (0, 0.0_f64, None);
+        for k in 1..=300 {
+            let t = f64::from(k) * dt;
+            let mut d = DesiredMotion::default();
+            d.position[2] = if t < 5.0 { 3.0 * p_max } else { 0.2 * p_max };
+            let out = envelope.step(&d, dt, &platform);
+            let v = out.velocity[2];
+            if v * last_v < 0.0 {
+                flips += 1;
+            }
+            last_v = v;
+            if t > 5.0 && rejoined_at.is_none() && out.flags.is_empty() {
+                rejoined_at = Some(t);
+            }
+        }
+        assert!(flips <= 4, "velocity reversed {flips} times");
+        assert!(
+            rejoined_at.is_some_and(|t| t < 12.0),
+            "rejoined at {rejoined_at:?}"
+        );
+    }
 }
