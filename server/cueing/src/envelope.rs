@@ -13,8 +13,9 @@
 //! toward the desired trajectory (natural frequency `2·√(a_max/p_max)`, capped at `0.5/dt` so the
 //! explicit update stays stable for any accepted step), clamped into the interval that keeps
 //! speed, braking boundary and position satisfied after the step, and integrated exactly. Once
-//! the desired trajectory is feasible again and the command is within `REJOIN_FRACTION` of the
-//! position limit from it, the DOF rejoins pass-through.
+//! the desired trajectory is feasible again and the command's next position (by the trapezoid of
+//! its velocity and the desired one) is within `REJOIN_FRACTION` of the position limit from the
+//! desired position, the DOF rejoins pass-through.
 //!
 //! The platform's own feasibility comes last, with the same braking idea in actuator space. If
 //! every DOF braked at its limit from the command, DOF i would travel at most
@@ -342,15 +343,20 @@ fn step_dof(
         velocity: v_d,
         acceleration: (v_d - v) / dt,
     };
-    // The position step must agree with the velocities to within what the acceleration limit
-    // allows inside one step (and rounding), or pass-through would hide a jump.
-    let consistent = (p_d - p - 0.5 * (v + v_d) * dt).abs()
-        <= 0.5 * b.acceleration * dt * dt + CONSISTENCY_ROUNDING * b.position;
-    let feasible = consistent && b.admits(&pass);
+    // The position step must agree with the velocities — to within what the acceleration limit
+    // allows inside one step while passing through, and to within the rejoin tolerance when
+    // coming back from governed — or pass-through would hide a jump.
+    let mismatch = (p_d - p - 0.5 * (v + v_d) * dt).abs();
+    let in_step = 0.5 * b.acceleration * dt * dt;
+    let allowed_mismatch = if state.governed {
+        in_step.min(REJOIN_FRACTION * b.position)
+    } else {
+        in_step
+    };
+    let consistent = mismatch <= allowed_mismatch + CONSISTENCY_ROUNDING * b.position;
     let desired_acceleration = (v_d - state.desired_velocity) / dt;
     state.desired_velocity = v_d;
-    let close = (p - p_d).abs() <= REJOIN_FRACTION * b.position;
-    if feasible && (!state.governed || close) {
+    if consistent && b.admits(&pass) {
         state.governed = false;
         return (pass, false);
     }
