@@ -147,9 +147,7 @@ impl Envelope {
             velocity: 0.0,
             acceleration: 0.0,
         }; 6];
-        let mut braking = candidate;
         for (i, state) in self.dofs.iter_mut().enumerate() {
-            braking[i] = braking_step(state, &bounds[i], dt_s);
             let omega = self.tracking_rad_s[i].min(0.5 / dt_s);
             let (command, limited) = step_dof(
                 state,
@@ -164,18 +162,19 @@ impl Envelope {
                 flags.0 |= 1 << i;
             }
         }
-        let chosen = if self.allows(platform, &candidate, dt_s) {
-            candidate
-        } else {
-            flags.0 |= LimitFlags::ACTUATOR_STROKE;
-            if self.allows(platform, &braking, dt_s) {
-                blend(
-                    &braking,
-                    &candidate,
-                    self.largest_allowed_blend(platform, &braking, &candidate, dt_s),
-                )
-            } else {
-                scaled_to_rest(platform, &braking)
+        let (chosen, kinematics) = match self.allowed_kinematics(platform, &candidate, dt_s) {
+            Some(k) => (candidate, k),
+            None => {
+                flags.0 |= LimitFlags::ACTUATOR_STROKE;
+                let braking: [DofCommand; 6] =
+                    std::array::from_fn(|i| braking_step(&self.dofs[i], &bounds[i], dt_s));
+                let chosen = if self.allowed_kinematics(platform, &braking, dt_s).is_some() {
+                    let lambda = self.largest_allowed_blend(platform, &braking, &candidate, dt_s);
+                    blend(&braking, &candidate, lambda)
+                } else {
+                    scaled_to_rest(platform, &braking)
+                };
+                (chosen, kinematics_of(platform, &chosen))
             }
         };
         let stroke_limited = flags.contains(LimitFlags::ACTUATOR_STROKE);
@@ -185,33 +184,39 @@ impl Envelope {
             // Off the desired trajectory now: track it back.
             state.governed |= stroke_limited;
         }
-        let pose = chosen.map(|c| c.position);
-        let attitude = Attitude::new(&[pose[3], pose[4], pose[5]]);
+        let (attitude, actuators_m) = kinematics;
         Enveloped {
-            pose,
+            pose: chosen.map(|c| c.position),
             velocity: chosen.map(|c| c.velocity),
             acceleration: chosen.map(|c| c.acceleration),
-            actuators_m: platform.kinematics.actuators_at(&pose, &attitude),
+            actuators_m,
             attitude,
             flags,
         }
     }
 
-    /// The command is inside every per-DOF limit, and its legs are farther from the ends of
-    /// their stroke than braking could move them (see the module docs).
-    fn allows(&self, platform: &Platform, command: &[DofCommand; 6], dt: f64) -> bool {
+    /// The command's orientation and actuator lengths when it is inside every per-DOF limit and
+    /// its legs are farther from the ends of their stroke than braking could move them (see the
+    /// module docs); `None` when it is not allowed.
+    fn allowed_kinematics(
+        &self,
+        platform: &Platform,
+        command: &[DofCommand; 6],
+        dt: f64,
+    ) -> Option<(Attitude, LegLengths)> {
         let mut travel = [0.0; 6];
         for (i, c) in command.iter().enumerate() {
             let b = self.bounds(i);
             if !b.admits(c) {
-                return false;
+                return None;
             }
             travel[i] =
                 c.velocity * c.velocity / (2.0 * b.acceleration) + c.velocity.abs() * dt / 2.0;
         }
+        let (attitude, actuators) = kinematics_of(platform, command);
         let k = &platform.kinematics;
-        k.stroke_slack_m(&k.actuators(&command.map(|c| c.position)))
-            >= k.joint_travel_bound_m(&travel)
+        (k.stroke_slack_m(&actuators) >= k.joint_travel_bound_m(&travel))
+            .then_some((attitude, actuators))
     }
 
     /// Largest `λ ∈ [0, 1]` with `blend(braking, candidate, λ)` allowed, `braking` being allowed.
@@ -225,7 +230,10 @@ impl Envelope {
         let (mut allowed, mut refused) = (0.0_f64, 1.0_f64);
         for _ in 0..BLEND_BISECTION_STEPS {
             let mid = 0.5 * (allowed + refused);
-            if self.allows(platform, &blend(braking, candidate, mid), dt) {
+            if self
+                .allowed_kinematics(platform, &blend(braking, candidate, mid), dt)
+                .is_some()
+            {
                 allowed = mid;
             } else {
                 refused = mid;
@@ -233,6 +241,13 @@ impl Envelope {
         }
         allowed
     }
+}
+
+/// Orientation and actuator lengths of a command's pose.
+fn kinematics_of(platform: &Platform, command: &[DofCommand; 6]) -> (Attitude, LegLengths) {
+    let pose = command.map(|c| c.position);
+    let attitude = Attitude::new(&[pose[3], pose[4], pose[5]]);
+    (attitude, platform.kinematics.actuators_at(&pose, &attitude))
 }
 
 /// `from + λ·(to − from)`, DOF by DOF and quantity by quantity.
