@@ -40,12 +40,12 @@ use crate::platform::{Limits, Platform};
 use crate::washout::DesiredMotion;
 
 /// Bit flags of what the envelope limited in one step: bit `Dof::index()` per DOF, and
-/// [`LimitFlags::ACTUATOR_STROKE`] when the pose was pulled toward neutral.
+/// [`LimitFlags::ACTUATOR_STROKE`] when the actuators' stroke limited the step.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct LimitFlags(pub u8);
 
 impl LimitFlags {
-    /// The pose was scaled toward neutral to keep the actuators in stroke.
+    /// The actuators' stroke limited the step: it was blended toward braking so the legs can stop.
     pub const ACTUATOR_STROKE: u8 = 1 << 6;
 
     /// True when nothing was limited.

@@ -272,7 +272,7 @@ pub struct FidelityReport {
     pub rejected_by_reason: Vec<ReasonCount>,
     /// Accepted samples on which the envelope limited anything.
     pub limited: u64,
-    /// Samples whose pose was pulled toward neutral to keep the actuators in stroke.
+    /// Samples on which the actuators' stroke limited the step.
     pub limited_by_actuator_stroke: u64,
     /// Time covered by the accepted samples, s.
     pub duration_s: f64,

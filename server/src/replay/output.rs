@@ -3,7 +3,7 @@
 //! One row per input row: `t`, the pose of the motion reference point relative to neutral
 //! (`x,y,z` m, `roll,pitch,yaw` rad), leg lengths `l1..l6` (m), the simulated cues
 //! `sim_fx,sim_fy,sim_fz` (m/s²) and `sim_p,sim_q,sim_r` (rad/s), `limited` (bit flags: bit 0 x …
-//! bit 5 yaw, bit 6 pulled toward neutral for actuator stroke) and `rejected` (1 where the input
+//! bit 5 yaw, bit 6 the actuator stroke limited the step) and `rejected` (1 where the input
 //! row was refused and the previous command held). Numbers are written in Rust's shortest
 //! round-trip form, so the same commands always give the same bytes and parse back exactly.
 
