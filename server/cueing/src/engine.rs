@@ -15,7 +15,7 @@ use crate::frames::Attitude;
 use crate::input::{RejectReason, Validator, VehicleSample};
 use crate::platform::Platform;
 use crate::platform::stewart::LegLengths;
-use crate::washout::{self, Washout};
+use crate::washout::{self, DesiredMotion, Washout};
 
 /// One command: the platform's target for one sample.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -36,6 +36,50 @@ pub struct Command {
     pub flags: LimitFlags,
     /// Why the sample was refused; `None` when it was accepted.
     pub rejection: Option<RejectReason>,
+}
+
+/// How much of the washout's motion reaches the envelope: the desired position is scaled by
+/// `gain` and its velocity becomes `gain·v + gain_rate·p`, so a ramp of the gain is itself a
+/// consistent trajectory.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Blend {
+    /// Scale on the desired motion, 0 (neutral) to 1 (all of it).
+    pub gain: f64,
+    /// Time derivative of `gain`, 1/s.
+    pub gain_rate_per_s: f64,
+}
+
+impl Blend {
+    /// All of the washout's motion.
+    pub const FULL: Blend = Blend {
+        gain: 1.0,
+        gain_rate_per_s: 0.0,
+    };
+
+    /// A smooth engage ramp `½·(1 − cos(π·t/T))` over `engage_s` (T), at `elapsed_s` (t) after
+    /// the first sample: zero slope at both ends, so engaging adds no acceleration step.
+    pub fn engaging(elapsed_s: f64, engage_s: f64) -> Blend {
+        if engage_s <= 0.0 || elapsed_s >= engage_s {
+            return Blend::FULL;
+        }
+        let x = std::f64::consts::PI * elapsed_s.max(0.0) / engage_s;
+        Blend {
+            gain: 0.5 * (1.0 - x.cos()),
+            gain_rate_per_s: 0.5 * std::f64::consts::PI / engage_s * x.sin(),
+        }
+    }
+
+    fn apply(&self, desired: &DesiredMotion) -> DesiredMotion {
+        if *self == Blend::FULL {
+            return *desired;
+        }
+        DesiredMotion {
+            position: desired.position.map(|p| p * self.gain),
+            velocity: std::array::from_fn(|i| {
+                desired.velocity[i] * self.gain + desired.position[i] * self.gain_rate_per_s
+            }),
+        }
+    }
 }
 
 /// A running cueing pipeline.
@@ -80,6 +124,12 @@ impl Engine {
 
     /// Runs one sample through the pipeline.
     pub fn step(&mut self, sample: &VehicleSample) -> Command {
+        self.step_blended(sample, Blend::FULL)
+    }
+
+    /// Runs one sample through the pipeline with the washout's motion scaled by `blend` before
+    /// the envelope (engaging from neutral).
+    pub fn step_blended(&mut self, sample: &VehicleSample, blend: Blend) -> Command {
         let dt = match self.validator.check(sample) {
             Ok(dt) => dt,
             Err(reason) => {
@@ -103,7 +153,7 @@ impl Engine {
                 ..self.last
             },
             Some(dt_s) => {
-                let desired = self.washout.step(sample, dt_s);
+                let desired = blend.apply(&self.washout.step(sample, dt_s));
                 let e = self.envelope.step(&desired, dt_s, &self.platform);
                 Command {
                     time_s: sample.time_s,
@@ -135,6 +185,38 @@ impl Engine {
         });
         self.last = command;
         command
+    }
+
+    /// One parking step of `dt_s` ending at `time_s`: the envelope brings the platform back to
+    /// neutral inside its limits, with no sample (the washout is not stepped and the fidelity
+    /// report does not count it).
+    pub fn park(&mut self, time_s: f64, dt_s: f64) -> Command {
+        let e = self
+            .envelope
+            .step(&DesiredMotion::default(), dt_s, &self.platform);
+        self.last = Command {
+            time_s,
+            pose: e.pose,
+            velocity: e.velocity,
+            acceleration: e.acceleration,
+            actuators_m: e.actuators_m,
+            cues: self
+                .cue_model
+                .cues(&e.attitude, &e.velocity, &e.acceleration, Some(dt_s)),
+            flags: e.flags,
+            rejection: None,
+        };
+        self.last
+    }
+
+    /// True when the last command is the neutral pose at rest.
+    pub fn is_at_neutral(&self) -> bool {
+        self.last.pose == [0.0; 6] && self.last.velocity == [0.0; 6]
+    }
+
+    /// The last command that answered an accepted sample or a parking step.
+    pub fn last_command(&self) -> &Command {
+        &self.last
     }
 
     /// The fidelity report so far.

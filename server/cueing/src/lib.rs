@@ -27,6 +27,6 @@ pub mod presets;
 pub mod washout;
 
 pub use config::{ConfigError, CueingConfig, PlatformConfig};
-pub use engine::{Command, Engine};
+pub use engine::{Blend, Command, Engine};
 pub use fidelity::FidelityReport;
 pub use input::{RejectReason, VehicleSample};
