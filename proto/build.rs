@@ -5,7 +5,7 @@
 use anyhow::Context as _;
 use prost::Message as _;
 
-const PROTOS: &[&str] = &["motion/v1/types.proto"];
+const PROTOS: &[&str] = &["motion/v1/types.proto", "motion/v1/service.proto"];
 
 fn main() -> anyhow::Result<()> {
     for proto in PROTOS {
@@ -19,8 +19,6 @@ fn main() -> anyhow::Result<()> {
     )
     .context("writing the descriptor set")?;
     tonic_prost_build::configure()
-        .build_client(false)
-        .build_server(false)
         .compile_fds(descriptors)
         .context("generating Rust code from the descriptor set")?;
     Ok(())

@@ -2,10 +2,11 @@
 //!
 //! The `.proto` files under `proto/motion/v1/` are the truth: they document every field's unit
 //! and frame, and compile as-is for other languages. This crate holds the Rust types generated from
-//! them (prost) and the encoded [`FILE_DESCRIPTOR_SET`] that recordings embed as their schema.
+//! them (prost, with the tonic client and server of service `MotionCueing`) and the encoded
+//! [`FILE_DESCRIPTOR_SET`] that recordings embed as their schema and gRPC reflection serves.
 
 /// Types of package `motion.v1`.
-#[allow(missing_docs, clippy::all)]
+#[allow(missing_docs, unused_qualifications, clippy::all)]
 pub mod v1 {
     include!(concat!(env!("OUT_DIR"), "/motion.v1.rs"));
 }

@@ -7,3 +7,4 @@
 pub mod config_source;
 pub mod replay;
 pub mod report_table;
+pub mod session;

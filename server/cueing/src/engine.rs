@@ -127,25 +127,33 @@ impl Engine {
         self.step_blended(sample, Blend::FULL)
     }
 
+    /// Refuses a sample that could not even be read (a wire message missing a field): counted and
+    /// answered like any refused sample, with the last safe command.
+    pub fn refuse(&mut self, time_s: f64, reason: RejectReason) -> Command {
+        self.fidelity.reject(&reason);
+        self.hold(time_s, reason)
+    }
+
+    fn hold(&self, time_s: f64, reason: RejectReason) -> Command {
+        let time_s = if time_s.is_finite() {
+            time_s
+        } else {
+            self.last.time_s
+        };
+        Command {
+            time_s,
+            flags: LimitFlags::default(),
+            rejection: Some(reason),
+            ..self.last
+        }
+    }
+
     /// Runs one sample through the pipeline with the washout's motion scaled by `blend` before
     /// the envelope (engaging from neutral).
     pub fn step_blended(&mut self, sample: &VehicleSample, blend: Blend) -> Command {
         let dt = match self.validator.check(sample) {
             Ok(dt) => dt,
-            Err(reason) => {
-                self.fidelity.reject(&reason);
-                let time_s = if sample.time_s.is_finite() {
-                    sample.time_s
-                } else {
-                    self.last.time_s
-                };
-                return Command {
-                    time_s,
-                    flags: LimitFlags::default(),
-                    rejection: Some(reason),
-                    ..self.last
-                };
-            }
+            Err(reason) => return self.refuse(sample.time_s, reason),
         };
         let command = match dt {
             None => Command {

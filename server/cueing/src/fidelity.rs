@@ -51,6 +51,7 @@ fn reject_kind(reason: &RejectReason) -> usize {
         RejectReason::TimeNotIncreasing { .. } => 2,
         RejectReason::StepTooShort { .. } => 3,
         RejectReason::TimeJump { .. } => 4,
+        RejectReason::Missing { .. } => 5,
     }
 }
 
@@ -61,7 +62,7 @@ pub struct FidelityAccumulator {
     inverse_normalisation: [f64; 6],
     position_limits: Dof6,
     accepted: u64,
-    rejected_by_kind: [u64; 5],
+    rejected_by_kind: [u64; 6],
     limited: u64,
     limited_by_flag: [u64; 7],
     duration_s: f64,
@@ -130,7 +131,7 @@ impl FidelityAccumulator {
             inverse_normalisation: [a[0], a[1], a[2], v[3], v[4], v[5]].map(f64::recip),
             position_limits: limits.position,
             accepted: 0,
-            rejected_by_kind: [0; 5],
+            rejected_by_kind: [0; 6],
             limited: 0,
             limited_by_flag: [0; 7],
             duration_s: 0.0,
@@ -293,7 +294,8 @@ pub struct FidelityReport {
 /// One refusal reason and its count.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReasonCount {
-    /// `not_finite`, `out_of_bounds`, `time_not_increasing`, `step_too_short` or `time_jump`.
+    /// `not_finite`, `out_of_bounds`, `time_not_increasing`, `step_too_short`, `time_jump` or
+    /// `missing`.
     pub reason: String,
     /// How many samples.
     pub count: u64,

@@ -86,6 +86,12 @@ pub enum RejectReason {
         /// The configured minimum, s.
         bound_s: f64,
     },
+    /// A required field is absent (a wire message without it).
+    #[error("{field} is missing")]
+    Missing {
+        /// The field, e.g. `specific_force`.
+        field: &'static str,
+    },
     /// The time step is longer than the bound: a time jump, refused once.
     #[error("time step {dt_s} s is longer than the bound {bound_s} s (time jump)")]
     TimeJump {
