@@ -5,6 +5,8 @@
 //! real data. Sessions, transports, recording and storage build on the same engine.
 
 pub mod config_source;
+pub mod recording;
 pub mod replay;
 pub mod report_table;
 pub mod session;
+pub mod wire;

@@ -30,3 +30,5 @@ pub use config::{ConfigError, CueingConfig, PlatformConfig};
 pub use engine::{Blend, Command, Engine};
 pub use fidelity::FidelityReport;
 pub use input::{RejectReason, VehicleSample};
+/// The linear-algebra crate of the engine's public types (`Vector3`).
+pub use nalgebra;

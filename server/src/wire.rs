@@ -1,0 +1,124 @@
+//! Conversions between the wire types (`motion.v1`) and the engine's, in one place.
+
+use motion_cueing::{Command, RejectReason, VehicleSample};
+use motion_proto::v1 as pb;
+
+use crate::session::{Phase, PhasedCommand};
+
+/// A wire state as an engine sample, or — when a required field is absent — the state's time and
+/// the reason to refuse it.
+pub fn sample_from_wire(state: &pb::VehicleState) -> Result<VehicleSample, (f64, RejectReason)> {
+    let vector = |v: &Option<pb::Vector3>, field: &'static str| {
+        v.as_ref()
+            .map(|v| [v.x, v.y, v.z].into())
+            .ok_or((state.time_s, RejectReason::Missing { field }))
+    };
+    Ok(VehicleSample {
+        time_s: state.time_s,
+        specific_force: vector(&state.specific_force, "specific_force")?,
+        angular_velocity: vector(&state.angular_velocity, "angular_velocity")?,
+        attitude: state.attitude.as_ref().map(|a| [a.roll, a.pitch, a.yaw]),
+        on_ground: state.on_ground,
+        ground_speed_m_s: state.ground_speed,
+        task_error: state.task_error,
+    })
+}
+
+/// The wire form of a phase.
+pub fn phase_to_wire(phase: Phase) -> pb::Phase {
+    match phase {
+        Phase::Engaging => pb::Phase::Engaging,
+        Phase::Active => pb::Phase::Active,
+        Phase::Parking => pb::Phase::Parking,
+        Phase::Parked => pb::Phase::Parked,
+        Phase::Faulted => pb::Phase::Faulted,
+    }
+}
+
+fn dof6(v: &[f64; 6]) -> Option<pb::Dof6> {
+    Some(pb::Dof6 {
+        x: v[0],
+        y: v[1],
+        z: v[2],
+        roll: v[3],
+        pitch: v[4],
+        yaw: v[5],
+    })
+}
+
+/// The wire form of a command answering the state with sequence number `seq`.
+pub fn command_to_wire(seq: u64, phased: &PhasedCommand) -> pb::PlatformCommand {
+    let c: &Command = &phased.command;
+    let vector = |v: &motion_cueing::nalgebra::Vector3<f64>| {
+        Some(pb::Vector3 {
+            x: v.x,
+            y: v.y,
+            z: v.z,
+        })
+    };
+    pb::PlatformCommand {
+        seq,
+        time_s: c.time_s,
+        pose: dof6(&c.pose),
+        velocity: dof6(&c.velocity),
+        acceleration: dof6(&c.acceleration),
+        actuator_lengths_m: c.actuators_m.to_vec(),
+        joint_positions: Vec::new(),
+        simulated_specific_force: vector(&c.cues.specific_force),
+        simulated_angular_velocity: vector(&c.cues.angular_velocity),
+        phase: phase_to_wire(phased.phase) as i32,
+        limit_flags: u32::from(c.flags.0),
+        rejected: c.rejection.is_some(),
+        reject_reason: c.rejection.map(|r| r.to_string()).unwrap_or_default(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_state_without_specific_force_is_refused_by_name() {
+        let state = pb::VehicleState {
+            time_s: 1.5,
+            angular_velocity: Some(pb::Vector3::default()),
+            ..Default::default()
+        };
+        let (time_s, reason) = sample_from_wire(&state).expect_err("missing");
+        assert_eq!(time_s, 1.5);
+        assert_eq!(reason.to_string(), "specific_force is missing");
+    }
+
+    #[test]
+    fn a_full_state_converts_field_by_field() {
+        let state = pb::VehicleState {
+            seq: 4,
+            time_s: 2.0,
+            specific_force: Some(pb::Vector3 {
+                x: 1.0,
+                y: 2.0,
+                z: -9.0,
+            }),
+            angular_velocity: Some(pb::Vector3 {
+                x: 0.1,
+                y: 0.2,
+                z: 0.3,
+            }),
+            attitude: Some(pb::EulerAngles {
+                roll: 0.01,
+                pitch: 0.02,
+                yaw: 0.03,
+            }),
+            on_ground: true,
+            ground_speed: 50.0,
+            task_error: Some(0.5),
+            ..Default::default()
+        };
+        let s = sample_from_wire(&state).expect("complete");
+        assert_eq!(s.specific_force.as_slice(), [1.0, 2.0, -9.0]);
+        assert_eq!(s.angular_velocity.as_slice(), [0.1, 0.2, 0.3]);
+        assert_eq!(s.attitude, Some([0.01, 0.02, 0.03]));
+        assert!(s.on_ground);
+        assert_eq!((s.ground_speed_m_s, s.task_error), (50.0, Some(0.5)));
+    }
+}
