@@ -9,4 +9,5 @@ pub mod recording;
 pub mod replay;
 pub mod report_table;
 pub mod session;
+pub mod storage;
 pub mod wire;

@@ -1,0 +1,353 @@
+//! Session storage in SQLite (DESIGN.md §10): `<data-dir>/motion.db`, WAL, migrations from
+//! `migrations/` applied at start-up.
+//!
+//! Rows are written when a session opens and when it ends — never per sample, so the database is
+//! off the hot path. A session left open by a crash is closed at the next start-up as aborted
+//! (phase `FAULTED`: it did not park under control), with its counts read back from its
+//! recording, which stays readable up to its last flush.
+
+use std::path::{Path, PathBuf};
+use std::str::FromStr as _;
+
+use sqlx::Row as _;
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions};
+
+use crate::session::Phase;
+
+/// The database file in the data directory.
+pub const DATABASE_FILE: &str = "motion.db";
+
+/// End reason of a session found open at start-up.
+pub const ABORTED_REASON: &str = "aborted: the server stopped without closing the session";
+
+/// A storage failure.
+#[derive(Debug, thiserror::Error)]
+pub enum StorageError {
+    /// The database failed.
+    #[error("database {path}: {error}")]
+    Database {
+        /// The database file.
+        path: String,
+        /// Why.
+        error: sqlx::Error,
+    },
+    /// A migration failed.
+    #[error("migrating {path}: {error}")]
+    Migrate {
+        /// The database file.
+        path: String,
+        /// Why.
+        error: sqlx::migrate::MigrateError,
+    },
+    /// The data directory could not be created.
+    #[error("creating {path}: {error}")]
+    Io {
+        /// The directory.
+        path: String,
+        /// Why.
+        error: std::io::Error,
+    },
+}
+
+/// Labels of a session.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct Labels {
+    /// Pilot.
+    pub pilot: String,
+    /// Campaign.
+    pub campaign: String,
+    /// Condition.
+    pub condition: String,
+    /// Task.
+    pub task: String,
+    /// Notes.
+    pub notes: String,
+}
+
+/// A sessions row.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionRow {
+    /// Id.
+    pub id: String,
+    /// RFC 3339, UTC.
+    pub created_at: String,
+    /// RFC 3339, UTC; `None` while running.
+    pub ended_at: Option<String>,
+    /// Resolved cueing TOML.
+    pub cueing_config: String,
+    /// Resolved platform TOML.
+    pub platform_config: String,
+    /// Labels.
+    pub labels: Labels,
+    /// Phase.
+    pub phase: Phase,
+    /// Why it ended.
+    pub end_reason: Option<String>,
+    /// States received.
+    pub sample_count: u64,
+    /// States refused.
+    pub rejected_count: u64,
+    /// Fidelity report, JSON.
+    pub fidelity_report: Option<String>,
+    /// Recording, relative to the data directory.
+    pub recording_path: Option<String>,
+}
+
+/// How a session ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SessionEnd {
+    /// Final phase.
+    pub phase: Phase,
+    /// Why.
+    pub end_reason: String,
+    /// States received.
+    pub sample_count: u64,
+    /// States refused.
+    pub rejected_count: u64,
+    /// Fidelity report, JSON.
+    pub fidelity_report: String,
+}
+
+/// The session database.
+#[derive(Debug, Clone)]
+pub struct Store {
+    pool: SqlitePool,
+    path: String,
+    data_dir: PathBuf,
+}
+
+/// Now, RFC 3339 UTC.
+pub fn now_rfc3339() -> String {
+    time::OffsetDateTime::now_utc()
+        .format(&time::format_description::well_known::Rfc3339)
+        .unwrap_or_else(|_| String::from("1970-01-01T00:00:00Z"))
+}
+
+impl Store {
+    /// Opens (creating if needed) `<data_dir>/motion.db` and applies the migrations.
+    pub async fn open(data_dir: &Path) -> Result<Self, StorageError> {
+        std::fs::create_dir_all(data_dir).map_err(|error| StorageError::Io {
+            path: data_dir.display().to_string(),
+            error,
+        })?;
+        let file = data_dir.join(DATABASE_FILE);
+        let path = file.display().to_string();
+        let db_err = |error| StorageError::Database {
+            path: path.clone(),
+            error,
+        };
+        let options = SqliteConnectOptions::from_str("sqlite:")
+            .map_err(db_err)?
+            .filename(&file)
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .foreign_keys(true);
+        let pool = SqlitePoolOptions::new()
+            .max_connections(4)
+            .connect_with(options)
+            .await
+            .map_err(db_err)?;
+        sqlx::migrate!("../migrations")
+            .run(&pool)
+            .await
+            .map_err(|error| StorageError::Migrate {
+                path: path.clone(),
+                error,
+            })?;
+        Ok(Self {
+            pool,
+            path,
+            data_dir: data_dir.to_owned(),
+        })
+    }
+
+    fn db_err(&self) -> impl Fn(sqlx::Error) -> StorageError + '_ {
+        move |error| StorageError::Database {
+            path: self.path.clone(),
+            error,
+        }
+    }
+
+    /// Closes every session left open (a crash) as aborted, with counts from its recording.
+    /// Returns their ids.
+    pub async fn recover_aborted(&self) -> Result<Vec<String>, StorageError> {
+        let open = sqlx::query("SELECT id, recording_path FROM sessions WHERE ended_at IS NULL")
+            .fetch_all(&self.pool)
+            .await
+            .map_err(self.db_err())?;
+        let mut ids = Vec::new();
+        for row in open {
+            let id: String = row.get("id");
+            let recording: Option<String> = row.get("recording_path");
+            let (samples, rejected) = recording
+                .and_then(|r| crate::recording::read(&self.data_dir.join(r)).ok())
+                .map_or((0, 0), |r| {
+                    (
+                        r.states.len() as i64,
+                        r.commands.iter().filter(|c| c.rejected).count() as i64,
+                    )
+                });
+            sqlx::query(
+                "UPDATE sessions SET ended_at = ?, phase = 'FAULTED', end_reason = ?, sample_count = ?, \
+                 rejected_count = ? WHERE id = ?",
+            )
+            .bind(now_rfc3339())
+            .bind(ABORTED_REASON)
+            .bind(samples)
+            .bind(rejected)
+            .bind(&id)
+            .execute(&self.pool)
+            .await
+            .map_err(self.db_err())?;
+            ids.push(id);
+        }
+        Ok(ids)
+    }
+
+    /// Inserts a new session row.
+    pub async fn insert(&self, row: &SessionRow) -> Result<(), StorageError> {
+        sqlx::query(
+            "INSERT INTO sessions (id, created_at, cueing_config, platform_config, pilot, campaign, condition, \
+             task, notes, phase, recording_path) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(&row.id)
+        .bind(&row.created_at)
+        .bind(&row.cueing_config)
+        .bind(&row.platform_config)
+        .bind(&row.labels.pilot)
+        .bind(&row.labels.campaign)
+        .bind(&row.labels.condition)
+        .bind(&row.labels.task)
+        .bind(&row.labels.notes)
+        .bind(row.phase.name())
+        .bind(&row.recording_path)
+        .execute(&self.pool)
+        .await
+        .map_err(self.db_err())?;
+        Ok(())
+    }
+
+    /// Records how a session ended.
+    pub async fn finish(&self, id: &str, end: &SessionEnd) -> Result<(), StorageError> {
+        sqlx::query(
+            "UPDATE sessions SET ended_at = ?, phase = ?, end_reason = ?, sample_count = ?, rejected_count = ?, \
+             fidelity_report = ? WHERE id = ?",
+        )
+        .bind(now_rfc3339())
+        .bind(end.phase.name())
+        .bind(&end.end_reason)
+        .bind(i64::try_from(end.sample_count).unwrap_or(i64::MAX))
+        .bind(i64::try_from(end.rejected_count).unwrap_or(i64::MAX))
+        .bind(&end.fidelity_report)
+        .bind(id)
+        .execute(&self.pool)
+        .await
+        .map_err(self.db_err())?;
+        Ok(())
+    }
+
+    /// A session by id.
+    pub async fn get(&self, id: &str) -> Result<Option<SessionRow>, StorageError> {
+        let row = sqlx::query("SELECT * FROM sessions WHERE id = ?")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await
+            .map_err(self.db_err())?;
+        Ok(row.map(|r| {
+            let text = |name: &str| r.get::<Option<String>, _>(name).unwrap_or_default();
+            let count = |name: &str| u64::try_from(r.get::<i64, _>(name)).unwrap_or(0);
+            SessionRow {
+                id: r.get("id"),
+                created_at: r.get("created_at"),
+                ended_at: r.get("ended_at"),
+                cueing_config: r.get("cueing_config"),
+                platform_config: r.get("platform_config"),
+                labels: Labels {
+                    pilot: text("pilot"),
+                    campaign: text("campaign"),
+                    condition: text("condition"),
+                    task: text("task"),
+                    notes: text("notes"),
+                },
+                phase: Phase::from_name(&r.get::<String, _>("phase")).unwrap_or(Phase::Faulted),
+                end_reason: r.get("end_reason"),
+                sample_count: count("sample_count"),
+                rejected_count: count("rejected_count"),
+                fidelity_report: r.get("fidelity_report"),
+                recording_path: r.get("recording_path"),
+            }
+        }))
+    }
+
+    /// Closes the pool (waits for connections to finish).
+    pub async fn close(&self) {
+        self.pool.close().await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(id: &str) -> SessionRow {
+        SessionRow {
+            id: id.into(),
+            created_at: now_rfc3339(),
+            ended_at: None,
+            cueing_config: "algorithm = \"classical\"".into(),
+            platform_config: "kind = \"hexapod\"".into(),
+            labels: Labels {
+                pilot: "P1".into(),
+                ..Labels::default()
+            },
+            phase: Phase::Engaging,
+            end_reason: None,
+            sample_count: 0,
+            rejected_count: 0,
+            fidelity_report: None,
+            recording_path: None,
+        }
+    }
+
+    #[tokio::test]
+    async fn rows_survive_a_reopen_and_open_ones_are_closed_as_aborted() {
+        let dir = std::env::temp_dir().join(format!("motion-store-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let store = Store::open(&dir).await.expect("opens");
+        store.insert(&row("done")).await.expect("inserted");
+        store.insert(&row("left-open")).await.expect("inserted");
+        let end = SessionEnd {
+            phase: Phase::Parked,
+            end_reason: "closed by the client".into(),
+            sample_count: 10,
+            rejected_count: 1,
+            fidelity_report: "{}".into(),
+        };
+        store.finish("done", &end).await.expect("finished");
+        assert!(store.insert(&row("done")).await.is_err(), "ids are unique");
+        store.close().await;
+
+        let store = Store::open(&dir).await.expect("reopens");
+        assert_eq!(
+            store.recover_aborted().await.expect("recovers"),
+            vec!["left-open".to_owned()]
+        );
+        let aborted = store
+            .get("left-open")
+            .await
+            .expect("reads")
+            .expect("exists");
+        assert_eq!(aborted.end_reason.as_deref(), Some(ABORTED_REASON));
+        assert_eq!(aborted.phase, Phase::Faulted);
+        assert!(aborted.ended_at.is_some());
+        let done = store.get("done").await.expect("reads").expect("exists");
+        assert_eq!(
+            (done.phase, done.sample_count, done.rejected_count),
+            (Phase::Parked, 10, 1)
+        );
+        assert_eq!(done.labels.pilot, "P1");
+        assert_eq!(store.get("nope").await.expect("reads"), None);
+        store.close().await;
+        std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
+}
