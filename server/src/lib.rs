@@ -5,9 +5,11 @@
 //! real data. Sessions, transports, recording and storage build on the same engine.
 
 pub mod config_source;
+pub mod grpc;
 pub mod recording;
 pub mod replay;
 pub mod report_table;
+pub mod server;
 pub mod session;
 pub mod storage;
 pub mod wire;

@@ -1,17 +1,18 @@
 //! `motion-server`: the motion-cueing service's command line.
 //!
+//! - `motion-server serve` (the default) serves gRPC until Ctrl-C or SIGTERM, then parks every
+//!   session, finishes the recordings and closes the database.
 //! - `motion-server presets` lists every preset; `motion-server presets show NAME` prints one as
 //!   TOML that can be saved, edited and passed back with `--cueing FILE.toml` / `--platform`.
 //! - `motion-server replay --input FILE.csv --out OUT.csv` runs logged vehicle states through a
 //!   washout and platform offline, writes the commands and the fidelity report.
-//!
-//! With no subcommand it prints this help.
 
 use std::fs::File;
+use std::net::SocketAddr;
 use std::path::PathBuf;
 
 use anyhow::{Context as _, bail};
-use clap::{CommandFactory as _, Parser, Subcommand};
+use clap::{Parser, Subcommand};
 use motion_cueing::Engine;
 use motion_cueing::presets::{self, DEFAULT_CUEING, DEFAULT_PLATFORM, PresetKind};
 use motion_server::{config_source, replay, report_table};
@@ -32,6 +33,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Serve the motion-cueing service (the default).
+    Serve(ServeArgs),
     /// List the presets, or print one as TOML.
     Presets {
         #[command(subcommand)]
@@ -48,6 +51,31 @@ enum PresetsAction {
         /// Preset name, e.g. moog-mb-e or stewart-utias.
         name: String,
     },
+}
+
+#[derive(clap::Args, Default)]
+struct ServeArgs {
+    /// gRPC listen address [default: 127.0.0.1:50051].
+    #[arg(long, env = "MOTION_GRPC_ADDR")]
+    grpc_addr: Option<SocketAddr>,
+    /// REST listen address, served by a later version [default: 127.0.0.1:8080].
+    #[arg(long, env = "MOTION_HTTP_ADDR")]
+    http_addr: Option<SocketAddr>,
+    /// Where the database and recordings live [default: ./motion-data].
+    #[arg(long, env = "MOTION_DATA_DIR")]
+    data_dir: Option<PathBuf>,
+    /// A TOML file with `grpc_addr`, `http_addr` and `data_dir`; flags and the environment win.
+    #[arg(long, env = "MOTION_CONFIG")]
+    config: Option<PathBuf>,
+}
+
+/// The `--config` file.
+#[derive(serde::Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct ServeFile {
+    grpc_addr: Option<SocketAddr>,
+    http_addr: Option<SocketAddr>,
+    data_dir: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -72,10 +100,8 @@ struct ReplayArgs {
 
 fn main() -> anyhow::Result<()> {
     match Cli::parse().command {
-        None => {
-            Cli::command().print_help()?;
-            Ok(())
-        }
+        None => serve(ServeArgs::default()),
+        Some(Command::Serve(args)) => serve(args),
         Some(Command::Presets { action: None }) => {
             for p in presets::all() {
                 println!("{:<9} {:<24} {}", p.kind.name(), p.name, p.description());
@@ -95,6 +121,63 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Some(Command::Replay(args)) => run_replay(&args),
+    }
+}
+
+fn serve(args: ServeArgs) -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .init();
+    let file: ServeFile = match &args.config {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            toml::from_str(&text).with_context(|| format!("{}", path.display()))?
+        }
+        None => ServeFile::default(),
+    };
+    let grpc_addr = args
+        .grpc_addr
+        .or(file.grpc_addr)
+        .unwrap_or(SocketAddr::from(([127, 0, 0, 1], 50051)));
+    let http_addr = args
+        .http_addr
+        .or(file.http_addr)
+        .unwrap_or(SocketAddr::from(([127, 0, 0, 1], 8080)));
+    let data_dir = args
+        .data_dir
+        .or(file.data_dir)
+        .unwrap_or_else(|| PathBuf::from("motion-data"));
+    let runtime = tokio::runtime::Runtime::new().context("starting the runtime")?;
+    runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind(grpc_addr)
+            .await
+            .with_context(|| format!("binding gRPC on {grpc_addr}"))?;
+        tracing::info!(http = %http_addr, "the REST API is not served by this version");
+        motion_server::server::run(&data_dir, listener, shutdown_signal()).await?;
+        Ok(())
+    })
+}
+
+/// Resolves on Ctrl-C or SIGTERM.
+async fn shutdown_signal() {
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(e) => {
+                tracing::warn!("cannot listen for SIGTERM: {e}");
+                std::future::pending::<()>().await;
+            }
+        }
+    };
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        () = terminate => {}
     }
 }
 

@@ -239,12 +239,12 @@ impl SessionCore {
         })
     }
 
-    /// Begins parking for `reason` (the first reason wins).
+    /// Begins parking for `reason` (the first reason wins). A recording failure latches `FAULTED` even when the session was already parking.
     pub fn start_parking(&mut self, reason: ParkReason) {
+        if matches!(reason, ParkReason::RecordingFailed(_)) {
+            self.faulted = true;
+        }
         if self.park_reason.is_none() {
-            if matches!(reason, ParkReason::RecordingFailed(_)) {
-                self.faulted = true;
-            }
             self.park_reason = Some(reason);
             self.phase = if self.engine.is_at_neutral() {
                 Phase::Parked

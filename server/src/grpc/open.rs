@@ -1,0 +1,210 @@
+//! `OpenSession`: resolving and checking what the client asked for.
+
+use motion_cueing::presets::{self, DEFAULT_CUEING, DEFAULT_PLATFORM, PresetKind};
+use motion_cueing::{CueingConfig, PlatformConfig};
+use motion_proto::v1 as pb;
+use tonic::Status;
+
+use super::Registry;
+use crate::session::SessionParams;
+use crate::storage::Labels;
+
+/// Highest nominal rate accepted, Hz (the engine's shortest step is 0.1 ms).
+const MAX_RATE_HZ: f64 = 10_000.0;
+/// Watchdog bounds, ms.
+const WATCHDOG_MS: std::ops::RangeInclusive<u32> = 1..=10_000;
+/// Longest engage blend, s.
+const MAX_ENGAGE_S: f64 = 60.0;
+
+fn text_of(
+    kind: PresetKind,
+    field: &str,
+    source: Option<pb::ConfigSource>,
+    default: &str,
+) -> Result<String, Status> {
+    match source.and_then(|s| s.source) {
+        None => Ok(presets::find(kind, default)
+            .map(|p| p.toml.to_owned())
+            .unwrap_or_default()),
+        Some(pb::config_source::Source::Preset(name)) => presets::find(kind, &name)
+            .map(|p| p.toml.to_owned())
+            .ok_or_else(|| {
+                let known: Vec<&str> = presets::all()
+                    .iter()
+                    .filter(|p| p.kind == kind)
+                    .map(|p| p.name)
+                    .collect();
+                Status::invalid_argument(format!(
+                    "{field}.preset = `{name}` is not a {} preset (known: {})",
+                    kind.name(),
+                    known.join(", ")
+                ))
+            }),
+        Some(pb::config_source::Source::Toml(text)) => Ok(text),
+    }
+}
+
+/// Everything an opened session is made of.
+pub struct Resolved {
+    pub cueing: CueingConfig,
+    pub platform: PlatformConfig,
+    pub cueing_toml: String,
+    pub platform_toml: String,
+    pub params: SessionParams,
+    pub record: bool,
+    pub labels: Labels,
+}
+
+fn resolve(request: pb::OpenSessionRequest) -> Result<Resolved, Status> {
+    let cueing_toml = text_of(PresetKind::Cueing, "cueing", request.cueing, DEFAULT_CUEING)?;
+    let platform_toml = text_of(
+        PresetKind::Platform,
+        "platform",
+        request.platform,
+        DEFAULT_PLATFORM,
+    )?;
+    let cueing = CueingConfig::from_toml(&cueing_toml)
+        .map_err(|e| Status::invalid_argument(format!("cueing: {e}")))?;
+    let platform = PlatformConfig::from_toml(&platform_toml)
+        .map_err(|e| Status::invalid_argument(format!("platform: {e}")))?;
+    let defaults = SessionParams::default();
+    let rate = if request.nominal_rate_hz == 0.0 {
+        defaults.nominal_rate_hz
+    } else {
+        request.nominal_rate_hz
+    };
+    if !(rate.is_finite() && rate > 0.0 && rate <= MAX_RATE_HZ) {
+        return Err(Status::invalid_argument(format!(
+            "nominal_rate_hz = {rate} is out of range (0, {MAX_RATE_HZ}]"
+        )));
+    }
+    let watchdog_ms = if request.watchdog_timeout_ms == 0 {
+        100
+    } else {
+        request.watchdog_timeout_ms
+    };
+    if !WATCHDOG_MS.contains(&watchdog_ms) {
+        return Err(Status::invalid_argument(format!(
+            "watchdog_timeout_ms = {watchdog_ms} is out of range [{}, {}]",
+            WATCHDOG_MS.start(),
+            WATCHDOG_MS.end()
+        )));
+    }
+    let engage = request.engage_time_s.unwrap_or(defaults.engage_time_s);
+    if !(engage.is_finite() && (0.0..=MAX_ENGAGE_S).contains(&engage)) {
+        return Err(Status::invalid_argument(format!(
+            "engage_time_s = {engage} is out of range [0, {MAX_ENGAGE_S}]"
+        )));
+    }
+    let max_rejections = if request.max_consecutive_rejections == 0 {
+        defaults.max_consecutive_rejections
+    } else {
+        request.max_consecutive_rejections
+    };
+    let labels = request.labels.unwrap_or_default();
+    Ok(Resolved {
+        cueing,
+        platform,
+        cueing_toml,
+        platform_toml,
+        params: SessionParams {
+            nominal_rate_hz: rate,
+            watchdog_timeout_s: f64::from(watchdog_ms) / 1000.0,
+            engage_time_s: engage,
+            max_consecutive_rejections: max_rejections,
+        },
+        record: request.record.unwrap_or(true),
+        labels: Labels {
+            pilot: labels.pilot,
+            campaign: labels.campaign,
+            condition: labels.condition,
+            task: labels.task,
+            notes: labels.notes,
+        },
+    })
+}
+
+/// Opens a session.
+pub async fn open(
+    registry: &Registry,
+    request: pb::OpenSessionRequest,
+) -> Result<pb::OpenSessionResponse, Status> {
+    let resolved = resolve(request)?;
+    let params = resolved.params;
+    let record = resolved.record;
+    let (cueing_toml, platform_toml) =
+        (resolved.cueing_toml.clone(), resolved.platform_toml.clone());
+    let session_id = registry.open(resolved).await?;
+    Ok(pb::OpenSessionResponse {
+        session_id,
+        cueing_toml,
+        platform_toml,
+        nominal_rate_hz: params.nominal_rate_hz,
+        watchdog_timeout_ms: (params.watchdog_timeout_s * 1000.0).round() as u32,
+        engage_time_s: params.engage_time_s,
+        record,
+        max_consecutive_rejections: params.max_consecutive_rejections,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn code_and_message(r: Result<Resolved, Status>) -> (tonic::Code, String) {
+        let e = r.err().expect("refused");
+        (e.code(), e.message().to_owned())
+    }
+
+    #[test]
+    fn defaults_fill_an_empty_request() {
+        let r = resolve(pb::OpenSessionRequest::default())
+            .ok()
+            .expect("valid");
+        assert_eq!(r.params, SessionParams::default());
+        assert!(r.record);
+        assert!(r.cueing_toml.contains("Machado"), "moog-mb-e preset");
+    }
+
+    #[test]
+    fn bad_requests_name_the_field_and_bound() {
+        let (code, msg) = code_and_message(resolve(pb::OpenSessionRequest {
+            nominal_rate_hz: -5.0,
+            ..Default::default()
+        }));
+        assert_eq!(code, tonic::Code::InvalidArgument);
+        assert_eq!(msg, "nominal_rate_hz = -5 is out of range (0, 10000]");
+        let (_, msg) = code_and_message(resolve(pb::OpenSessionRequest {
+            watchdog_timeout_ms: 60_000,
+            ..Default::default()
+        }));
+        assert_eq!(
+            msg,
+            "watchdog_timeout_ms = 60000 is out of range [1, 10000]"
+        );
+        let preset = pb::ConfigSource {
+            source: Some(pb::config_source::Source::Preset("moog".into())),
+        };
+        let (_, msg) = code_and_message(resolve(pb::OpenSessionRequest {
+            cueing: Some(preset),
+            ..Default::default()
+        }));
+        assert!(
+            msg.starts_with("cueing.preset = `moog` is not a cueing preset (known: moog-mb-e"),
+            "{msg}"
+        );
+        let toml = pb::ConfigSource {
+            source: Some(pb::config_source::Source::Toml(
+                "algorithm = \"classical\"\n".into(),
+            )),
+        };
+        let (_, msg) = code_and_message(resolve(pb::OpenSessionRequest {
+            cueing: Some(toml),
+            ..Default::default()
+        }));
+        assert!(
+            msg.starts_with("cueing: ") && msg.contains("translational"),
+            "{msg}"
+        );
+    }
+}

@@ -1,0 +1,400 @@
+//! The live sessions of a server, and how each one ends.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
+
+use motion_proto::v1 as pb;
+use tokio::sync::watch;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Status, Streaming};
+
+use super::open::Resolved;
+use super::stream;
+use crate::recording::Recorder;
+use crate::session::{ParkReason, Phase, SessionCore, SessionParams};
+use crate::storage::{Labels, SessionEnd, SessionRow, Store, now_rfc3339};
+use crate::wire::phase_to_wire;
+
+/// Most sessions a server runs at once.
+pub const MAX_SESSIONS: usize = 64;
+
+/// Commands queued toward one client before the session waits for it (at most the watchdog
+/// timeout, then the session parks).
+pub const COMMAND_QUEUE: usize = 256;
+
+/// Recordings live here, under the data directory.
+pub const RECORDINGS_DIR: &str = "recordings";
+
+/// What a session is made of until its stream starts.
+struct Ready {
+    core: SessionCore,
+    recorder: Option<Recorder>,
+}
+
+/// Counters a running session publishes for `GetSession`, without locks on the hot path.
+#[derive(Default)]
+pub(super) struct Live {
+    pub samples: AtomicU64,
+    pub rejected: AtomicU64,
+    phase: AtomicU8,
+}
+
+const PHASES: [Phase; 5] = [
+    Phase::Engaging,
+    Phase::Active,
+    Phase::Parking,
+    Phase::Parked,
+    Phase::Faulted,
+];
+
+impl Live {
+    pub(super) fn set_phase(&self, phase: Phase) {
+        let index = PHASES.iter().position(|p| *p == phase).unwrap_or(0);
+        self.phase.store(index as u8, Ordering::Relaxed);
+    }
+    fn phase(&self) -> Phase {
+        PHASES[usize::from(self.phase.load(Ordering::Relaxed)).min(4)]
+    }
+}
+
+/// One session the server knows.
+pub(super) struct Slot {
+    pub id: String,
+    created_at: String,
+    labels: Labels,
+    cueing_toml: String,
+    platform_toml: String,
+    recording_path: Option<String>,
+    pub live: Live,
+    ready: std::sync::Mutex<Option<Ready>>,
+    park: watch::Sender<Option<ParkReason>>,
+    done: watch::Sender<Option<pb::SessionInfo>>,
+}
+
+/// The sessions of one server.
+pub struct Registry {
+    store: Store,
+    data_dir: PathBuf,
+    sessions: std::sync::Mutex<HashMap<String, Arc<Slot>>>,
+    shutting_down: AtomicBool,
+}
+
+fn internal(what: &str, error: impl std::fmt::Display) -> Status {
+    tracing::error!("{what}: {error}");
+    Status::internal(format!("{what}: {error}"))
+}
+
+fn labels_to_wire(l: &Labels) -> pb::SessionLabels {
+    pb::SessionLabels {
+        pilot: l.pilot.clone(),
+        campaign: l.campaign.clone(),
+        condition: l.condition.clone(),
+        task: l.task.clone(),
+        notes: l.notes.clone(),
+    }
+}
+
+fn row_to_wire(row: SessionRow) -> pb::SessionInfo {
+    pb::SessionInfo {
+        session_id: row.id,
+        phase: phase_to_wire(row.phase) as i32,
+        created_at: row.created_at,
+        ended_at: row.ended_at.unwrap_or_default(),
+        end_reason: row.end_reason.unwrap_or_default(),
+        sample_count: row.sample_count,
+        rejected_count: row.rejected_count,
+        labels: Some(labels_to_wire(&row.labels)),
+        fidelity_report_json: row.fidelity_report.unwrap_or_default(),
+        recording_path: row.recording_path.unwrap_or_default(),
+        cueing_toml: row.cueing_config,
+        platform_toml: row.platform_config,
+    }
+}
+
+impl Registry {
+    /// A registry over a store whose files live in `data_dir`.
+    pub fn new(store: Store, data_dir: &Path) -> Self {
+        Self {
+            store,
+            data_dir: data_dir.to_owned(),
+            sessions: std::sync::Mutex::new(HashMap::new()),
+            shutting_down: AtomicBool::new(false),
+        }
+    }
+
+    fn slot(&self, id: &str) -> Option<Arc<Slot>> {
+        self.sessions.lock().ok().and_then(|s| s.get(id).cloned())
+    }
+
+    fn live_count(&self) -> usize {
+        self.sessions.lock().map_or(0, |s| s.len())
+    }
+
+    /// Creates a session: engine, recording, database row.
+    pub(super) async fn open(&self, r: Resolved) -> Result<String, Status> {
+        if self.shutting_down.load(Ordering::Relaxed) {
+            return Err(Status::unavailable("the server is shutting down"));
+        }
+        if self.live_count() >= MAX_SESSIONS {
+            return Err(Status::resource_exhausted(format!(
+                "{MAX_SESSIONS} sessions are running, the most this server runs"
+            )));
+        }
+        let id = uuid::Uuid::new_v4().to_string();
+        let core = SessionCore::new(&r.cueing, &r.platform, r.params)
+            .map_err(|e| Status::invalid_argument(e.to_string()))?;
+        let created_at = now_rfc3339();
+        let (recorder, recording_path) = if r.record {
+            let relative = format!("{RECORDINGS_DIR}/{id}.mcap");
+            let dir = self.data_dir.join(RECORDINGS_DIR);
+            std::fs::create_dir_all(&dir)
+                .map_err(|e| internal(&format!("creating {}", dir.display()), e))?;
+            let metadata = session_metadata(&id, &created_at, &r);
+            let recorder = Recorder::create(&self.data_dir.join(&relative), metadata)
+                .map_err(|e| internal("recording", e))?;
+            (Some(recorder), Some(relative))
+        } else {
+            (None, None)
+        };
+        let row = SessionRow {
+            id: id.clone(),
+            created_at: created_at.clone(),
+            ended_at: None,
+            cueing_config: r.cueing_toml.clone(),
+            platform_config: r.platform_toml.clone(),
+            labels: r.labels.clone(),
+            phase: Phase::Engaging,
+            end_reason: None,
+            sample_count: 0,
+            rejected_count: 0,
+            fidelity_report: None,
+            recording_path: recording_path.clone(),
+        };
+        self.store
+            .insert(&row)
+            .await
+            .map_err(|e| internal("storing the session", e))?;
+        let slot = Arc::new(Slot {
+            id: id.clone(),
+            created_at,
+            labels: r.labels,
+            cueing_toml: r.cueing_toml,
+            platform_toml: r.platform_toml,
+            recording_path,
+            live: Live::default(),
+            ready: std::sync::Mutex::new(Some(Ready { core, recorder })),
+            park: watch::channel(None).0,
+            done: watch::channel(None).0,
+        });
+        if let Ok(mut sessions) = self.sessions.lock() {
+            sessions.insert(id.clone(), slot);
+        }
+        tracing::info!(session = %id, "opened");
+        Ok(id)
+    }
+
+    /// Starts the stream of a session that has not streamed yet.
+    pub(super) async fn start_stream(
+        self: &Arc<Self>,
+        id: &str,
+        inbound: Streaming<pb::VehicleState>,
+    ) -> Result<ReceiverStream<Result<pb::PlatformCommand, Status>>, Status> {
+        let slot = match self.slot(id) {
+            Some(slot) => slot,
+            None if self.store.get(id).await.ok().flatten().is_some() => {
+                return Err(Status::failed_precondition(format!(
+                    "session {id} has ended"
+                )));
+            }
+            None => return Err(Status::not_found(format!("no session {id}"))),
+        };
+        let ready = slot.ready.lock().ok().and_then(|mut r| r.take());
+        let Some(Ready { core, recorder }) = ready else {
+            return Err(Status::failed_precondition(format!(
+                "session {id} is already streaming"
+            )));
+        };
+        let (tx, rx) = tokio::sync::mpsc::channel(COMMAND_QUEUE);
+        let park = slot.park.subscribe();
+        let registry = Arc::clone(self);
+        tokio::spawn(async move {
+            let (core, recorder) = stream::run(&slot, core, recorder, inbound, tx, park).await;
+            registry.finish(&slot, core, recorder).await;
+        });
+        Ok(ReceiverStream::new(rx))
+    }
+
+    /// Ends a session: parks it if it is streaming and waits until it has ended.
+    pub(super) async fn close(&self, id: &str) -> Result<pb::SessionInfo, Status> {
+        self.end(id, ParkReason::Closed).await
+    }
+
+    async fn end(&self, id: &str, reason: ParkReason) -> Result<pb::SessionInfo, Status> {
+        let Some(slot) = self.slot(id) else {
+            return self.stored(id).await;
+        };
+        let ready = slot.ready.lock().ok().and_then(|mut r| r.take());
+        if let Some(Ready { mut core, recorder }) = ready {
+            // Never streamed: at neutral already.
+            core.start_parking(reason);
+            return Ok(self.finish(&slot, core, recorder).await);
+        }
+        let mut done = slot.done.subscribe();
+        slot.park.send_replace(Some(reason));
+        let info = done
+            .wait_for(Option::is_some)
+            .await
+            .map_err(|_| Status::internal("the session task stopped"))?;
+        info.clone()
+            .ok_or_else(|| Status::internal("the session ended without a summary"))
+    }
+
+    /// The state of a session, live or stored.
+    pub(super) async fn info(&self, id: &str) -> Result<pb::SessionInfo, Status> {
+        match self.slot(id) {
+            Some(slot) => Ok(pb::SessionInfo {
+                session_id: slot.id.clone(),
+                phase: phase_to_wire(slot.live.phase()) as i32,
+                created_at: slot.created_at.clone(),
+                sample_count: slot.live.samples.load(Ordering::Relaxed),
+                rejected_count: slot.live.rejected.load(Ordering::Relaxed),
+                labels: Some(labels_to_wire(&slot.labels)),
+                recording_path: slot.recording_path.clone().unwrap_or_default(),
+                cueing_toml: slot.cueing_toml.clone(),
+                platform_toml: slot.platform_toml.clone(),
+                ..Default::default()
+            }),
+            None => self.stored(id).await,
+        }
+    }
+
+    async fn stored(&self, id: &str) -> Result<pb::SessionInfo, Status> {
+        match self
+            .store
+            .get(id)
+            .await
+            .map_err(|e| internal("reading the session", e))?
+        {
+            Some(row) => Ok(row_to_wire(row)),
+            None => Err(Status::not_found(format!("no session {id}"))),
+        }
+    }
+
+    /// Records how a session ended, finishes its recording, and forgets it.
+    async fn finish(
+        &self,
+        slot: &Slot,
+        core: SessionCore,
+        recorder: Option<Recorder>,
+    ) -> pb::SessionInfo {
+        let mut end_reason = core
+            .park_reason()
+            .map_or_else(|| ParkReason::Closed.to_string(), ToString::to_string);
+        let (samples, rejected) = core.counts();
+        let report = serde_json::to_string(&core.report()).unwrap_or_default();
+        let mut phase = core.phase();
+        if let Some(recorder) = recorder {
+            let summary = BTreeMap::from([
+                ("end_reason".to_owned(), end_reason.clone()),
+                ("phase".to_owned(), phase.name().to_owned()),
+                ("sample_count".to_owned(), samples.to_string()),
+                ("rejected_count".to_owned(), rejected.to_string()),
+                ("fidelity_report".to_owned(), report.clone()),
+            ]);
+            let finished = tokio::task::spawn_blocking(move || recorder.finish(summary)).await;
+            match finished {
+                Ok(Ok(_)) => {}
+                Ok(Err(e)) => {
+                    tracing::error!(session = %slot.id, "recording: {e}");
+                    end_reason = format!("{end_reason}; recording failed: {e}");
+                    phase = Phase::Faulted;
+                }
+                Err(e) => tracing::error!(session = %slot.id, "recording writer: {e}"),
+            }
+        }
+        let end = SessionEnd {
+            phase,
+            end_reason: end_reason.clone(),
+            sample_count: samples,
+            rejected_count: rejected,
+            fidelity_report: report.clone(),
+        };
+        if let Err(e) = self.store.finish(&slot.id, &end).await {
+            tracing::error!(session = %slot.id, "storing the end: {e}");
+        }
+        slot.live.set_phase(phase);
+        tracing::info!(session = %slot.id, samples, rejected, reason = %end_reason, "ended");
+        let info = pb::SessionInfo {
+            session_id: slot.id.clone(),
+            phase: phase_to_wire(phase) as i32,
+            created_at: slot.created_at.clone(),
+            ended_at: now_rfc3339(),
+            end_reason,
+            sample_count: samples,
+            rejected_count: rejected,
+            labels: Some(labels_to_wire(&slot.labels)),
+            fidelity_report_json: report,
+            recording_path: slot.recording_path.clone().unwrap_or_default(),
+            cueing_toml: slot.cueing_toml.clone(),
+            platform_toml: slot.platform_toml.clone(),
+        };
+        if let Ok(mut sessions) = self.sessions.lock() {
+            sessions.remove(&slot.id);
+        }
+        slot.done.send_replace(Some(info.clone()));
+        info
+    }
+
+    /// Parks every session (server shutdown) and waits until all have ended; refuses new ones.
+    pub async fn park_all(&self) {
+        self.shutting_down.store(true, Ordering::Relaxed);
+        let ids: Vec<String> = self
+            .sessions
+            .lock()
+            .map(|s| s.keys().cloned().collect())
+            .unwrap_or_default();
+        let ends = ids.iter().map(|id| self.end(id, ParkReason::Shutdown));
+        for result in futures::future::join_all(ends).await {
+            if let Err(e) = result {
+                tracing::warn!("parking at shutdown: {}", e.message());
+            }
+        }
+    }
+
+    /// The store.
+    pub fn store(&self) -> &Store {
+        &self.store
+    }
+}
+
+fn session_metadata(id: &str, created_at: &str, r: &Resolved) -> BTreeMap<String, String> {
+    let SessionParams {
+        nominal_rate_hz,
+        watchdog_timeout_s,
+        engage_time_s,
+        max_consecutive_rejections,
+    } = r.params;
+    BTreeMap::from([
+        ("session_id".to_owned(), id.to_owned()),
+        ("created_at".to_owned(), created_at.to_owned()),
+        ("cueing_toml".to_owned(), r.cueing_toml.clone()),
+        ("platform_toml".to_owned(), r.platform_toml.clone()),
+        ("nominal_rate_hz".to_owned(), nominal_rate_hz.to_string()),
+        (
+            "watchdog_timeout_s".to_owned(),
+            watchdog_timeout_s.to_string(),
+        ),
+        ("engage_time_s".to_owned(), engage_time_s.to_string()),
+        (
+            "max_consecutive_rejections".to_owned(),
+            max_consecutive_rejections.to_string(),
+        ),
+        ("pilot".to_owned(), r.labels.pilot.clone()),
+        ("campaign".to_owned(), r.labels.campaign.clone()),
+        ("condition".to_owned(), r.labels.condition.clone()),
+        ("task".to_owned(), r.labels.task.clone()),
+        ("notes".to_owned(), r.labels.notes.clone()),
+    ])
+}

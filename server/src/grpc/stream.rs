@@ -1,0 +1,168 @@
+//! One streaming session's task: states in, commands out, the watchdog, and parking on the
+//! server's own clock (DESIGN.md §8).
+//!
+//! Each state is answered as soon as it is computed, with its `seq`. The watchdog deadline moves
+//! only on a valid state. Commands go to the client through a bounded queue; a client that stops
+//! reading for longer than the watchdog timeout, or vanishes, breaks the stream, and the session
+//! parks on its own — other sessions never wait for it, each has its own task. Recording is a
+//! non-blocking hand-off to the writer thread.
+
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use motion_proto::v1 as pb;
+use tokio::sync::{mpsc, watch};
+use tokio::time::{Instant, MissedTickBehavior};
+use tonic::{Status, Streaming};
+
+use super::registry::Slot;
+use crate::recording::Recorder;
+use crate::session::{ParkReason, SessionCore};
+use crate::wire::{command_to_wire, sample_from_wire};
+
+/// Refused states logged one by one per session before only every hundredth is.
+const REFUSALS_LOGGED: u64 = 20;
+
+/// The status the stream ends with after parking for `reason` (`None`: ends normally, or the
+/// client is gone).
+pub fn status_for(reason: &ParkReason) -> Option<Status> {
+    let message = format!("parked: {reason}");
+    match reason {
+        ParkReason::Closed | ParkReason::StreamEnded | ParkReason::StreamBroken(_) => None,
+        ParkReason::Watchdog { .. } => Some(Status::deadline_exceeded(message)),
+        ParkReason::TooManyRejections { .. } => Some(Status::aborted(message)),
+        ParkReason::Shutdown => Some(Status::unavailable(message)),
+        ParkReason::RecordingFailed(_) => Some(Status::data_loss(message)),
+    }
+}
+
+struct Outbound {
+    tx: mpsc::Sender<Result<pb::PlatformCommand, Status>>,
+    patience: Duration,
+    gone: bool,
+}
+
+impl Outbound {
+    /// Sends a command unless the client is gone; `Err` with the reason when it just went.
+    async fn send(&mut self, command: pb::PlatformCommand) -> Result<(), ParkReason> {
+        if self.gone {
+            return Ok(());
+        }
+        match self.tx.send_timeout(Ok(command), self.patience).await {
+            Ok(()) => Ok(()),
+            Err(mpsc::error::SendTimeoutError::Timeout(_)) => {
+                self.gone = true;
+                Err(ParkReason::StreamBroken(format!(
+                    "the client read no command for {} ms",
+                    self.patience.as_millis()
+                )))
+            }
+            Err(mpsc::error::SendTimeoutError::Closed(_)) => {
+                self.gone = true;
+                Err(ParkReason::StreamBroken(
+                    "the client stopped receiving".into(),
+                ))
+            }
+        }
+    }
+}
+
+fn record(
+    recorder: &mut Option<Recorder>,
+    core: &mut SessionCore,
+    state: Option<pb::VehicleState>,
+    command: &pb::PlatformCommand,
+) {
+    let Some(r) = recorder else { return };
+    let result = match state {
+        Some(s) => r.state(s).and_then(|()| r.command(command.clone())),
+        None => r.command(command.clone()),
+    };
+    if let Err(e) = result {
+        core.start_parking(ParkReason::RecordingFailed(e.to_string()));
+    }
+}
+
+/// Runs the session until it is parked; returns it for the registry to finish.
+pub(super) async fn run(
+    slot: &Slot,
+    mut core: SessionCore,
+    mut recorder: Option<Recorder>,
+    mut inbound: Streaming<pb::VehicleState>,
+    tx: mpsc::Sender<Result<pb::PlatformCommand, Status>>,
+    mut park: watch::Receiver<Option<ParkReason>>,
+) -> (SessionCore, Option<Recorder>) {
+    let params = *core.params();
+    let watchdog = Duration::from_secs_f64(params.watchdog_timeout_s);
+    let mut out = Outbound {
+        tx,
+        patience: watchdog,
+        gone: false,
+    };
+    let mut deadline = Instant::now() + watchdog;
+    let mut last_seq = 0;
+    let mut logged = 0u64;
+    while core.park_reason().is_none() {
+        tokio::select! {
+            biased;
+            changed = park.changed() => {
+                let reason = park.borrow().clone();
+                match (changed, reason) {
+                    (Ok(()), Some(reason)) => core.start_parking(reason),
+                    (Err(_), _) => core.start_parking(ParkReason::Shutdown),
+                    _ => {}
+                }
+            }
+            next = tokio::time::timeout_at(deadline, inbound.message()) => match next {
+                Err(_) => core.start_parking(ParkReason::Watchdog { timeout_s: params.watchdog_timeout_s }),
+                Ok(Ok(None)) => core.start_parking(ParkReason::StreamEnded),
+                Ok(Err(status)) => {
+                    out.gone = true;
+                    core.start_parking(ParkReason::StreamBroken(status.message().to_owned()));
+                }
+                Ok(Ok(Some(state))) => {
+                    let Some(outcome) = core.on_sample(sample_from_wire(&state)) else { break };
+                    last_seq = state.seq;
+                    if outcome.valid {
+                        deadline = Instant::now() + watchdog;
+                    } else if let Some(reason) = &outcome.command.command.rejection {
+                        logged += 1;
+                        if logged <= REFUSALS_LOGGED || logged % 100 == 0 {
+                            tracing::warn!(session = %slot.id, seq = state.seq, refused = logged, "refused state: {reason}");
+                        }
+                    }
+                    let command = command_to_wire(state.seq, &outcome.command);
+                    let (samples, rejected) = core.counts();
+                    slot.live.samples.store(samples, Ordering::Relaxed);
+                    slot.live.rejected.store(rejected, Ordering::Relaxed);
+                    slot.live.set_phase(core.phase());
+                    record(&mut recorder, &mut core, Some(state), &command);
+                    if let Err(reason) = out.send(command).await {
+                        core.start_parking(reason);
+                    }
+                }
+            }
+        }
+    }
+    if let Some(reason) = core.park_reason() {
+        tracing::info!(session = %slot.id, "parking: {reason}");
+    }
+    slot.live.set_phase(core.phase());
+    // Parking commands on the server's own clock at the nominal rate, until at neutral.
+    let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / params.nominal_rate_hz));
+    ticker.set_missed_tick_behavior(MissedTickBehavior::Delay);
+    while let Some(phased) = core.park_tick() {
+        ticker.tick().await;
+        let command = command_to_wire(last_seq, &phased);
+        record(&mut recorder, &mut core, None, &command);
+        // A client that went away while parking changes nothing: the platform still parks.
+        let _ = out.send(command).await;
+    }
+    slot.live.set_phase(core.phase());
+    if !out.gone
+        && let Some(status) = core.park_reason().and_then(status_for)
+    {
+        let _ = out.tx.send(Err(status)).await;
+    }
+    (core, recorder)
+}
