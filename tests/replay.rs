@@ -4,8 +4,9 @@
 use std::path::PathBuf;
 
 use motion_cueing::presets::{PresetKind, find};
-use motion_cueing::{CueingConfig, Engine, PlatformConfig};
+use motion_cueing::{CueingConfig, PlatformConfig};
 use motion_server::replay::{self, ReplayError};
+use motion_server::session::{SessionCore, SessionParams};
 
 const MANEUVERS: [&str; 6] = [
     "b737_takeoff.csv",
@@ -22,17 +23,21 @@ fn maneuver(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn engine(cueing: &str, platform: &str) -> Engine {
-    Engine::new(
+fn engine(cueing: &str, platform: &str) -> SessionCore {
+    SessionCore::new(
         &CueingConfig::from_toml(find(PresetKind::Cueing, cueing).expect("preset").toml)
             .expect("valid"),
         &PlatformConfig::from_toml(find(PresetKind::Platform, platform).expect("preset").toml)
             .expect("valid"),
+        SessionParams::replay(),
     )
-    .expect("engine")
+    .expect("session")
 }
 
-fn replay_bytes(input: &[u8], engine: &mut Engine) -> Result<(Vec<u8>, Vec<u64>), ReplayError> {
+fn replay_bytes(
+    input: &[u8],
+    engine: &mut SessionCore,
+) -> Result<(Vec<u8>, Vec<u64>), ReplayError> {
     let mut out = Vec::new();
     let mut refused = Vec::new();
     replay::replay_csv(input, &mut out, engine, |line, _| refused.push(line))?;
@@ -59,7 +64,7 @@ fn every_maneuver_stays_inside_every_platform() {
             for name in MANEUVERS {
                 let input = std::fs::read(maneuver(name)).expect("bundled maneuver");
                 let mut e = engine(cueing, platform);
-                let limits = e.platform().limits;
+                let limits = e.limits();
                 let (out, refused) = replay_bytes(&input, &mut e).expect("replays");
                 assert!(refused.is_empty(), "{name}: real data is never refused");
                 let text = String::from_utf8(out).expect("utf-8");
@@ -115,6 +120,7 @@ fn a_refused_row_is_held_counted_and_reported_but_not_fatal() {
     assert_eq!(rows[3][20], "0");
     assert_ne!(rows[3][1..7], rows[1][1..7], "moves on after the refusal");
     assert_eq!(e.report().rejected, 2);
+    assert_eq!(e.counts(), (6, 2));
 }
 
 #[test]

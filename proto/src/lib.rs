@@ -11,6 +11,8 @@ pub mod v1 {
     include!(concat!(env!("OUT_DIR"), "/motion.v1.rs"));
 }
 
+pub mod csv;
+
 /// The encoded `google.protobuf.FileDescriptorSet` of every `motion/v1` file, as compiled into
 /// this build.
 pub const FILE_DESCRIPTOR_SET: &[u8] =

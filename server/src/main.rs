@@ -13,8 +13,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context as _, bail};
 use clap::{Parser, Subcommand};
-use motion_cueing::Engine;
 use motion_cueing::presets::{self, DEFAULT_CUEING, DEFAULT_PLATFORM, PresetKind};
+use motion_server::session::{SessionCore, SessionParams};
 use motion_server::{config_source, replay, report_table};
 
 /// Refused rows reported one by one on stderr before only the count is kept.
@@ -96,6 +96,9 @@ struct ReplayArgs {
     /// Also write the fidelity report as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
+    /// Blend from neutral into the washout over this time, s, as a session does (0 = none).
+    #[arg(long, default_value_t = SessionParams::default().engage_time_s)]
+    engage_time: f64,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -184,13 +187,20 @@ async fn shutdown_signal() {
 fn run_replay(args: &ReplayArgs) -> anyhow::Result<()> {
     let cueing = config_source::cueing(&args.cueing)?;
     let platform = config_source::platform(&args.platform)?;
-    let mut engine = Engine::new(&cueing, &platform)?;
+    if !(args.engage_time.is_finite() && args.engage_time >= 0.0) {
+        bail!("--engage-time {} must be a time >= 0 s", args.engage_time);
+    }
+    let params = SessionParams {
+        engage_time_s: args.engage_time,
+        ..SessionParams::replay()
+    };
+    let mut session = SessionCore::new(&cueing, &platform, params)?;
     let input =
         File::open(&args.input).with_context(|| format!("opening {}", args.input.display()))?;
     let output =
         File::create(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let mut refused = 0u64;
-    let report = replay::replay_csv(input, output, &mut engine, |line, reason| {
+    let report = replay::replay_csv(input, output, &mut session, |line, reason| {
         refused += 1;
         if refused <= REFUSALS_SHOWN {
             eprintln!("{}: line {line}: refused: {reason}", args.input.display());

@@ -28,6 +28,17 @@ pub struct SessionParams {
     pub max_consecutive_rejections: u32,
 }
 
+impl SessionParams {
+    /// A replay's: the session defaults, but consecutive refusals never park (a replay reports
+    /// every row).
+    pub fn replay() -> Self {
+        Self {
+            max_consecutive_rejections: u32::MAX,
+            ..Self::default()
+        }
+    }
+}
+
 impl Default for SessionParams {
     fn default() -> Self {
         Self {
@@ -288,6 +299,11 @@ impl SessionCore {
     /// States received and refused.
     pub fn counts(&self) -> (u64, u64) {
         (self.samples, self.rejected)
+    }
+
+    /// The platform's per-DOF limits.
+    pub fn limits(&self) -> motion_cueing::platform::Limits {
+        self.engine.platform().limits
     }
 
     /// The parameters in force.

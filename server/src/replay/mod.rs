@@ -1,18 +1,20 @@
-//! Offline replay: vehicle states from a CSV file through an engine, commands to CSV, and the
-//! fidelity report — for tuning a washout on logged data (issue #2, §4).
+//! Offline replay: vehicle states from a CSV file through a session, commands to CSV, and the
+//! fidelity report — for tuning a washout on logged data.
 //!
-//! A malformed file stops the replay with an error naming the line and column; a refused row does
-//! not: it is answered with the held command (`rejected = 1`), counted, and handed to the caller's
-//! `on_refused` so it can be reported. Same input and configuration give byte-identical output.
-
-pub mod input;
-pub mod output;
+//! The states go through exactly what a streamed session does — the wire conversion and
+//! [`SessionCore`] with its engage blend — so a replay and a live session of the same states and
+//! configuration give bit-identical commands. A malformed file stops the replay with an error
+//! naming the line and column; a refused row does not: it is answered with the held command
+//! (`rejected = 1`), counted, and handed to the caller's `on_refused` so it can be reported.
+//! A replay ends with the last row: it neither waits for a watchdog nor parks.
 
 use std::io::{Read, Write};
 
-use motion_cueing::{Engine, FidelityReport, RejectReason};
+use motion_cueing::{FidelityReport, RejectReason};
+use motion_proto::csv::{self, CsvError, CsvStates};
 
-pub use input::{CsvError, CsvSamples};
+use crate::session::SessionCore;
+use crate::wire::{command_to_wire, sample_from_wire};
 
 /// Why a replay stopped.
 #[derive(Debug, thiserror::Error)]
@@ -25,24 +27,28 @@ pub enum ReplayError {
     Output(std::io::Error),
 }
 
-/// Replays every row of `input` through `engine`, writing one command row per input row to
+/// Replays every row of `input` through `session`, writing one command row per input row to
 /// `output`. Returns the fidelity report.
 pub fn replay_csv(
     input: impl Read,
     output: impl Write,
-    engine: &mut Engine,
+    session: &mut SessionCore,
     mut on_refused: impl FnMut(u64, &RejectReason),
 ) -> Result<FidelityReport, ReplayError> {
-    let mut samples = CsvSamples::new(input)?;
+    let mut states = CsvStates::new(input)?;
     let mut out = std::io::BufWriter::new(output);
-    output::write_header(&mut out).map_err(ReplayError::Output)?;
-    while let Some((line, sample)) = samples.next_sample()? {
-        let command = engine.step(&sample);
-        if let Some(reason) = &command.rejection {
+    csv::write_header(&mut out).map_err(ReplayError::Output)?;
+    while let Some((line, state)) = states.next_state()? {
+        // A replay never parks (no watchdog, and consecutive refusals are only reported).
+        let Some(outcome) = session.on_sample(sample_from_wire(&state)) else {
+            break;
+        };
+        if let Some(reason) = &outcome.command.command.rejection {
             on_refused(line, reason);
         }
-        output::write_row(&mut out, &command).map_err(ReplayError::Output)?;
+        csv::write_row(&mut out, &command_to_wire(state.seq, &outcome.command))
+            .map_err(ReplayError::Output)?;
     }
     out.flush().map_err(ReplayError::Output)?;
-    Ok(engine.report())
+    Ok(session.report())
 }

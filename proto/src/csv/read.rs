@@ -1,15 +1,15 @@
-//! Reading vehicle states from CSV.
+//! Reading vehicle states from CSV, the interchange format of logged maneuvers.
 //!
 //! A header row names the columns, in any order: `t,fx,fy,fz,p,q,r` are required;
 //! `phi,theta,psi,on_ground,ground_speed,task_error` are optional (the attitude is used only when
 //! all three angles are present). Units and axes as in `client/maneuvers/README.md`. A field that
 //! is not a number, a missing required column or a short row is a malformed file: the error names
-//! the line and the column. `NaN` and `inf` *are* numbers — such a row reaches the engine, which
-//! refuses and counts it.
+//! the line and the column. `NaN` and `inf` *are* numbers — such a row is a state the service
+//! refuses and counts. Each row becomes a `VehicleState` whose `seq` is its row index (from 0).
 
 use std::io::Read;
 
-use motion_cueing::VehicleSample;
+use crate::v1::{EulerAngles, Vector3, VehicleState};
 
 /// A CSV file that cannot be read as vehicle states.
 #[derive(Debug, thiserror::Error)]
@@ -60,13 +60,14 @@ struct Columns {
 }
 
 /// Vehicle states read one row at a time.
-pub struct CsvSamples<R: Read> {
+pub struct CsvStates<R: Read> {
     reader: csv::Reader<R>,
     columns: Columns,
     record: csv::StringRecord,
+    seq: u64,
 }
 
-impl<R: Read> CsvSamples<R> {
+impl<R: Read> CsvStates<R> {
     /// Reads and checks the header.
     pub fn new(input: R) -> Result<Self, CsvError> {
         let mut reader = csv::ReaderBuilder::new()
@@ -89,11 +90,12 @@ impl<R: Read> CsvSamples<R> {
             reader,
             columns: Columns { required, optional },
             record: csv::StringRecord::new(),
+            seq: 0,
         })
     }
 
     /// The next state and its 1-based line, or `None` at the end.
-    pub fn next_sample(&mut self) -> Result<Option<(u64, VehicleSample)>, CsvError> {
+    pub fn next_state(&mut self) -> Result<Option<(u64, VehicleState)>, CsvError> {
         let more = self.reader.read_record(&mut self.record).map_err(|error| {
             let line = error.position().map_or(0, |p| p.line());
             CsvError::Csv { line, error }
@@ -131,7 +133,7 @@ impl<R: Read> CsvSamples<R> {
             optional_number(1)?,
             optional_number(2)?,
         ) {
-            (Some(phi), Some(theta), Some(psi)) => Some([phi, theta, psi]),
+            (Some(roll), Some(pitch), Some(yaw)) => Some(EulerAngles { roll, pitch, yaw }),
             _ => None,
         };
         let on_ground = match c.optional[3].and_then(|i| self.record.get(i)) {
@@ -145,16 +147,27 @@ impl<R: Read> CsvSamples<R> {
                 });
             }
         };
-        let sample = VehicleSample {
+        let state = VehicleState {
+            seq: self.seq,
             time_s: r[0],
-            specific_force: [r[1], r[2], r[3]].into(),
-            angular_velocity: [r[4], r[5], r[6]].into(),
+            specific_force: Some(Vector3 {
+                x: r[1],
+                y: r[2],
+                z: r[3],
+            }),
+            angular_velocity: Some(Vector3 {
+                x: r[4],
+                y: r[5],
+                z: r[6],
+            }),
+            angular_acceleration: None,
             attitude,
             on_ground,
-            ground_speed_m_s: optional_number(4)?.unwrap_or(0.0),
+            ground_speed: optional_number(4)?.unwrap_or(0.0),
             task_error: optional_number(5)?,
         };
-        Ok(Some((line, sample)))
+        self.seq += 1;
+        Ok(Some((line, state)))
     }
 }
 
@@ -162,10 +175,10 @@ impl<R: Read> CsvSamples<R> {
 mod tests {
     use super::*;
 
-    fn all(text: &str) -> Result<Vec<(u64, VehicleSample)>, CsvError> {
-        let mut samples = CsvSamples::new(text.as_bytes())?;
+    fn all(text: &str) -> Result<Vec<(u64, VehicleState)>, CsvError> {
+        let mut states = CsvStates::new(text.as_bytes())?;
         let mut out = Vec::new();
-        while let Some(s) = samples.next_sample()? {
+        while let Some(s) = states.next_state()? {
             out.push(s);
         }
         Ok(out)
@@ -174,11 +187,33 @@ mod tests {
     #[test]
     fn columns_in_any_order_with_optional_ones() {
         let rows = all("r,q,p,fz,fy,fx,t,on_ground,phi,theta,psi\n0.3,0.2,0.1,-9.8,0.5,1.5,0.0,1,0.01,0.02,0.03\n").expect("valid");
-        let (line, s) = rows[0];
-        assert_eq!(line, 2);
-        assert_eq!(s.specific_force.as_slice(), [1.5, 0.5, -9.8]);
-        assert_eq!(s.angular_velocity.as_slice(), [0.1, 0.2, 0.3]);
-        assert_eq!(s.attitude, Some([0.01, 0.02, 0.03]));
+        let (line, s) = &rows[0];
+        assert_eq!(*line, 2);
+        assert_eq!(s.seq, 0);
+        assert_eq!(
+            s.specific_force,
+            Some(Vector3 {
+                x: 1.5,
+                y: 0.5,
+                z: -9.8
+            })
+        );
+        assert_eq!(
+            s.angular_velocity,
+            Some(Vector3 {
+                x: 0.1,
+                y: 0.2,
+                z: 0.3
+            })
+        );
+        assert_eq!(
+            s.attitude,
+            Some(EulerAngles {
+                roll: 0.01,
+                pitch: 0.02,
+                yaw: 0.03
+            })
+        );
         assert!(s.on_ground);
     }
 
@@ -215,6 +250,13 @@ mod tests {
     #[test]
     fn nan_is_a_number_for_the_engine_to_refuse() {
         let rows = all("t,fx,fy,fz,p,q,r\n0,NaN,0,-9.8,0,0,inf\n").expect("parses");
-        assert!(rows[0].1.specific_force.x.is_nan() && rows[0].1.angular_velocity.z.is_infinite());
+        let state = &rows[0].1;
+        assert!(state.specific_force.as_ref().is_some_and(|f| f.x.is_nan()));
+        assert!(
+            state
+                .angular_velocity
+                .as_ref()
+                .is_some_and(|w| w.z.is_infinite())
+        );
     }
 }

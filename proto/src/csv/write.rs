@@ -9,7 +9,7 @@
 
 use std::io::Write;
 
-use motion_cueing::Command;
+use crate::v1::PlatformCommand;
 
 /// The output header.
 pub const HEADER: &str = "t,x,y,z,roll,pitch,yaw,l1,l2,l3,l4,l5,l6,sim_fx,sim_fy,sim_fz,sim_p,sim_q,sim_r,limited,rejected";
@@ -19,17 +19,24 @@ pub fn write_header(out: &mut impl Write) -> std::io::Result<()> {
     writeln!(out, "{HEADER}")
 }
 
-/// Writes one command row.
-pub fn write_row(out: &mut impl Write, c: &Command) -> std::io::Result<()> {
+/// Writes one command row. Missing messages write zeros; leg lengths beyond the sixth are
+/// dropped and missing ones left empty (other kinematics name their own columns).
+pub fn write_row(out: &mut impl Write, c: &PlatformCommand) -> std::io::Result<()> {
     write!(out, "{}", c.time_s)?;
-    let values = c
-        .pose
-        .iter()
-        .chain(&c.actuators_m)
-        .chain(c.cues.specific_force.iter())
-        .chain(c.cues.angular_velocity.iter());
-    for v in values {
+    let pose = c.pose.unwrap_or_default();
+    for v in [pose.x, pose.y, pose.z, pose.roll, pose.pitch, pose.yaw] {
         write!(out, ",{v}")?;
     }
-    writeln!(out, ",{},{}", c.flags.0, u8::from(c.rejection.is_some()))
+    for i in 0..6 {
+        match c.actuator_lengths_m.get(i) {
+            Some(v) => write!(out, ",{v}")?,
+            None => write!(out, ",")?,
+        }
+    }
+    let force = c.simulated_specific_force.unwrap_or_default();
+    let rate = c.simulated_angular_velocity.unwrap_or_default();
+    for v in [force.x, force.y, force.z, rate.x, rate.y, rate.z] {
+        write!(out, ",{v}")?;
+    }
+    writeln!(out, ",{},{}", c.limit_flags, u8::from(c.rejected))
 }
