@@ -158,9 +158,9 @@ mod tests {
 
     #[test]
     fn defaults_fill_an_empty_request() {
-        let r = resolve(pb::OpenSessionRequest::default())
-            .ok()
-            .expect("valid");
+        let Ok(r) = resolve(pb::OpenSessionRequest::default()) else {
+            panic!("an empty request is valid")
+        };
         assert_eq!(r.params, SessionParams::default());
         assert!(r.record);
         assert!(r.cueing_toml.contains("Machado"), "moog-mb-e preset");

@@ -127,7 +127,7 @@ pub(super) async fn run(
                         deadline = Instant::now() + watchdog;
                     } else if let Some(reason) = &outcome.command.command.rejection {
                         logged += 1;
-                        if logged <= REFUSALS_LOGGED || logged % 100 == 0 {
+                        if logged <= REFUSALS_LOGGED || logged.is_multiple_of(100) {
                             tracing::warn!(session = %slot.id, seq = state.seq, refused = logged, "refused state: {reason}");
                         }
                     }
