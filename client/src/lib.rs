@@ -1,12 +1,196 @@
 //! `motion-client`: the client side of the motion-cueing service.
 //!
-//! It speaks only the wire contract ([`motion_proto`]) and never depends on the server. This
-//! first version carries the contract's types and the helpers a simulator needs to fill them in
-//! SI units; the streaming clients (gRPC, Zenoh) build on them.
+//! It speaks only the wire contract ([`motion_proto`]) and never depends on the server. A
+//! [`Client`] connects to a server, opens a session, streams vehicle states and receives platform
+//! commands as an async stream, and closes the session:
+//!
+//! ```no_run
+//! # async fn demo() -> Result<(), motion_client::ClientError> {
+//! use motion_client::{Client, v1};
+//! let mut client = Client::connect("http://127.0.0.1:50051").await?;
+//! let session = client.open(v1::OpenSessionRequest::default()).await?;
+//! let (states, mut commands) = client.stream(&session.session_id).await?;
+//! states.send(motion_client::vehicle_state(0, 0.0, [0.0, 0.0, -9.81], [0.0; 3])).await?;
+//! let first = commands.message().await?;
+//! drop(states); // ends the stream: the session parks
+//! let summary = client.close(&session.session_id).await?;
+//! # Ok(()) }
+//! ```
 
-pub use motion_proto::v1;
+pub mod maneuver;
 
+pub use motion_proto::{csv, v1};
+
+use motion_proto::v1::motion_cueing_client::MotionCueingClient;
+use tokio::sync::mpsc;
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::transport::Channel;
 use v1::{Vector3, VehicleState};
+
+/// Request metadata key carrying the session id on `StreamSession`.
+pub const SESSION_ID_METADATA: &str = "motion-session-id";
+
+/// States queued toward the server before `send` waits.
+pub const STATE_QUEUE: usize = 256;
+
+/// A client failure.
+#[derive(Debug, thiserror::Error)]
+pub enum ClientError {
+    /// The server could not be reached.
+    #[error("connecting to {url}: {error}")]
+    Connect {
+        /// The server.
+        url: String,
+        /// Why.
+        error: tonic::transport::Error,
+    },
+    /// The server answered with an error status.
+    #[error("{call}: {code:?}: {message}", code = status.code(), message = status.message())]
+    Rpc {
+        /// The call, e.g. `OpenSession`.
+        call: &'static str,
+        /// The status.
+        status: tonic::Status,
+    },
+    /// The server address is not a URL.
+    #[error("`{0}` is not a server URL (e.g. http://127.0.0.1:50051)")]
+    InvalidUrl(String),
+    /// The session id cannot travel in metadata.
+    #[error("session id `{0}` is not valid metadata")]
+    SessionId(String),
+    /// The state stream is closed (the session parked or the connection dropped).
+    #[error("the state stream is closed")]
+    StreamClosed,
+}
+
+impl ClientError {
+    /// The gRPC status, if the server sent one.
+    pub fn status(&self) -> Option<&tonic::Status> {
+        match self {
+            ClientError::Rpc { status, .. } => Some(status),
+            _ => None,
+        }
+    }
+}
+
+impl From<tonic::Status> for ClientError {
+    fn from(status: tonic::Status) -> Self {
+        ClientError::Rpc {
+            call: "StreamSession",
+            status,
+        }
+    }
+}
+
+/// The sending half of a session's stream: states go out in order.
+#[derive(Debug, Clone)]
+pub struct StateSender(mpsc::Sender<VehicleState>);
+
+impl StateSender {
+    /// Sends a state (waits while the queue toward the server is full).
+    pub async fn send(&self, state: VehicleState) -> Result<(), ClientError> {
+        self.0
+            .send(state)
+            .await
+            .map_err(|_| ClientError::StreamClosed)
+    }
+}
+
+/// The receiving half: one command per state, then parking commands, then the end (with the
+/// status that says why the session parked, when it was not the client's doing).
+pub type CommandStream = tonic::Streaming<v1::PlatformCommand>;
+
+/// A connection to a motion-cueing server.
+#[derive(Debug, Clone)]
+pub struct Client {
+    inner: MotionCueingClient<Channel>,
+}
+
+impl Client {
+    /// Connects to `url`, e.g. `http://127.0.0.1:50051`.
+    pub async fn connect(url: impl Into<String>) -> Result<Self, ClientError> {
+        let url = url.into();
+        let channel = Channel::from_shared(url.clone())
+            .map_err(|_| ClientError::InvalidUrl(url.clone()))?
+            .tcp_nodelay(true)
+            .connect()
+            .await
+            .map_err(|error| ClientError::Connect { url, error })?;
+        Ok(Self {
+            inner: MotionCueingClient::new(channel),
+        })
+    }
+
+    /// Opens a session.
+    pub async fn open(
+        &mut self,
+        request: v1::OpenSessionRequest,
+    ) -> Result<v1::OpenSessionResponse, ClientError> {
+        let response =
+            self.inner
+                .open_session(request)
+                .await
+                .map_err(|status| ClientError::Rpc {
+                    call: "OpenSession",
+                    status,
+                })?;
+        Ok(response.into_inner())
+    }
+
+    /// Starts streaming a session: states go into the sender, commands come out of the stream.
+    pub async fn stream(
+        &mut self,
+        session_id: &str,
+    ) -> Result<(StateSender, CommandStream), ClientError> {
+        let (tx, rx) = mpsc::channel(STATE_QUEUE);
+        let mut request = tonic::Request::new(ReceiverStream::new(rx));
+        let value = session_id
+            .parse()
+            .map_err(|_| ClientError::SessionId(session_id.to_owned()))?;
+        request.metadata_mut().insert(SESSION_ID_METADATA, value);
+        let response =
+            self.inner
+                .stream_session(request)
+                .await
+                .map_err(|status| ClientError::Rpc {
+                    call: "StreamSession",
+                    status,
+                })?;
+        Ok((StateSender(tx), response.into_inner()))
+    }
+
+    /// Closes a session (parking it if it moves) and returns its summary.
+    pub async fn close(&mut self, session_id: &str) -> Result<v1::SessionInfo, ClientError> {
+        let request = v1::CloseSessionRequest {
+            session_id: session_id.to_owned(),
+        };
+        let response =
+            self.inner
+                .close_session(request)
+                .await
+                .map_err(|status| ClientError::Rpc {
+                    call: "CloseSession",
+                    status,
+                })?;
+        Ok(response.into_inner())
+    }
+
+    /// The state of a session.
+    pub async fn get(&mut self, session_id: &str) -> Result<v1::SessionInfo, ClientError> {
+        let request = v1::GetSessionRequest {
+            session_id: session_id.to_owned(),
+        };
+        let response =
+            self.inner
+                .get_session(request)
+                .await
+                .map_err(|status| ClientError::Rpc {
+                    call: "GetSession",
+                    status,
+                })?;
+        Ok(response.into_inner())
+    }
+}
 
 /// A vehicle state from SI values in vehicle body axes (x forward, y right, z down):
 /// `specific_force` `f = a − g` in m/s² (`[0, 0, −9.81]` at rest) and `angular_velocity`
@@ -52,5 +236,17 @@ mod tests {
             })
         );
         assert_eq!(s.task_error, None);
+    }
+
+    #[tokio::test]
+    async fn a_server_that_is_not_there_is_named() {
+        let err = Client::connect("http://127.0.0.1:1")
+            .await
+            .expect_err("nothing listens on port 1");
+        assert!(
+            err.to_string()
+                .starts_with("connecting to http://127.0.0.1:1"),
+            "{err}"
+        );
     }
 }

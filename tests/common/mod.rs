@@ -1,0 +1,217 @@
+//! A real server in-process on 127.0.0.1:0 with its own data directory, and helpers.
+#![allow(dead_code)]
+
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use motion_client::{Client, v1};
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+
+/// The bundled maneuver `name`.
+pub fn maneuver(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("client/maneuvers")
+        .join(name)
+}
+
+/// A fresh directory under the target dir, removed on drop.
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    pub fn new(name: &str) -> Self {
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+            .join(format!("{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        Self(dir)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A running server; stops (parking its sessions) when `stop` is awaited or it is dropped.
+pub struct TestServer {
+    pub addr: SocketAddr,
+    pub data: TempDir,
+    shutdown: Option<oneshot::Sender<()>>,
+    task: Option<JoinHandle<()>>,
+}
+
+impl TestServer {
+    /// Starts a server and waits until it answers.
+    pub async fn start(name: &str) -> Self {
+        let data = TempDir::new(name);
+        Self::start_in(data).await
+    }
+
+    pub async fn start_in(data: TempDir) -> Self {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("binds");
+        let addr = listener.local_addr().expect("address");
+        let (tx, rx) = oneshot::channel();
+        let dir = data.0.clone();
+        let task = tokio::spawn(async move {
+            motion_server::server::run(&dir, listener, async {
+                let _ = rx.await;
+            })
+            .await
+            .expect("serves");
+        });
+        let server = Self {
+            addr,
+            data,
+            shutdown: Some(tx),
+            task: Some(task),
+        };
+        // Readiness: poll until a call succeeds (a NOT_FOUND answer means it serves).
+        for _ in 0..200 {
+            if let Ok(mut c) = Client::connect(server.url()).await
+                && c.get("readiness")
+                    .await
+                    .err()
+                    .and_then(|e| e.status().map(|s| s.code()))
+                    == Some(tonic::Code::NotFound)
+            {
+                return server;
+            }
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        panic!("server did not come up");
+    }
+
+    pub fn url(&self) -> String {
+        format!("http://{}", self.addr)
+    }
+
+    pub async fn client(&self) -> Client {
+        Client::connect(self.url()).await.expect("connects")
+    }
+
+    pub fn data_dir(&self) -> &Path {
+        &self.data.0
+    }
+
+    /// Stops the server (as Ctrl-C would) and waits for it; returns the data directory.
+    pub async fn stop(mut self) -> TempDir {
+        if let Some(tx) = self.shutdown.take() {
+            let _ = tx.send(());
+        }
+        if let Some(task) = self.task.take() {
+            task.await.expect("server task");
+        }
+        let data = std::mem::replace(&mut self.data, TempDir(PathBuf::new()));
+        std::mem::forget(self);
+        data
+    }
+}
+
+impl Drop for TestServer {
+    fn drop(&mut self) {
+        if let Some(tx) = self.shutdown.take() {
+            let _ = tx.send(());
+        }
+    }
+}
+
+/// An open request with preset names.
+pub fn open_request(cueing: &str, platform: &str) -> v1::OpenSessionRequest {
+    let preset = |name: &str| {
+        Some(v1::ConfigSource {
+            source: Some(v1::config_source::Source::Preset(name.to_owned())),
+        })
+    };
+    v1::OpenSessionRequest {
+        cueing: preset(cueing),
+        platform: preset(platform),
+        nominal_rate_hz: 200.0,
+        ..Default::default()
+    }
+}
+
+/// What streaming a whole maneuver gave back.
+pub struct Streamed {
+    /// Commands answering states, in order.
+    pub answers: Vec<v1::PlatformCommand>,
+    /// Parking commands after the last answer.
+    pub parking: Vec<v1::PlatformCommand>,
+    /// The status the stream ended with (`Ok` for a normal end).
+    pub end: Result<(), tonic::Status>,
+}
+
+/// Streams `states` (pipelined: sending and receiving at once), then ends the stream and reads
+/// every command until the server ends it.
+pub async fn stream_all(
+    client: &mut Client,
+    session_id: &str,
+    states: Vec<v1::VehicleState>,
+) -> Streamed {
+    let (tx, mut commands) = client.stream(session_id).await.expect("streams");
+    let count = states.len();
+    let sender = tokio::spawn(async move {
+        for s in states {
+            if tx.send(s).await.is_err() {
+                break;
+            }
+        }
+    });
+    let mut answers = Vec::with_capacity(count);
+    let mut parking = Vec::new();
+    let end = loop {
+        match commands.message().await {
+            Ok(Some(c))
+                if answers.len() < count
+                    && c.phase != v1::Phase::Parking as i32
+                    && c.phase != v1::Phase::Parked as i32 =>
+            {
+                answers.push(c)
+            }
+            Ok(Some(c)) => parking.push(c),
+            Ok(None) => break Ok(()),
+            Err(status) => break Err(status),
+        }
+    };
+    sender.await.expect("sender");
+    Streamed {
+        answers,
+        parking,
+        end,
+    }
+}
+
+/// The replay CSV of `commands`.
+pub fn csv_of(commands: &[v1::PlatformCommand]) -> Vec<u8> {
+    let mut out = Vec::new();
+    motion_proto::csv::write_header(&mut out).expect("writes");
+    for c in commands {
+        motion_proto::csv::write_row(&mut out, c).expect("writes");
+    }
+    out
+}
+
+/// What `motion-server replay` writes for `input` with these presets and the session defaults.
+pub fn replay_csv(input: &Path, cueing: &str, platform: &str) -> Vec<u8> {
+    use motion_cueing::presets::{PresetKind, find};
+    let mut session = motion_server::session::SessionCore::new(
+        &motion_cueing::CueingConfig::from_toml(
+            find(PresetKind::Cueing, cueing).expect("preset").toml,
+        )
+        .expect("valid"),
+        &motion_cueing::PlatformConfig::from_toml(
+            find(PresetKind::Platform, platform).expect("preset").toml,
+        )
+        .expect("valid"),
+        motion_server::session::SessionParams::replay(),
+    )
+    .expect("session");
+    let mut out = Vec::new();
+    let file = std::fs::File::open(input).expect("maneuver");
+    motion_server::replay::replay_csv(file, &mut out, &mut session, |_, _| {}).expect("replays");
+    out
+}
