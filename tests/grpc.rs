@@ -122,3 +122,345 @@ async fn two_sessions_with_different_configs_do_not_interfere() {
         );
     }
 }
+
+/// Polls GetSession until the session has ended (bounded).
+async fn ended(client: &mut motion_client::Client, id: &str) -> v1::SessionInfo {
+    for _ in 0..500 {
+        let info = client.get(id).await.expect("known");
+        if !info.ended_at.is_empty() {
+            return info;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+    }
+    panic!("session {id} did not end");
+}
+
+fn inside_stewart_limits(c: &v1::PlatformCommand) {
+    let pose = c.pose.expect("pose");
+    let v = c.velocity.expect("velocity");
+    let limits = [
+        0.65,
+        0.59,
+        0.52,
+        20.8_f64.to_radians(),
+        21.3_f64.to_radians(),
+        20.0_f64.to_radians(),
+    ];
+    let values = [pose.x, pose.y, pose.z, pose.roll, pose.pitch, pose.yaw];
+    assert!(
+        values.iter().zip(limits).all(|(p, l)| p.abs() <= l),
+        "{pose:?}"
+    );
+    let speeds = [v.x, v.y, v.z, v.roll, v.pitch, v.yaw];
+    let speed_limits = [
+        0.8,
+        0.8,
+        0.8,
+        34.4_f64.to_radians(),
+        34.4_f64.to_radians(),
+        34.4_f64.to_radians(),
+    ];
+    assert!(
+        speeds.iter().zip(speed_limits).all(|(s, l)| s.abs() <= l),
+        "{v:?}"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
+    let server = TestServer::start("grpc-watchdog").await;
+    let mut client = server.client().await;
+    let mut request = open_request("moog-mb-e", "stewart-utias");
+    request.nominal_rate_hz = 100.0;
+    request.watchdog_timeout_ms = 100;
+    let opened = client.open(request).await.expect("opens");
+    let states = read_maneuver::read(&maneuver("b737_takeoff.csv")).expect("reads");
+    let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
+    // 4 s of the take-off (the platform is tilted), then silence with the stream still open.
+    for s in states.iter().take(800) {
+        tx.send(s.clone()).await.expect("sends");
+        let c = commands.message().await.expect("answer").expect("answer");
+        assert_eq!(c.seq, s.seq);
+    }
+    let last_time = states[799].time_s;
+    let mut parking = Vec::new();
+    let end = loop {
+        match commands.message().await {
+            Ok(Some(c)) => parking.push(c),
+            Ok(None) => break None,
+            Err(status) => break Some(status),
+        }
+    };
+    let status = end.expect("the stream ends with a status");
+    assert_eq!(status.code(), tonic::Code::DeadlineExceeded);
+    assert_eq!(
+        status.message(),
+        "parked: watchdog: no valid state for 100 ms"
+    );
+    // Parking commands: at the nominal rate (10 ms of simulated time apart), inside the envelope,
+    // ending at neutral.
+    assert!(
+        parking.len() > 10,
+        "parked over several ticks: {}",
+        parking.len()
+    );
+    for (k, c) in parking.iter().enumerate() {
+        let expected = last_time + (k as f64 + 1.0) * 0.01;
+        assert!(
+            (c.time_s - expected).abs() < 1e-9,
+            "tick {k}: {} vs {expected}",
+            c.time_s
+        );
+        inside_stewart_limits(c);
+    }
+    let last = parking.last().expect("parked");
+    assert_eq!(
+        (last.phase, last.pose),
+        (v1::Phase::Parked as i32, Some(v1::Dof6::default()))
+    );
+    drop(tx);
+    let info = ended(&mut client, &opened.session_id).await;
+    assert_eq!(info.end_reason, "watchdog: no valid state for 100 ms");
+    let recording = motion_server::recording::read(&server.data_dir().join(&info.recording_path))
+        .expect("recording");
+    assert_eq!(
+        recording.commands.len(),
+        800 + parking.len(),
+        "parking is recorded"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_disconnects_mid_stream_gets_its_session_parked_and_recorded() {
+    let server = TestServer::start("grpc-disconnect").await;
+    let mut client = server.client().await;
+    let opened = client
+        .open(open_request("moog-mb-e", "stewart-utias"))
+        .await
+        .expect("opens");
+    let states = read_maneuver::read(&maneuver("b747_turn_entries.csv")).expect("reads");
+    {
+        // The simulator reaches the server through a TCP relay that the test cuts, as a crash or
+        // a pulled cable would: the connection goes away with the stream open.
+        let relay = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("binds");
+        let relay_addr = relay.local_addr().expect("address");
+        let target = server.addr;
+        let relay_task = tokio::spawn(async move {
+            let (mut inbound, _) = relay.accept().await.expect("accepts");
+            let mut outbound = tokio::net::TcpStream::connect(target)
+                .await
+                .expect("connects");
+            let _ = tokio::io::copy_bidirectional(&mut inbound, &mut outbound).await;
+        });
+        let mut streaming = motion_client::Client::connect(format!("http://{relay_addr}"))
+            .await
+            .expect("connects");
+        let (tx, mut commands) = streaming.stream(&opened.session_id).await.expect("streams");
+        for s in states.iter().take(1000) {
+            tx.send(s.clone()).await.expect("sends");
+            commands.message().await.expect("answer").expect("answer");
+        }
+        relay_task.abort();
+        let _ = relay_task.await;
+        // Nothing of the client's may end the stream politely afterwards.
+        std::mem::forget((tx, commands, streaming));
+    }
+    let info = ended(&mut client, &opened.session_id).await;
+    assert!(
+        info.end_reason.starts_with("the stream broke"),
+        "{}",
+        info.end_reason
+    );
+    assert_eq!(info.phase, v1::Phase::Parked as i32);
+    assert_eq!(info.sample_count, 1000);
+    let recording = motion_server::recording::read(&server.data_dir().join(&info.recording_path))
+        .expect("recording");
+    assert_eq!(recording.states.len(), 1000);
+    let last = recording.commands.last().expect("commands");
+    assert_eq!(
+        (last.phase, last.pose),
+        (v1::Phase::Parked as i32, Some(v1::Dof6::default())),
+        "parked to neutral"
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_input_gets_the_documented_answers() {
+    let server = TestServer::start("grpc-bad").await;
+    let mut client = server.client().await;
+
+    // Invalid configurations and parameters: INVALID_ARGUMENT naming the field.
+    let mut bad = open_request("moog-mb-e", "stewart-utias");
+    bad.platform = Some(v1::ConfigSource {
+        source: Some(v1::config_source::Source::Toml(
+            "kind = \"hexapod\"\n[limits]\n".into(),
+        )),
+    });
+    let err = client.open(bad).await.expect_err("invalid platform");
+    let status = err.status().expect("status");
+    assert_eq!(status.code(), tonic::Code::InvalidArgument);
+    assert!(
+        status.message().starts_with("platform: "),
+        "{}",
+        status.message()
+    );
+    let mut bad = open_request("moog-mb-e", "stewart-utias");
+    bad.engage_time_s = Some(-1.0);
+    let status = client
+        .open(bad)
+        .await
+        .expect_err("negative engage")
+        .status()
+        .cloned()
+        .expect("status");
+    assert_eq!(
+        (status.code(), status.message()),
+        (
+            tonic::Code::InvalidArgument,
+            "engage_time_s = -1 is out of range [0, 60]"
+        )
+    );
+
+    // Unknown session: NOT_FOUND; missing metadata: INVALID_ARGUMENT.
+    let err = client
+        .stream("00000000-0000-0000-0000-000000000000")
+        .await
+        .expect_err("unknown");
+    assert_eq!(
+        err.status().map(tonic::Status::code),
+        Some(tonic::Code::NotFound)
+    );
+    assert_eq!(
+        client
+            .get("nope")
+            .await
+            .expect_err("unknown")
+            .status()
+            .map(tonic::Status::code),
+        Some(tonic::Code::NotFound)
+    );
+    let mut raw = v1::motion_cueing_client::MotionCueingClient::connect(server.url())
+        .await
+        .expect("connects");
+    let no_metadata = raw
+        .stream_session(futures::stream::empty::<v1::VehicleState>())
+        .await
+        .expect_err("no metadata");
+    assert_eq!(no_metadata.code(), tonic::Code::InvalidArgument);
+    assert_eq!(
+        no_metadata.message(),
+        "metadata `motion-session-id` is required"
+    );
+
+    // Bad states are held, flagged and counted; the session goes on.
+    let opened = client
+        .open(open_request("moog-mb-e", "stewart-utias"))
+        .await
+        .expect("opens");
+    let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
+    let second = client
+        .clone()
+        .stream(&opened.session_id)
+        .await
+        .expect_err("one stream per session");
+    assert_eq!(
+        second.status().map(tonic::Status::code),
+        Some(tonic::Code::FailedPrecondition)
+    );
+    let mut seq = 0;
+    let mut send = |time_s: f64, fx: f64| {
+        seq += 1;
+        motion_client::vehicle_state(seq, time_s, [fx, 0.0, -9.81], [0.0, 0.05, 0.0])
+    };
+    let script = [
+        (send(0.000, 0.5), None),
+        (send(0.005, 0.5), None),
+        (
+            send(0.010, f64::NAN),
+            Some("specific_force.x = NaN is not finite"),
+        ),
+        (
+            send(0.015, 1e9),
+            Some("|specific_force| = 1000000000.0000001 exceeds the bound 100"),
+        ),
+        (
+            send(0.005, 0.5),
+            Some("time_s = 0.005 does not increase past the previous sample's 0.015"),
+        ),
+        (send(0.020, 0.5), None),
+    ];
+    let mut held = None;
+    for (state, refusal) in script {
+        tx.send(state.clone()).await.expect("sends");
+        let c = commands.message().await.expect("answer").expect("answer");
+        assert_eq!(c.seq, state.seq);
+        assert_eq!(c.rejected, refusal.is_some());
+        match refusal {
+            Some(reason) => {
+                assert_eq!(c.reject_reason, reason);
+                assert_eq!(c.pose, held, "holds the last safe pose");
+            }
+            None => held = c.pose,
+        }
+    }
+    drop(tx);
+    while let Ok(Some(_)) = commands.message().await {}
+    let info = client.close(&opened.session_id).await.expect("closes");
+    assert_eq!((info.sample_count, info.rejected_count), (6, 3));
+    assert_eq!(
+        info.end_reason, "the client ended its stream",
+        "isolated bad states do not end it"
+    );
+    // An ended session cannot stream again.
+    let again = client.stream(&opened.session_id).await.expect_err("ended");
+    assert_eq!(
+        again.status().map(tonic::Status::code),
+        Some(tonic::Code::FailedPrecondition)
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn consecutive_bad_states_park_the_session_with_aborted() {
+    let server = TestServer::start("grpc-rejections").await;
+    let mut client = server.client().await;
+    let opened = client
+        .open(open_request("moog-mb-e", "stewart-utias"))
+        .await
+        .expect("opens");
+    let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
+    for k in 0..20u64 {
+        let fx = if k < 5 { 0.5 } else { f64::INFINITY };
+        tx.send(motion_client::vehicle_state(
+            k,
+            k as f64 * 0.005,
+            [fx, 0.0, -9.81],
+            [0.0; 3],
+        ))
+        .await
+        .expect("sends");
+    }
+    let mut answered = 0;
+    let status = loop {
+        match commands.message().await {
+            Ok(Some(c))
+                if c.phase != v1::Phase::Parking as i32 && c.phase != v1::Phase::Parked as i32 =>
+            {
+                answered += 1
+            }
+            Ok(Some(_)) => {}
+            Ok(None) => panic!("ends with a status"),
+            Err(status) => break status,
+        }
+    };
+    assert_eq!(
+        answered, 15,
+        "5 good and 10 bad states answered, then parked"
+    );
+    assert_eq!(status.code(), tonic::Code::Aborted);
+    assert_eq!(
+        status.message(),
+        "parked: 10 consecutive bad states, the last: specific_force.x = inf is not finite"
+    );
+}
