@@ -178,7 +178,7 @@ async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
     let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
     // 4 s of the take-off (the platform is tilted), then silence with the stream still open.
     for s in states.iter().take(800) {
-        tx.send(s.clone()).await.expect("sends");
+        tx.send(*s).await.expect("sends");
         let c = commands.message().await.expect("answer").expect("answer");
         assert_eq!(c.seq, s.seq);
     }
@@ -259,7 +259,7 @@ async fn a_client_that_disconnects_mid_stream_gets_its_session_parked_and_record
             .expect("connects");
         let (tx, mut commands) = streaming.stream(&opened.session_id).await.expect("streams");
         for s in states.iter().take(1000) {
-            tx.send(s.clone()).await.expect("sends");
+            tx.send(*s).await.expect("sends");
             commands.message().await.expect("answer").expect("answer");
         }
         relay_task.abort();
@@ -393,7 +393,7 @@ async fn bad_input_gets_the_documented_answers() {
     ];
     let mut held = None;
     for (state, refusal) in script {
-        tx.send(state.clone()).await.expect("sends");
+        tx.send(state).await.expect("sends");
         let c = commands.message().await.expect("answer").expect("answer");
         assert_eq!(c.seq, state.seq);
         assert_eq!(c.rejected, refusal.is_some());
