@@ -1,9 +1,11 @@
 //! `motion-cli`: the command line of the motion-cueing client.
 //!
-//! Streaming a maneuver to a running service (`motion-cli stream`) arrives with the service
-//! itself; until then the tool prints its version and help.
+//! - `motion-cli stream --input FILE.csv` streams a maneuver to a server and writes the commands;
+//! - `motion-cli session show ID` prints a session's summary.
 
-use clap::Parser;
+mod cli;
+
+use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
 #[command(
@@ -11,12 +13,48 @@ use clap::Parser;
     version,
     about = "Client of the motion-cueing service"
 )]
-struct Cli {}
+struct Cli {
+    /// The server.
+    #[arg(
+        long,
+        global = true,
+        env = "MOTION_SERVER",
+        default_value = "http://127.0.0.1:50051"
+    )]
+    server: String,
+    #[command(subcommand)]
+    command: Command,
+}
 
-fn main() {
-    let _ = Cli::parse();
-    println!(
-        "motion-cli {}: no commands yet; see `motion-server --help` for offline replay",
-        env!("CARGO_PKG_VERSION")
-    );
+#[derive(Subcommand)]
+enum Command {
+    /// Stream a maneuver (CSV) through a new session and report how it went.
+    Stream(cli::stream::StreamArgs),
+    /// Sessions on the server.
+    Session {
+        #[command(subcommand)]
+        action: SessionAction,
+    },
+}
+
+#[derive(Subcommand)]
+enum SessionAction {
+    /// Print a session's summary.
+    Show {
+        /// The session id.
+        id: String,
+    },
+}
+
+fn main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    let runtime = tokio::runtime::Runtime::new()?;
+    runtime.block_on(async move {
+        match cli.command {
+            Command::Stream(args) => cli::stream::run(&cli.server, args).await,
+            Command::Session {
+                action: SessionAction::Show { id },
+            } => cli::session::show(&cli.server, &id).await,
+        }
+    })
 }

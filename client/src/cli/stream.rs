@@ -1,0 +1,264 @@
+//! `motion-cli stream`: a maneuver through a new session, as a simulator would send it.
+//!
+//! Pacing: `--lockstep` (the default) sends each state when the previous command has arrived, the
+//! way a simulator that waits for its motion answer runs; `--rate HZ` sends at a fixed rate and
+//! `--realtime` at the file's own time stamps, reading commands as they come. Round-trip latency
+//! is measured per state, from sending it to receiving its command.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context as _, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use motion_client::{Client, maneuver, v1};
+
+/// `motion-cli stream` arguments.
+#[derive(clap::Args)]
+pub struct StreamArgs {
+    /// The maneuver: CSV with t,fx,fy,fz,p,q,r (+ optional columns), as `motion-server replay`.
+    #[arg(long)]
+    input: PathBuf,
+    /// Washout: a preset name or a TOML file.
+    #[arg(long, default_value = "moog-mb-e")]
+    cueing: String,
+    /// Platform: a preset name or a TOML file.
+    #[arg(long, default_value = "stewart-utias")]
+    platform: String,
+    /// Send at this fixed rate, Hz.
+    #[arg(long, conflicts_with_all = ["realtime", "lockstep"])]
+    rate: Option<f64>,
+    /// Send at the file's own time stamps.
+    #[arg(long, conflicts_with = "lockstep")]
+    realtime: bool,
+    /// Send each state once the previous command has arrived (the default).
+    #[arg(long)]
+    lockstep: bool,
+    /// Write the commands answering the states here, in the columns of `motion-server replay`.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Engage blend, s.
+    #[arg(long)]
+    engage_time: Option<f64>,
+    /// Watchdog timeout, ms.
+    #[arg(long)]
+    watchdog_ms: Option<u32>,
+    /// Do not record the session.
+    #[arg(long)]
+    no_record: bool,
+    /// Pilot label.
+    #[arg(long, default_value = "")]
+    pilot: String,
+    /// Campaign label.
+    #[arg(long, default_value = "")]
+    campaign: String,
+    /// Condition label.
+    #[arg(long, default_value = "")]
+    condition: String,
+    /// Task label.
+    #[arg(long, default_value = "")]
+    task: String,
+    /// Notes.
+    #[arg(long, default_value = "")]
+    notes: String,
+}
+
+fn source(spec: &str) -> anyhow::Result<v1::ConfigSource> {
+    let source = if spec.ends_with(".toml") || spec.contains('/') {
+        v1::config_source::Source::Toml(
+            std::fs::read_to_string(spec).with_context(|| format!("reading {spec}"))?,
+        )
+    } else {
+        v1::config_source::Source::Preset(spec.to_owned())
+    };
+    Ok(v1::ConfigSource {
+        source: Some(source),
+    })
+}
+
+enum Pacing {
+    Lockstep,
+    Interval(Duration),
+    Realtime,
+}
+
+/// Round-trip latencies, µs.
+struct Latencies(Vec<f64>);
+
+impl Latencies {
+    fn percentile(&self, p: f64) -> f64 {
+        let mut sorted = self.0.clone();
+        sorted.sort_by(f64::total_cmp);
+        if sorted.is_empty() {
+            return f64::NAN;
+        }
+        let rank = ((p / 100.0) * (sorted.len() - 1) as f64).round() as usize;
+        sorted[rank.min(sorted.len() - 1)]
+    }
+}
+
+/// Runs the subcommand.
+pub async fn run(server: &str, args: StreamArgs) -> anyhow::Result<()> {
+    let states = maneuver::read(&args.input)?;
+    if states.len() < 2 {
+        bail!(
+            "{} holds {} states; a stream needs at least two",
+            args.input.display(),
+            states.len()
+        );
+    }
+    let span = states[states.len() - 1].time_s - states[0].time_s;
+    let file_rate = (states.len() - 1) as f64 / span;
+    let pacing = match (args.rate, args.realtime) {
+        (Some(hz), _) if hz.is_finite() && hz > 0.0 => {
+            Pacing::Interval(Duration::from_secs_f64(1.0 / hz))
+        }
+        (Some(hz), _) => bail!("--rate {hz} must be a rate > 0 Hz"),
+        (None, true) => Pacing::Realtime,
+        (None, false) => Pacing::Lockstep,
+    };
+    let mut client = Client::connect(server).await?;
+    let request = v1::OpenSessionRequest {
+        cueing: Some(source(&args.cueing)?),
+        platform: Some(source(&args.platform)?),
+        nominal_rate_hz: args.rate.unwrap_or(file_rate),
+        watchdog_timeout_ms: args.watchdog_ms.unwrap_or(0),
+        engage_time_s: args.engage_time,
+        labels: Some(v1::SessionLabels {
+            pilot: args.pilot,
+            campaign: args.campaign,
+            condition: args.condition,
+            task: args.task,
+            notes: args.notes,
+        }),
+        record: Some(!args.no_record),
+        max_consecutive_rejections: 0,
+    };
+    let opened = client.open(request).await?;
+    eprintln!("session {}", opened.session_id);
+    let progress = ProgressBar::new(states.len() as u64);
+    progress.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} states {elapsed_precise} ({eta} left)")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let (tx, mut commands) = client.stream(&opened.session_id).await?;
+    let mut sent_at = vec![None; states.len()];
+    let mut answers = Vec::with_capacity(states.len());
+    let mut latencies = Latencies(Vec::with_capacity(states.len()));
+    let mut parking = 0usize;
+    let end = match pacing {
+        Pacing::Lockstep => {
+            let mut end = Ok(());
+            for state in &states {
+                let started = Instant::now();
+                tx.send(*state).await?;
+                match commands.message().await {
+                    Ok(Some(c)) => {
+                        latencies.0.push(started.elapsed().as_secs_f64() * 1e6);
+                        answers.push(c);
+                        progress.inc(1);
+                    }
+                    Ok(None) => break,
+                    Err(status) => {
+                        end = Err(status);
+                        break;
+                    }
+                }
+            }
+            drop(tx);
+            if end.is_ok() {
+                end = drain(&mut commands, &mut parking).await;
+            }
+            end
+        }
+        paced => {
+            let start = Instant::now();
+            let schedule: Vec<Duration> = states
+                .iter()
+                .enumerate()
+                .map(|(k, s)| match &paced {
+                    Pacing::Interval(dt) => dt.mul_f64(k as f64),
+                    _ => Duration::from_secs_f64((s.time_s - states[0].time_s).max(0.0)),
+                })
+                .collect();
+            let to_send = states.clone();
+            let (sent_tx, mut sent_rx) = tokio::sync::mpsc::unbounded_channel();
+            let sender = tokio::spawn(async move {
+                for (state, at) in to_send.into_iter().zip(schedule) {
+                    tokio::time::sleep_until(tokio::time::Instant::from_std(start + at)).await;
+                    let _ = sent_tx.send((state.seq, Instant::now()));
+                    if tx.send(state).await.is_err() {
+                        break;
+                    }
+                }
+            });
+            let end = loop {
+                match commands.message().await {
+                    Ok(Some(c)) => {
+                        while let Ok((seq, at)) = sent_rx.try_recv() {
+                            if let Some(slot) = sent_at.get_mut(seq as usize) {
+                                *slot = Some(at);
+                            }
+                        }
+                        let answers_state = c.phase != v1::Phase::Parking as i32
+                            && c.phase != v1::Phase::Parked as i32;
+                        if answers_state && answers.len() < states.len() {
+                            if let Some(Some(at)) = sent_at.get(c.seq as usize) {
+                                latencies.0.push(at.elapsed().as_secs_f64() * 1e6);
+                            }
+                            answers.push(c);
+                            progress.inc(1);
+                        } else {
+                            parking += 1;
+                        }
+                    }
+                    Ok(None) => break Ok(()),
+                    Err(status) => break Err(status),
+                }
+            };
+            sender.abort();
+            end
+        }
+    };
+    progress.finish_and_clear();
+    if let Some(path) = &args.out {
+        let mut out = std::io::BufWriter::new(
+            std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
+        );
+        motion_client::csv::write_header(&mut out)?;
+        for c in &answers {
+            motion_client::csv::write_row(&mut out, c)?;
+        }
+        std::io::Write::flush(&mut out)?;
+    }
+    let info = client.close(&opened.session_id).await?;
+    println!(
+        "states sent {}, commands {} (+{parking} parking)",
+        states.len(),
+        answers.len()
+    );
+    if let Err(status) = &end {
+        println!("stream ended: {:?}: {}", status.code(), status.message());
+    }
+    println!(
+        "round trip p50 {:.0} µs  p99 {:.0} µs  max {:.0} µs",
+        latencies.percentile(50.0),
+        latencies.percentile(99.0),
+        latencies.percentile(100.0)
+    );
+    print!("{}", super::report::session(&info));
+    Ok(())
+}
+
+/// Reads the parking commands after the last state, until the server ends the stream.
+async fn drain(
+    commands: &mut motion_client::CommandStream,
+    parking: &mut usize,
+) -> Result<(), tonic::Status> {
+    loop {
+        match commands.message().await {
+            Ok(Some(_)) => *parking += 1,
+            Ok(None) => return Ok(()),
+            Err(status) => return Err(status),
+        }
+    }
+}
