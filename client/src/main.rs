@@ -29,7 +29,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Stream a maneuver (CSV) through a new session and report how it went.
-    Stream(cli::stream::StreamArgs),
+    Stream(Box<cli::stream::StreamArgs>),
     /// Sessions on the server.
     Session {
         #[command(subcommand)]
@@ -51,7 +51,7 @@ fn main() -> anyhow::Result<()> {
     let runtime = tokio::runtime::Runtime::new()?;
     runtime.block_on(async move {
         match cli.command {
-            Command::Stream(args) => cli::stream::run(&cli.server, args).await,
+            Command::Stream(args) => cli::stream::run(&cli.server, *args).await,
             Command::Session {
                 action: SessionAction::Show { id },
             } => cli::session::show(&cli.server, &id).await,
