@@ -464,3 +464,102 @@ async fn consecutive_bad_states_park_the_session_with_aborted() {
         "parked: 10 consecutive bad states, the last: specific_force.x = inf is not finite"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stopping_the_server_parks_a_streaming_session() {
+    let server = TestServer::start("grpc-shutdown").await;
+    let mut client = server.client().await;
+    let opened = client
+        .open(open_request("moog-mb-e", "stewart-utias"))
+        .await
+        .expect("opens");
+    let states = read_maneuver::read(&maneuver("b737_landing.csv")).expect("reads");
+    let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
+    for s in states.iter().take(600) {
+        tx.send(*s).await.expect("sends");
+        commands.message().await.expect("answer").expect("answer");
+    }
+    let stopping = tokio::spawn(server.stop());
+    let status = loop {
+        match commands.message().await {
+            Ok(Some(_)) => {}
+            Ok(None) => panic!("ends with a status"),
+            Err(status) => break status,
+        }
+    };
+    assert_eq!(status.code(), tonic::Code::Unavailable);
+    assert_eq!(status.message(), "parked: the server shut down");
+    let data = stopping.await.expect("stopped");
+    let server = TestServer::start_in(data).await;
+    let info = server
+        .client()
+        .await
+        .get(&opened.session_id)
+        .await
+        .expect("stored");
+    assert_eq!(
+        (info.phase, info.end_reason.as_str()),
+        (v1::Phase::Parked as i32, "the server shut down")
+    );
+    assert_eq!(info.sample_count, 600);
+}
+
+/// The recordings decode in Python with `mcap` + `mcap-protobuf-support` (DESIGN.md §10). CI
+/// installs both (`.ci/run`); elsewhere the test says it cannot run rather than pass silently.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn recordings_decode_in_python() {
+    let probe = std::process::Command::new("python3")
+        .args(["-c", "import mcap, mcap_protobuf"])
+        .output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must install mcap and mcap-protobuf-support"
+        );
+        eprintln!(
+            "skipped: python3 with mcap and mcap-protobuf-support is not installed (pip install mcap mcap-protobuf-support)"
+        );
+        return;
+    }
+    let server = TestServer::start("grpc-python").await;
+    let mut client = server.client().await;
+    let opened = client
+        .open(open_request("moog-mb-e", "stewart-utias"))
+        .await
+        .expect("opens");
+    let states: Vec<_> = read_maneuver::read(&maneuver("b747_turn_entries.csv"))
+        .expect("reads")
+        .into_iter()
+        .take(1000)
+        .collect();
+    let streamed = stream_all(&mut client, &opened.session_id, states).await;
+    let info = client.close(&opened.session_id).await.expect("closes");
+    let script =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/read_recording.py");
+    let output = std::process::Command::new("python3")
+        .arg(script)
+        .arg(server.data_dir().join(&info.recording_path))
+        .output()
+        .expect("runs python3");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let decoded: serde_json::Value = serde_json::from_slice(&output.stdout).expect("JSON");
+    assert_eq!(decoded["counts"]["/vehicle_state"], 1000);
+    assert_eq!(
+        decoded["counts"]["/platform_command"],
+        1000 + streamed.parking.len()
+    );
+    assert_eq!(
+        decoded["metadata"],
+        serde_json::json!(["session", "summary"])
+    );
+    assert_eq!(
+        decoded["first"][2].as_array().map(Vec::len),
+        Some(6),
+        "six leg lengths"
+    );
+    assert_eq!(decoded["last"][1], v1::Phase::Parked as i32);
+}

@@ -1,0 +1,127 @@
+//! A server killed with SIGKILL mid-session, then restarted on the same data directory: the
+//! session is closed as aborted and its recording reads back up to the last flush.
+
+use std::io::{BufRead as _, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use motion_client::{Client, maneuver, v1};
+
+struct Server {
+    child: Child,
+    url: String,
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// Starts `motion-server serve` on a free loopback port and reads the address it logs.
+fn start(data_dir: &Path) -> Server {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_motion-server"))
+        .args(["serve", "--grpc-addr", "127.0.0.1:0", "--data-dir"])
+        .arg(data_dir)
+        .env("RUST_LOG", "info")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starts");
+    let stderr = child.stderr.take().expect("stderr");
+    let mut lines = BufReader::new(stderr).lines();
+    let url = loop {
+        let line = lines
+            .next()
+            .expect("logs before exiting")
+            .expect("utf-8 log");
+        if let Some(rest) = line.split("grpc=").nth(1) {
+            break format!(
+                "http://{}",
+                rest.split_whitespace().next().expect("address")
+            );
+        }
+    };
+    // Keep draining the log so the server never blocks on a full pipe.
+    std::thread::spawn(move || lines.for_each(drop));
+    Server { child, url }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_killed_server_leaves_an_aborted_session_with_a_readable_recording() {
+    let data_dir =
+        PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(format!("crash-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&data_dir);
+    let states = maneuver::read(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../client/maneuvers/b747_turbulence.csv"),
+    )
+    .expect("reads");
+
+    let server = start(&data_dir);
+    let mut client = Client::connect(server.url.clone()).await.expect("connects");
+    let opened = client
+        .open(v1::OpenSessionRequest {
+            nominal_rate_hz: 200.0,
+            ..Default::default()
+        })
+        .await
+        .expect("opens");
+    let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
+    for s in states.iter().take(400) {
+        tx.send(*s).await.expect("sends");
+        commands.message().await.expect("answer").expect("answer");
+    }
+    // Keep the session alive (states every 20 ms, inside the watchdog) until the writer has
+    // flushed the first 400 states to disk, then kill the server mid-session.
+    let recording = data_dir
+        .join("recordings")
+        .join(format!("{}.mcap", opened.session_id));
+    let mut flushed = 0;
+    for s in states.iter().skip(400).take(500) {
+        tx.send(*s).await.expect("sends");
+        commands.message().await.expect("answer").expect("answer");
+        flushed = motion_server::recording::read(&recording).map_or(0, |r| r.states.len());
+        if flushed >= 400 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    assert!(
+        flushed >= 400,
+        "the writer flushed within a few seconds ({flushed} states on disk)"
+    );
+    drop(server); // SIGKILL
+
+    let server = start(&data_dir);
+    let mut client = Client::connect(server.url.clone()).await.expect("connects");
+    let info = client
+        .get(&opened.session_id)
+        .await
+        .expect("known after the restart");
+    assert_eq!(
+        info.end_reason,
+        "aborted: the server stopped without closing the session"
+    );
+    assert_eq!(info.phase, v1::Phase::Faulted as i32);
+    let read = motion_server::recording::read(&recording).expect("readable");
+    assert!(!read.complete, "the writer never finished");
+    assert!(
+        read.states.len() >= 400,
+        "up to the last flush: {}",
+        read.states.len()
+    );
+    assert_eq!(
+        read.states[..400],
+        states[..400],
+        "what was flushed is intact"
+    );
+    assert_eq!(
+        info.sample_count,
+        read.states.len() as u64,
+        "counts come from the recording"
+    );
+    drop(server);
+    let _ = std::fs::remove_dir_all(&data_dir);
+}
