@@ -99,7 +99,9 @@ pub(super) async fn run(
         patience: watchdog,
         gone: false,
     };
-    let mut deadline = Instant::now() + watchdog;
+    // One timer for the session, moved on each valid state (no timer created per state).
+    let watchdog_timer = tokio::time::sleep(watchdog);
+    tokio::pin!(watchdog_timer);
     let mut last_seq = 0;
     let mut logged = 0u64;
     while core.park_reason().is_none() {
@@ -113,18 +115,20 @@ pub(super) async fn run(
                     _ => {}
                 }
             }
-            next = tokio::time::timeout_at(deadline, inbound.message()) => match next {
-                Err(_) => core.start_parking(ParkReason::Watchdog { timeout_s: params.watchdog_timeout_s }),
-                Ok(Ok(None)) => core.start_parking(ParkReason::StreamEnded),
-                Ok(Err(status)) => {
+            () = &mut watchdog_timer => {
+                core.start_parking(ParkReason::Watchdog { timeout_s: params.watchdog_timeout_s });
+            }
+            next = inbound.message() => match next {
+                Ok(None) => core.start_parking(ParkReason::StreamEnded),
+                Err(status) => {
                     out.gone = true;
                     core.start_parking(ParkReason::StreamBroken(status.message().to_owned()));
                 }
-                Ok(Ok(Some(state))) => {
+                Ok(Some(state)) => {
                     let Some(outcome) = core.on_sample(sample_from_wire(&state)) else { break };
                     last_seq = state.seq;
                     if outcome.valid {
-                        deadline = Instant::now() + watchdog;
+                        watchdog_timer.as_mut().reset(Instant::now() + watchdog);
                     } else if let Some(reason) = &outcome.command.command.rejection {
                         logged += 1;
                         if logged <= REFUSALS_LOGGED || logged.is_multiple_of(100) {

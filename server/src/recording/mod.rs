@@ -9,7 +9,8 @@
 //! crash loses at most the last second and the rest stays readable.
 //!
 //! The session hands messages to a dedicated writer thread through a bounded queue with
-//! `try_send`: the stream never waits on disk. A full queue (the disk cannot keep up) or a dead
+//! `try_send`, and the thread drains it every [`POLL_INTERVAL`]: the stream never waits on disk,
+//! and never even wakes the writer. A full queue (the disk cannot keep up) or a dead
 //! writer is reported to the session as [`RecordingError`], which parks it as faulted rather than
 //! silently losing data.
 
@@ -17,7 +18,7 @@ use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError};
+use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -29,8 +30,11 @@ pub use read::{Recording, read};
 /// Chunks are closed and flushed at least this often.
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 
-/// Messages the queue holds before the writer is considered unable to keep up: 20 s of a
-/// 200 Hz session's states and commands.
+/// How often the writer thread drains the queue. 10 ms of a 1 kHz session is 20 messages.
+pub const POLL_INTERVAL: Duration = Duration::from_millis(10);
+
+/// Messages the queue holds before the writer is considered unable to keep up: 4 s of a 1 kHz
+/// session's states and commands, 400 of the writer's rounds.
 pub const QUEUE_CAPACITY: usize = 8192;
 
 /// Topic of the vehicle states.
@@ -200,46 +204,57 @@ fn write_loop(
     let mut buffer = Vec::new();
     let mut last_flush = Instant::now();
     loop {
-        let wait = FLUSH_INTERVAL.saturating_sub(last_flush.elapsed());
-        match items.recv_timeout(wait) {
-            Ok(Item::State(log_time, state)) => {
-                write_message(
-                    &mut writer,
-                    &mut buffer,
-                    channels.state,
-                    &mut sequence[0],
-                    log_time,
-                    state.time_s,
-                    &state,
-                )
-                .map_err(mcap_err)?;
-                written += 1;
-            }
-            Ok(Item::Command(log_time, command)) => {
-                write_message(
-                    &mut writer,
-                    &mut buffer,
-                    channels.command,
-                    &mut sequence[1],
-                    log_time,
-                    command.time_s,
-                    &command,
-                )
-                .map_err(mcap_err)?;
-                written += 1;
-            }
-            Ok(Item::Metadata(name, metadata)) => {
-                writer
-                    .write_metadata(&mcap::records::Metadata { name, metadata })
+        // Drain what is queued, then sleep: the session never wakes this thread (no syscall on
+        // the hot path), it finds the messages on its next round.
+        let mut disconnected = false;
+        loop {
+            match items.try_recv() {
+                Ok(Item::State(log_time, state)) => {
+                    write_message(
+                        &mut writer,
+                        &mut buffer,
+                        channels.state,
+                        &mut sequence[0],
+                        log_time,
+                        state.time_s,
+                        &state,
+                    )
                     .map_err(mcap_err)?;
+                    written += 1;
+                }
+                Ok(Item::Command(log_time, command)) => {
+                    write_message(
+                        &mut writer,
+                        &mut buffer,
+                        channels.command,
+                        &mut sequence[1],
+                        log_time,
+                        command.time_s,
+                        &command,
+                    )
+                    .map_err(mcap_err)?;
+                    written += 1;
+                }
+                Ok(Item::Metadata(name, metadata)) => {
+                    writer
+                        .write_metadata(&mcap::records::Metadata { name, metadata })
+                        .map_err(mcap_err)?;
+                }
+                Err(TryRecvError::Empty) => break,
+                Err(TryRecvError::Disconnected) => {
+                    disconnected = true;
+                    break;
+                }
             }
-            Err(RecvTimeoutError::Timeout) => {}
-            Err(RecvTimeoutError::Disconnected) => break,
+        }
+        if disconnected {
+            break;
         }
         if last_flush.elapsed() >= FLUSH_INTERVAL {
             writer.flush().map_err(mcap_err)?;
             last_flush = Instant::now();
         }
+        std::thread::sleep(POLL_INTERVAL);
     }
     writer.finish().map_err(mcap_err)?;
     Ok(written)
