@@ -563,3 +563,45 @@ async fn recordings_decode_in_python() {
     );
     assert_eq!(decoded["last"][1], v1::Phase::Parked as i32);
 }
+
+/// The .proto files compile as they are for Python (grpcio-tools) and a Python simulator can run
+/// a session. CI installs grpcio-tools (`.ci/run`); elsewhere the test says it cannot run.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_python_grpc_client_runs_a_session() {
+    let probe = std::process::Command::new("python3")
+        .args(["-c", "import grpc, grpc_tools"])
+        .output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must install grpcio-tools"
+        );
+        eprintln!("skipped: python3 with grpcio-tools is not installed (pip install grpcio-tools)");
+        return;
+    }
+    let server = TestServer::start("grpc-python-client").await;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = common::TempDir::new("python-protos");
+    let output = tokio::process::Command::new("python3")
+        .arg(root.join("tests/python/stream_session.py"))
+        .arg(server.addr.to_string())
+        .arg(root.join("proto"))
+        .arg(&out.0)
+        .output()
+        .await
+        .expect("runs python3");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let result: serde_json::Value = serde_json::from_slice(&output.stdout).expect("JSON");
+    assert_eq!(result["answers"], 200);
+    assert_eq!(result["seqs_match"], true);
+    assert!(
+        result["max_x"].as_f64().is_some_and(|x| x > 0.0),
+        "the surge push moved the platform forward"
+    );
+    assert_eq!(result["samples"], 200);
+    assert_eq!(result["end_reason"], "the client ended its stream");
+}
