@@ -605,3 +605,55 @@ async fn a_python_grpc_client_runs_a_session() {
     assert_eq!(result["samples"], 200);
     assert_eq!(result["end_reason"], "the client ended its stream");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_that_stops_reading_commands_parks_its_session_with_aborted() {
+    let server = TestServer::start("grpc-slow-reader").await;
+    let mut client = server.client().await;
+    let opened = client
+        .open(open_request("moog-mb-e", "stewart-utias"))
+        .await
+        .expect("opens");
+    let states = read_maneuver::read(&maneuver("b747_turn_entries.csv")).expect("reads");
+    let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
+    // Send states and never read a command: the queues fill, the server gives up waiting.
+    let sender = tokio::spawn(async move {
+        for s in states {
+            if tx.send(s).await.is_err() {
+                break;
+            }
+        }
+    });
+    let mut watcher = server.client().await;
+    for _ in 0..500 {
+        let info = watcher.get(&opened.session_id).await.expect("known");
+        if info.phase == v1::Phase::Parked as i32 || !info.ended_at.is_empty() {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+    }
+    // Reading again now, the client learns why it was parked.
+    let status = loop {
+        match commands.message().await {
+            Ok(Some(_)) => {}
+            Ok(None) => panic!("ends with a status"),
+            Err(status) => break status,
+        }
+    };
+    sender.abort();
+    assert_eq!(status.code(), tonic::Code::Aborted);
+    assert_eq!(
+        status.message(),
+        "parked: the stream broke: the client read no command for 100 ms"
+    );
+    let info = ended(&mut client, &opened.session_id).await;
+    assert_eq!(info.phase, v1::Phase::Parked as i32);
+    let recording = motion_server::recording::read(&server.data_dir().join(&info.recording_path))
+        .expect("recording");
+    let last = recording.commands.last().expect("commands");
+    assert_eq!(
+        last.pose,
+        Some(v1::Dof6::default()),
+        "parked to neutral, and recorded"
+    );
+}

@@ -114,6 +114,11 @@ pub enum ParkReason {
     },
     /// The server is shutting down.
     Shutdown,
+    /// Opened, but no stream started in time.
+    NeverStreamed {
+        /// How long the server waited, s.
+        idle_s: f64,
+    },
     /// The recording lost data.
     RecordingFailed(String),
 }
@@ -135,6 +140,9 @@ impl std::fmt::Display for ParkReason {
                 write!(f, "{count} consecutive bad states, the last: {last}")
             }
             ParkReason::Shutdown => write!(f, "the server shut down"),
+            ParkReason::NeverStreamed { idle_s } => {
+                write!(f, "no stream started within {idle_s:.0} s")
+            }
             ParkReason::RecordingFailed(why) => write!(f, "recording failed: {why}"),
         }
     }
@@ -205,10 +213,17 @@ impl SessionCore {
         self.samples += 1;
         let command = match sample {
             Ok(s) => {
+                // A simulator reset while engaging restarts the blend from its new clock.
+                if self.engage_start_s.is_some_and(|start| s.time_s < start) {
+                    self.engage_start_s = None;
+                }
                 let elapsed = self.engage_start_s.map_or(0.0, |start| s.time_s - start);
-                let c = self
-                    .engine
-                    .step_blended(&s, Blend::engaging(elapsed, self.params.engage_time_s));
+                let blend = if self.phase == Phase::Engaging {
+                    Blend::engaging(elapsed, self.params.engage_time_s)
+                } else {
+                    Blend::FULL
+                };
+                let c = self.engine.step_blended(&s, blend);
                 if c.rejection.is_none() && self.engage_start_s.is_none() {
                     self.engage_start_s = Some(s.time_s);
                 }
@@ -413,6 +428,33 @@ mod tests {
         assert_eq!(
             s.park_reason().map(ToString::to_string).as_deref(),
             Some("recording failed: disk full")
+        );
+    }
+
+    #[test]
+    fn a_simulator_reset_once_active_does_not_fade_the_motion() {
+        let mut s = core(SessionParams {
+            engage_time_s: 0.5,
+            ..SessionParams::default()
+        });
+        let mut pitch = 0.0;
+        for k in 0..600 {
+            pitch = s
+                .on_sample(Ok(pushed(100.0 + f64::from(k) * 0.005)))
+                .expect("running")
+                .command
+                .command
+                .pose[4];
+        }
+        assert!(pitch > 0.01, "tilted by the sustained push: {pitch}");
+        // The simulator restarts its clock: refused once, then followed, still ACTIVE.
+        assert!(!s.on_sample(Ok(pushed(0.0))).expect("running").valid);
+        let after = s.on_sample(Ok(pushed(0.005))).expect("running");
+        assert_eq!(after.command.phase, Phase::Active);
+        let after_pitch = after.command.command.pose[4];
+        assert!(
+            (after_pitch - pitch).abs() < 1e-3,
+            "no fade to neutral: {pitch} → {after_pitch}"
         );
     }
 }

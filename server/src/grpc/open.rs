@@ -1,5 +1,7 @@
 //! `OpenSession`: resolving and checking what the client asked for.
 
+use std::sync::Arc;
+
 use motion_cueing::presets::{self, DEFAULT_CUEING, DEFAULT_PLATFORM, PresetKind};
 use motion_cueing::{CueingConfig, PlatformConfig};
 use motion_proto::v1 as pb;
@@ -9,7 +11,8 @@ use super::Registry;
 use crate::session::SessionParams;
 use crate::storage::Labels;
 
-/// Highest nominal rate accepted, Hz (the engine's shortest step is 0.1 ms).
+/// Nominal rates accepted, Hz: the engine takes steps of 0.1 ms to 100 ms.
+const MIN_RATE_HZ: f64 = 10.0;
 const MAX_RATE_HZ: f64 = 10_000.0;
 /// Watchdog bounds, ms.
 const WATCHDOG_MS: std::ops::RangeInclusive<u32> = 1..=10_000;
@@ -73,9 +76,9 @@ fn resolve(request: pb::OpenSessionRequest) -> Result<Resolved, Status> {
     } else {
         request.nominal_rate_hz
     };
-    if !(rate.is_finite() && rate > 0.0 && rate <= MAX_RATE_HZ) {
+    if !(rate.is_finite() && (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate)) {
         return Err(Status::invalid_argument(format!(
-            "nominal_rate_hz = {rate} is out of range (0, {MAX_RATE_HZ}]"
+            "nominal_rate_hz = {rate} is out of range [{MIN_RATE_HZ}, {MAX_RATE_HZ}]"
         )));
     }
     let watchdog_ms = if request.watchdog_timeout_ms == 0 {
@@ -126,7 +129,7 @@ fn resolve(request: pb::OpenSessionRequest) -> Result<Resolved, Status> {
 
 /// Opens a session.
 pub async fn open(
-    registry: &Registry,
+    registry: &Arc<Registry>,
     request: pb::OpenSessionRequest,
 ) -> Result<pb::OpenSessionResponse, Status> {
     let resolved = resolve(request)?;
@@ -173,7 +176,7 @@ mod tests {
             ..Default::default()
         }));
         assert_eq!(code, tonic::Code::InvalidArgument);
-        assert_eq!(msg, "nominal_rate_hz = -5 is out of range (0, 10000]");
+        assert_eq!(msg, "nominal_rate_hz = -5 is out of range [10, 10000]");
         let (_, msg) = code_and_message(resolve(pb::OpenSessionRequest {
             watchdog_timeout_ms: 60_000,
             ..Default::default()

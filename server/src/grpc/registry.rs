@@ -3,7 +3,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
-use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, AtomicUsize, Ordering};
 
 use motion_proto::v1 as pb;
 use tokio::sync::watch;
@@ -23,6 +23,9 @@ pub const MAX_SESSIONS: usize = 64;
 /// Commands queued toward one client before the session waits for it (at most the watchdog
 /// timeout, then the session parks).
 pub const COMMAND_QUEUE: usize = 256;
+
+/// A session opened but not streamed within this time is closed.
+pub const IDLE_OPEN_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
 
 /// Recordings live here, under the data directory.
 pub const RECORDINGS_DIR: &str = "recordings";
@@ -78,6 +81,8 @@ pub struct Registry {
     store: Store,
     data_dir: PathBuf,
     sessions: std::sync::Mutex<HashMap<String, Arc<Slot>>>,
+    /// Opens in progress, counted against [`MAX_SESSIONS`].
+    opening: AtomicUsize,
     shutting_down: AtomicBool,
 }
 
@@ -120,6 +125,7 @@ impl Registry {
             store,
             data_dir: data_dir.to_owned(),
             sessions: std::sync::Mutex::new(HashMap::new()),
+            opening: AtomicUsize::new(0),
             shutting_down: AtomicBool::new(false),
         }
     }
@@ -128,35 +134,70 @@ impl Registry {
         self.sessions.lock().ok().and_then(|s| s.get(id).cloned())
     }
 
-    fn live_count(&self) -> usize {
-        self.sessions.lock().map_or(0, |s| s.len())
+    /// Creates a session: engine, recording, database row. A session that has not started
+    /// streaming within [`IDLE_OPEN_TIMEOUT`] is closed.
+    pub(super) async fn open(self: &Arc<Self>, r: Resolved) -> Result<String, Status> {
+        // Reserve a place under the lock, so concurrent opens cannot exceed the limit.
+        {
+            let sessions = self
+                .sessions
+                .lock()
+                .map_err(|_| Status::internal("session registry poisoned"))?;
+            if self.shutting_down.load(Ordering::SeqCst) {
+                return Err(Status::unavailable("the server is shutting down"));
+            }
+            if sessions.len() + self.opening.load(Ordering::SeqCst) >= MAX_SESSIONS {
+                return Err(Status::resource_exhausted(format!(
+                    "{MAX_SESSIONS} sessions are running, the most this server runs"
+                )));
+            }
+            self.opening.fetch_add(1, Ordering::SeqCst);
+        }
+        let opened = self.create(r).await;
+        self.opening.fetch_sub(1, Ordering::SeqCst);
+        let id = opened?;
+        let registry = Arc::clone(self);
+        let idle_id = id.clone();
+        tokio::spawn(async move {
+            tokio::time::sleep(IDLE_OPEN_TIMEOUT).await;
+            if let Some(slot) = registry.slot(&idle_id)
+                && slot.ready.lock().is_ok_and(|r| r.is_some())
+            {
+                let _ = registry
+                    .end(
+                        &idle_id,
+                        ParkReason::NeverStreamed {
+                            idle_s: IDLE_OPEN_TIMEOUT.as_secs_f64(),
+                        },
+                    )
+                    .await;
+            }
+        });
+        Ok(id)
     }
 
-    /// Creates a session: engine, recording, database row.
-    pub(super) async fn open(&self, r: Resolved) -> Result<String, Status> {
-        if self.shutting_down.load(Ordering::Relaxed) {
-            return Err(Status::unavailable("the server is shutting down"));
-        }
-        if self.live_count() >= MAX_SESSIONS {
-            return Err(Status::resource_exhausted(format!(
-                "{MAX_SESSIONS} sessions are running, the most this server runs"
-            )));
-        }
+    async fn create(self: &Arc<Self>, r: Resolved) -> Result<String, Status> {
         let id = uuid::Uuid::new_v4().to_string();
         let core = SessionCore::new(&r.cueing, &r.platform, r.params)
             .map_err(|e| Status::invalid_argument(e.to_string()))?;
         let created_at = now_rfc3339();
-        let (recorder, recording_path) = if r.record {
-            let relative = format!("{RECORDINGS_DIR}/{id}.mcap");
-            let dir = self.data_dir.join(RECORDINGS_DIR);
-            std::fs::create_dir_all(&dir)
-                .map_err(|e| internal(&format!("creating {}", dir.display()), e))?;
-            let metadata = session_metadata(&id, &created_at, &r);
-            let recorder = Recorder::create(&self.data_dir.join(&relative), metadata)
+        let recording_path = r.record.then(|| format!("{RECORDINGS_DIR}/{id}.mcap"));
+        let recorder = match &recording_path {
+            Some(relative) => {
+                // Files are created off the runtime's workers: other sessions keep running.
+                let dir = self.data_dir.join(RECORDINGS_DIR);
+                let file = self.data_dir.join(relative);
+                let metadata = session_metadata(&id, &created_at, &r);
+                let created = tokio::task::spawn_blocking(move || {
+                    std::fs::create_dir_all(&dir)
+                        .map_err(|e| format!("creating {}: {e}", dir.display()))?;
+                    Recorder::create(&file, metadata).map_err(|e| e.to_string())
+                })
+                .await
                 .map_err(|e| internal("recording", e))?;
-            (Some(recorder), Some(relative))
-        } else {
-            (None, None)
+                Some(created.map_err(|e| internal("recording", e))?)
+            }
+            None => None,
         };
         let row = SessionRow {
             id: id.clone(),
@@ -172,10 +213,13 @@ impl Registry {
             fidelity_report: None,
             recording_path: recording_path.clone(),
         };
-        self.store
-            .insert(&row)
-            .await
-            .map_err(|e| internal("storing the session", e))?;
+        if let Err(e) = self.store.insert(&row).await {
+            if let (Some(recorder), Some(relative)) = (recorder, &recording_path) {
+                drop(recorder);
+                let _ = std::fs::remove_file(self.data_dir.join(relative));
+            }
+            return Err(internal("storing the session", e));
+        }
         let slot = Arc::new(Slot {
             id: id.clone(),
             created_at,
@@ -188,8 +232,18 @@ impl Registry {
             park: watch::channel(None).0,
             done: watch::channel(None).0,
         });
-        if let Ok(mut sessions) = self.sessions.lock() {
-            sessions.insert(id.clone(), slot);
+        let shutting_down = {
+            let mut sessions = self
+                .sessions
+                .lock()
+                .map_err(|_| Status::internal("session registry poisoned"))?;
+            sessions.insert(id.clone(), Arc::clone(&slot));
+            self.shutting_down.load(Ordering::SeqCst)
+        };
+        if shutting_down {
+            // The shutdown may have missed it: end it here, at neutral.
+            let _ = self.end(&id, ParkReason::Shutdown).await;
+            return Err(Status::unavailable("the server is shutting down"));
         }
         tracing::info!(session = %id, "opened");
         Ok(id)
@@ -210,6 +264,11 @@ impl Registry {
             }
             None => return Err(Status::not_found(format!("no session {id}"))),
         };
+        if self.shutting_down.load(Ordering::SeqCst) {
+            return Err(Status::unavailable("the server is shutting down"));
+        }
+        // Subscribe before taking the session, so a park request sent right after is seen.
+        let park = slot.park.subscribe();
         let ready = slot.ready.lock().ok().and_then(|mut r| r.take());
         let Some(Ready { core, recorder }) = ready else {
             return Err(Status::failed_precondition(format!(
@@ -217,29 +276,50 @@ impl Registry {
             )));
         };
         let (tx, rx) = tokio::sync::mpsc::channel(COMMAND_QUEUE);
-        let park = slot.park.subscribe();
+        let running = Arc::clone(&slot);
+        let task =
+            tokio::spawn(
+                async move { stream::run(&running, core, recorder, inbound, tx, park).await },
+            );
         let registry = Arc::clone(self);
         tokio::spawn(async move {
-            let (core, recorder) = stream::run(&slot, core, recorder, inbound, tx, park).await;
-            registry.finish(&slot, core, recorder).await;
+            match task.await {
+                Ok((core, recorder)) => {
+                    registry.finish(&slot, core, recorder).await;
+                }
+                Err(e) => {
+                    registry
+                        .finish_failed(&slot, &format!("internal error: {e}"))
+                        .await
+                }
+            }
         });
         Ok(ReceiverStream::new(rx))
     }
 
     /// Ends a session: parks it if it is streaming and waits until it has ended.
-    pub(super) async fn close(&self, id: &str) -> Result<pb::SessionInfo, Status> {
+    pub(super) async fn close(self: &Arc<Self>, id: &str) -> Result<pb::SessionInfo, Status> {
         self.end(id, ParkReason::Closed).await
     }
 
-    async fn end(&self, id: &str, reason: ParkReason) -> Result<pb::SessionInfo, Status> {
+    async fn end(
+        self: &Arc<Self>,
+        id: &str,
+        reason: ParkReason,
+    ) -> Result<pb::SessionInfo, Status> {
         let Some(slot) = self.slot(id) else {
             return self.stored(id).await;
         };
         let ready = slot.ready.lock().ok().and_then(|mut r| r.take());
         if let Some(Ready { mut core, recorder }) = ready {
-            // Never streamed: at neutral already.
+            // Never streamed: at neutral already. Finished in a task of its own, so a caller that
+            // gives up half-way (a cancelled CloseSession) cannot leave the session half-ended.
             core.start_parking(reason);
-            return Ok(self.finish(&slot, core, recorder).await);
+            let registry = Arc::clone(self);
+            let finishing = Arc::clone(&slot);
+            return tokio::spawn(async move { registry.finish(&finishing, core, recorder).await })
+                .await
+                .map_err(|e| internal("ending the session", e));
         }
         let mut done = slot.done.subscribe();
         slot.park.send_replace(Some(reason));
@@ -348,19 +428,59 @@ impl Registry {
     }
 
     /// Parks every session (server shutdown) and waits until all have ended; refuses new ones.
-    pub async fn park_all(&self) {
-        self.shutting_down.store(true, Ordering::Relaxed);
-        let ids: Vec<String> = self
-            .sessions
-            .lock()
-            .map(|s| s.keys().cloned().collect())
-            .unwrap_or_default();
-        let ends = ids.iter().map(|id| self.end(id, ParkReason::Shutdown));
-        for result in futures::future::join_all(ends).await {
-            if let Err(e) = result {
-                tracing::warn!("parking at shutdown: {}", e.message());
+    pub async fn park_all(self: &Arc<Self>) {
+        self.shutting_down.store(true, Ordering::SeqCst);
+        loop {
+            let ids: Vec<String> = self
+                .sessions
+                .lock()
+                .map(|s| s.keys().cloned().collect())
+                .unwrap_or_default();
+            if ids.is_empty() && self.opening.load(Ordering::SeqCst) == 0 {
+                return;
             }
+            let ends = ids.iter().map(|id| self.end(id, ParkReason::Shutdown));
+            for result in futures::future::join_all(ends).await {
+                if let Err(e) = result {
+                    tracing::warn!("parking at shutdown: {}", e.message());
+                }
+            }
+            // Opens in flight end themselves once they see the flag; wait for them.
+            tokio::task::yield_now().await;
         }
+    }
+
+    /// Ends a session whose task failed: faulted, with the counts it had published.
+    async fn finish_failed(&self, slot: &Slot, reason: &str) {
+        tracing::error!(session = %slot.id, "{reason}");
+        let end = SessionEnd {
+            phase: Phase::Faulted,
+            end_reason: reason.to_owned(),
+            sample_count: slot.live.samples.load(Ordering::Relaxed),
+            rejected_count: slot.live.rejected.load(Ordering::Relaxed),
+            fidelity_report: String::new(),
+        };
+        if let Err(e) = self.store.finish(&slot.id, &end).await {
+            tracing::error!(session = %slot.id, "storing the end: {e}");
+        }
+        slot.live.set_phase(Phase::Faulted);
+        if let Ok(mut sessions) = self.sessions.lock() {
+            sessions.remove(&slot.id);
+        }
+        slot.done.send_replace(Some(pb::SessionInfo {
+            session_id: slot.id.clone(),
+            phase: phase_to_wire(Phase::Faulted) as i32,
+            created_at: slot.created_at.clone(),
+            ended_at: now_rfc3339(),
+            end_reason: reason.to_owned(),
+            sample_count: end.sample_count,
+            rejected_count: end.rejected_count,
+            labels: Some(labels_to_wire(&slot.labels)),
+            recording_path: slot.recording_path.clone().unwrap_or_default(),
+            cueing_toml: slot.cueing_toml.clone(),
+            platform_toml: slot.platform_toml.clone(),
+            ..Default::default()
+        }));
     }
 
     /// The store.

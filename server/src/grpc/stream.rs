@@ -20,49 +20,82 @@ use crate::recording::Recorder;
 use crate::session::{ParkReason, SessionCore};
 use crate::wire::{command_to_wire, sample_from_wire};
 
+/// How long the session waits to hand its final status to a slow client.
+const FINAL_STATUS_WAIT: Duration = Duration::from_secs(2);
+
 /// Refused states logged one by one per session before only every hundredth is.
 const REFUSALS_LOGGED: u64 = 20;
 
-/// The status the stream ends with after parking for `reason` (`None`: ends normally, or the
-/// client is gone).
+/// The status the stream ends with after parking for `reason` (`None`: it ends normally).
 pub fn status_for(reason: &ParkReason) -> Option<Status> {
     let message = format!("parked: {reason}");
     match reason {
-        ParkReason::Closed | ParkReason::StreamEnded | ParkReason::StreamBroken(_) => None,
+        ParkReason::Closed | ParkReason::StreamEnded | ParkReason::NeverStreamed { .. } => None,
         ParkReason::Watchdog { .. } => Some(Status::deadline_exceeded(message)),
-        ParkReason::TooManyRejections { .. } => Some(Status::aborted(message)),
+        // A client that stopped reading, if it reads again, learns why.
+        ParkReason::TooManyRejections { .. } | ParkReason::StreamBroken(_) => {
+            Some(Status::aborted(message))
+        }
         ParkReason::Shutdown => Some(Status::unavailable(message)),
         ParkReason::RecordingFailed(_) => Some(Status::data_loss(message)),
     }
 }
 
+/// The client's side of the stream as the session sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Client {
+    /// Reading commands.
+    Reading,
+    /// Read nothing for the whole patience: still sent to, without waiting.
+    Slow,
+    /// Gone.
+    Gone,
+}
+
 struct Outbound {
     tx: mpsc::Sender<Result<pb::PlatformCommand, Status>>,
     patience: Duration,
-    gone: bool,
+    client: Client,
 }
 
 impl Outbound {
-    /// Sends a command unless the client is gone; `Err` with the reason when it just went.
+    /// Sends a command; `Err` with the reason when the client just stopped reading or went.
     async fn send(&mut self, command: pb::PlatformCommand) -> Result<(), ParkReason> {
-        if self.gone {
-            return Ok(());
+        match self.client {
+            Client::Gone => Ok(()),
+            Client::Slow => {
+                if let Err(mpsc::error::TrySendError::Closed(_)) = self.tx.try_send(Ok(command)) {
+                    self.client = Client::Gone;
+                }
+                Ok(())
+            }
+            Client::Reading => match self.tx.send_timeout(Ok(command), self.patience).await {
+                Ok(()) => Ok(()),
+                Err(mpsc::error::SendTimeoutError::Timeout(_)) => {
+                    self.client = Client::Slow;
+                    Err(ParkReason::StreamBroken(format!(
+                        "the client read no command for {} ms",
+                        self.patience.as_millis()
+                    )))
+                }
+                Err(mpsc::error::SendTimeoutError::Closed(_)) => {
+                    self.client = Client::Gone;
+                    Err(ParkReason::StreamBroken(
+                        "the client stopped receiving".into(),
+                    ))
+                }
+            },
         }
-        match self.tx.send_timeout(Ok(command), self.patience).await {
-            Ok(()) => Ok(()),
-            Err(mpsc::error::SendTimeoutError::Timeout(_)) => {
-                self.gone = true;
-                Err(ParkReason::StreamBroken(format!(
-                    "the client read no command for {} ms",
-                    self.patience.as_millis()
-                )))
-            }
-            Err(mpsc::error::SendTimeoutError::Closed(_)) => {
-                self.gone = true;
-                Err(ParkReason::StreamBroken(
-                    "the client stopped receiving".into(),
-                ))
-            }
+    }
+
+    /// Ends the stream with `status`, waiting up to [`FINAL_STATUS_WAIT`] (or the patience, if
+    /// longer) for a slow client to make room.
+    async fn end(self, status: Status) {
+        if self.client != Client::Gone {
+            let _ = self
+                .tx
+                .send_timeout(Err(status), self.patience.max(FINAL_STATUS_WAIT))
+                .await;
         }
     }
 }
@@ -97,7 +130,7 @@ pub(super) async fn run(
     let mut out = Outbound {
         tx,
         patience: watchdog,
-        gone: false,
+        client: Client::Reading,
     };
     // One timer for the session, moved on each valid state (no timer created per state).
     let watchdog_timer = tokio::time::sleep(watchdog);
@@ -121,7 +154,7 @@ pub(super) async fn run(
             next = inbound.message() => match next {
                 Ok(None) => core.start_parking(ParkReason::StreamEnded),
                 Err(status) => {
-                    out.gone = true;
+                    out.client = Client::Gone;
                     core.start_parking(ParkReason::StreamBroken(status.message().to_owned()));
                 }
                 Ok(Some(state)) => {
@@ -163,10 +196,8 @@ pub(super) async fn run(
         let _ = out.send(command).await;
     }
     slot.live.set_phase(core.phase());
-    if !out.gone
-        && let Some(status) = core.park_reason().and_then(status_for)
-    {
-        let _ = out.tx.send(Err(status)).await;
+    if let Some(status) = core.park_reason().and_then(status_for) {
+        out.end(status).await;
     }
     (core, recorder)
 }
