@@ -449,12 +449,18 @@ mod tests {
         assert!(pitch > 0.01, "tilted by the sustained push: {pitch}");
         // The simulator restarts its clock: refused once, then followed, still ACTIVE.
         assert!(!s.on_sample(Ok(pushed(0.0))).expect("running").valid);
-        let after = s.on_sample(Ok(pushed(0.005))).expect("running");
-        assert_eq!(after.command.phase, Phase::Active);
-        let after_pitch = after.command.command.pose[4];
+        let mut lowest = f64::INFINITY;
+        for k in 1..=200 {
+            let after = s
+                .on_sample(Ok(pushed(f64::from(k) * 0.005)))
+                .expect("running");
+            assert_eq!(after.command.phase, Phase::Active);
+            lowest = lowest.min(after.command.command.pose[4]);
+        }
+        // Fading the gain to 0 would pull the tilt toward neutral within a few steps.
         assert!(
-            (after_pitch - pitch).abs() < 1e-3,
-            "no fade to neutral: {pitch} → {after_pitch}"
+            (lowest - pitch).abs() < 1e-3,
+            "no fade toward neutral: {pitch} → lowest {lowest}"
         );
     }
 }
