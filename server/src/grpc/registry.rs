@@ -76,6 +76,24 @@ pub(super) struct Slot {
     done: watch::Sender<Option<pb::SessionInfo>>,
 }
 
+impl Slot {
+    /// What is known of the session without its engine.
+    fn info(&self, phase: Phase, samples: u64, rejected: u64) -> pb::SessionInfo {
+        pb::SessionInfo {
+            session_id: self.id.clone(),
+            phase: phase_to_wire(phase) as i32,
+            created_at: self.created_at.clone(),
+            sample_count: samples,
+            rejected_count: rejected,
+            labels: Some(labels_to_wire(&self.labels)),
+            recording_path: self.recording_path.clone().unwrap_or_default(),
+            cueing_toml: self.cueing_toml.clone(),
+            platform_toml: self.platform_toml.clone(),
+            ..Default::default()
+        }
+    }
+}
+
 /// The sessions of one server.
 pub struct Registry {
     store: Store,
@@ -334,18 +352,11 @@ impl Registry {
     /// The state of a session, live or stored.
     pub(super) async fn info(&self, id: &str) -> Result<pb::SessionInfo, Status> {
         match self.slot(id) {
-            Some(slot) => Ok(pb::SessionInfo {
-                session_id: slot.id.clone(),
-                phase: phase_to_wire(slot.live.phase()) as i32,
-                created_at: slot.created_at.clone(),
-                sample_count: slot.live.samples.load(Ordering::Relaxed),
-                rejected_count: slot.live.rejected.load(Ordering::Relaxed),
-                labels: Some(labels_to_wire(&slot.labels)),
-                recording_path: slot.recording_path.clone().unwrap_or_default(),
-                cueing_toml: slot.cueing_toml.clone(),
-                platform_toml: slot.platform_toml.clone(),
-                ..Default::default()
-            }),
+            Some(slot) => Ok(slot.info(
+                slot.live.phase(),
+                slot.live.samples.load(Ordering::Relaxed),
+                slot.live.rejected.load(Ordering::Relaxed),
+            )),
             None => self.stored(id).await,
         }
     }
@@ -394,31 +405,28 @@ impl Registry {
                 Err(e) => tracing::error!(session = %slot.id, "recording writer: {e}"),
             }
         }
+        tracing::info!(session = %slot.id, samples, rejected, reason = %end_reason, "ended");
         let end = SessionEnd {
             phase,
-            end_reason: end_reason.clone(),
-            sample_count: samples,
-            rejected_count: rejected,
-            fidelity_report: report.clone(),
-        };
-        if let Err(e) = self.store.finish(&slot.id, &end).await {
-            tracing::error!(session = %slot.id, "storing the end: {e}");
-        }
-        slot.live.set_phase(phase);
-        tracing::info!(session = %slot.id, samples, rejected, reason = %end_reason, "ended");
-        let info = pb::SessionInfo {
-            session_id: slot.id.clone(),
-            phase: phase_to_wire(phase) as i32,
-            created_at: slot.created_at.clone(),
-            ended_at: now_rfc3339(),
             end_reason,
             sample_count: samples,
             rejected_count: rejected,
-            labels: Some(labels_to_wire(&slot.labels)),
-            fidelity_report_json: report,
-            recording_path: slot.recording_path.clone().unwrap_or_default(),
-            cueing_toml: slot.cueing_toml.clone(),
-            platform_toml: slot.platform_toml.clone(),
+            fidelity_report: report,
+        };
+        self.conclude(slot, end).await
+    }
+
+    /// Stores the end, forgets the session and tells whoever waits for it.
+    async fn conclude(&self, slot: &Slot, end: SessionEnd) -> pb::SessionInfo {
+        if let Err(e) = self.store.finish(&slot.id, &end).await {
+            tracing::error!(session = %slot.id, "storing the end: {e}");
+        }
+        slot.live.set_phase(end.phase);
+        let info = pb::SessionInfo {
+            ended_at: now_rfc3339(),
+            end_reason: end.end_reason,
+            fidelity_report_json: end.fidelity_report,
+            ..slot.info(end.phase, end.sample_count, end.rejected_count)
         };
         if let Ok(mut sessions) = self.sessions.lock() {
             sessions.remove(&slot.id);
@@ -460,27 +468,7 @@ impl Registry {
             rejected_count: slot.live.rejected.load(Ordering::Relaxed),
             fidelity_report: String::new(),
         };
-        if let Err(e) = self.store.finish(&slot.id, &end).await {
-            tracing::error!(session = %slot.id, "storing the end: {e}");
-        }
-        slot.live.set_phase(Phase::Faulted);
-        if let Ok(mut sessions) = self.sessions.lock() {
-            sessions.remove(&slot.id);
-        }
-        slot.done.send_replace(Some(pb::SessionInfo {
-            session_id: slot.id.clone(),
-            phase: phase_to_wire(Phase::Faulted) as i32,
-            created_at: slot.created_at.clone(),
-            ended_at: now_rfc3339(),
-            end_reason: reason.to_owned(),
-            sample_count: end.sample_count,
-            rejected_count: end.rejected_count,
-            labels: Some(labels_to_wire(&slot.labels)),
-            recording_path: slot.recording_path.clone().unwrap_or_default(),
-            cueing_toml: slot.cueing_toml.clone(),
-            platform_toml: slot.platform_toml.clone(),
-            ..Default::default()
-        }));
+        self.conclude(slot, end).await;
     }
 
     /// The store.
