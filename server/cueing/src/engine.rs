@@ -131,10 +131,6 @@ impl Engine {
     /// answered like any refused sample, with the last safe command.
     pub fn refuse(&mut self, time_s: f64, reason: RejectReason) -> Command {
         self.fidelity.reject(&reason);
-        self.hold(time_s, reason)
-    }
-
-    fn hold(&self, time_s: f64, reason: RejectReason) -> Command {
         let time_s = if time_s.is_finite() {
             time_s
         } else {
