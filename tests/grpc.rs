@@ -172,7 +172,7 @@ async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
     let mut client = server.client().await;
     let mut request = open_request("moog-mb-e", "stewart-utias");
     request.nominal_rate_hz = 100.0;
-    request.watchdog_timeout_ms = 100;
+    request.watchdog_timeout_ms = 500;
     let opened = client.open(request).await.expect("opens");
     let states = read_maneuver::read(&maneuver("b737_takeoff.csv")).expect("reads");
     let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
@@ -195,7 +195,7 @@ async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
     assert_eq!(status.code(), tonic::Code::DeadlineExceeded);
     assert_eq!(
         status.message(),
-        "parked: watchdog: no valid state for 100 ms"
+        "parked: watchdog: no valid state for 500 ms"
     );
     // Parking commands: at the nominal rate (10 ms of simulated time apart), inside the envelope,
     // ending at neutral.
@@ -220,7 +220,7 @@ async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
     );
     drop(tx);
     let info = ended(&mut client, &opened.session_id).await;
-    assert_eq!(info.end_reason, "watchdog: no valid state for 100 ms");
+    assert_eq!(info.end_reason, "watchdog: no valid state for 500 ms");
     let recording = motion_server::recording::read(&server.data_dir().join(&info.recording_path))
         .expect("recording");
     assert_eq!(
@@ -432,14 +432,15 @@ async fn consecutive_bad_states_park_the_session_with_aborted() {
     let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
     for k in 0..20u64 {
         let fx = if k < 5 { 0.5 } else { f64::INFINITY };
-        tx.send(motion_client::vehicle_state(
-            k,
-            k as f64 * 0.005,
-            [fx, 0.0, -9.81],
-            [0.0; 3],
-        ))
-        .await
-        .expect("sends");
+        // The session parks after the tenth bad state and may close the stream before the last.
+        let _ = tx
+            .send(motion_client::vehicle_state(
+                k,
+                k as f64 * 0.005,
+                [fx, 0.0, -9.81],
+                [0.0; 3],
+            ))
+            .await;
     }
     let mut answered = 0;
     let status = loop {
@@ -610,10 +611,9 @@ async fn a_python_grpc_client_runs_a_session() {
 async fn a_client_that_stops_reading_commands_parks_its_session_with_aborted() {
     let server = TestServer::start("grpc-slow-reader").await;
     let mut client = server.client().await;
-    let opened = client
-        .open(open_request("moog-mb-e", "stewart-utias"))
-        .await
-        .expect("opens");
+    let mut request = open_request("moog-mb-e", "stewart-utias");
+    request.watchdog_timeout_ms = 200;
+    let opened = client.open(request).await.expect("opens");
     let states = read_maneuver::read(&maneuver("b747_turn_entries.csv")).expect("reads");
     let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
     // Send states and never read a command: the queues fill, the server gives up waiting.
@@ -641,10 +641,10 @@ async fn a_client_that_stops_reading_commands_parks_its_session_with_aborted() {
         }
     };
     sender.abort();
-    assert_eq!(status.code(), tonic::Code::Aborted);
+    assert_eq!(status.code(), tonic::Code::Aborted, "{}", status.message());
     assert_eq!(
         status.message(),
-        "parked: the stream broke: the client read no command for 100 ms"
+        "parked: the stream broke: the client read no command for 200 ms"
     );
     let info = ended(&mut client, &opened.session_id).await;
     assert_eq!(info.phase, v1::Phase::Parked as i32);

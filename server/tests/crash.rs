@@ -64,6 +64,7 @@ async fn a_killed_server_leaves_an_aborted_session_with_a_readable_recording() {
     let opened = client
         .open(v1::OpenSessionRequest {
             nominal_rate_hz: 200.0,
+            watchdog_timeout_ms: 5_000,
             ..Default::default()
         })
         .await

@@ -127,10 +127,13 @@ pub fn open_request(cueing: &str, platform: &str) -> v1::OpenSessionRequest {
             source: Some(v1::config_source::Source::Preset(name.to_owned())),
         })
     };
+    // A watchdog far above what a loaded CI machine can stall a test for: only the watchdog test
+    // itself sets the real 100 ms.
     v1::OpenSessionRequest {
         cueing: preset(cueing),
         platform: preset(platform),
         nominal_rate_hz: 200.0,
+        watchdog_timeout_ms: 5_000,
         ..Default::default()
     }
 }

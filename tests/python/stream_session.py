@@ -24,6 +24,7 @@ opened = stub.OpenSession(service_pb2.OpenSessionRequest(
     cueing=service_pb2.ConfigSource(preset="moog-mb-e"),
     platform=service_pb2.ConfigSource(preset="stewart-utias"),
     nominal_rate_hz=200,
+    watchdog_timeout_ms=5000,
     labels=service_pb2.SessionLabels(pilot="python"),
 ))
 

@@ -33,9 +33,10 @@ pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 /// How often the writer thread drains the queue. 10 ms of a 1 kHz session is 20 messages.
 pub const POLL_INTERVAL: Duration = Duration::from_millis(10);
 
-/// Messages the queue holds before the writer is considered unable to keep up: 4 s of a 1 kHz
-/// session's states and commands, 400 of the writer's rounds.
-pub const QUEUE_CAPACITY: usize = 8192;
+/// Messages the queue holds before the writer is considered unable to keep up: 30 s of a 1 kHz
+/// session's states and commands (a few MB), and a burst of a whole maneuver sent as fast as the
+/// network allows.
+pub const QUEUE_CAPACITY: usize = 65_536;
 
 /// Topic of the vehicle states.
 pub const STATE_TOPIC: &str = "/vehicle_state";
