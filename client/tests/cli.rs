@@ -63,8 +63,7 @@ fn pacing_options_are_exclusive_and_checked() {
         "stream",
         "--input",
         &input,
-        "--rate",
-        "-5",
+        "--rate=-5",
     ]);
     assert!(!o.status.success());
     assert!(
