@@ -1,8 +1,17 @@
 //! `motion-server`: the motion-cueing service around the [`motion_cueing`] engine.
 //!
-//! Today it owns the configuration sources (a preset name or a TOML file, [`config_source`]) and
-//! the offline replay of logged vehicle states from CSV ([`replay`]) used to tune a washout on
-//! real data. Sessions, transports, recording and storage build on the same engine.
+//! One engine-facing type runs a session ([`session::SessionCore`]: the engine and the phase
+//! machine, sample by sample); everything else carries samples to it and commands away, or
+//! observes it (DESIGN.md §2):
+//!
+//! - [`grpc`]: the `motion.v1.MotionCueing` service — registry of live sessions and one task per
+//!   stream (watchdog, parking on the server's clock);
+//! - [`recording`]: MCAP files written by a thread of their own; [`storage`]: the SQLite sessions
+//!   table;
+//! - [`replay`]: logged states from CSV through the same session, offline;
+//! - [`wire`]: conversions between wire and engine types; [`config_source`]: presets or TOML
+//!   files; [`report_table`]: the fidelity report as text;
+//! - [`server::run`]: serve on a bound listener until a shutdown future resolves.
 
 pub mod config_source;
 pub mod grpc;
