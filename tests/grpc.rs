@@ -2,17 +2,14 @@
 
 mod common;
 
-use common::{TestServer, csv_of, maneuver, open_request, replay_csv, stream_all};
+use common::{TestServer, csv_of, maneuver, open_default, open_request, replay_csv, stream_all};
 use motion_client::{maneuver as read_maneuver, v1};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_streamed_maneuver_equals_the_offline_replay_and_is_recorded() {
     let server = TestServer::start("grpc-replay").await;
     let mut client = server.client().await;
-    let opened = client
-        .open(open_request("moog-mb-e", "stewart-utias"))
-        .await
-        .expect("opens");
+    let opened = open_default(&mut client).await;
     let input = maneuver("b747_turbulence.csv");
     let states = read_maneuver::read(&input).expect("reads");
     let streamed = stream_all(&mut client, &opened.session_id, states.clone()).await;
@@ -234,10 +231,7 @@ async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
 async fn a_client_that_disconnects_mid_stream_gets_its_session_parked_and_recorded() {
     let server = TestServer::start("grpc-disconnect").await;
     let mut client = server.client().await;
-    let opened = client
-        .open(open_request("moog-mb-e", "stewart-utias"))
-        .await
-        .expect("opens");
+    let opened = open_default(&mut client).await;
     let states = read_maneuver::read(&maneuver("b747_turn_entries.csv")).expect("reads");
     {
         // The simulator reaches the server through a TCP relay that the test cuts, as a crash or
@@ -355,10 +349,7 @@ async fn bad_input_gets_the_documented_answers() {
     );
 
     // Bad states are held, flagged and counted; the session goes on.
-    let opened = client
-        .open(open_request("moog-mb-e", "stewart-utias"))
-        .await
-        .expect("opens");
+    let opened = open_default(&mut client).await;
     let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
     let second = client
         .clone()
@@ -425,10 +416,7 @@ async fn bad_input_gets_the_documented_answers() {
 async fn consecutive_bad_states_park_the_session_with_aborted() {
     let server = TestServer::start("grpc-rejections").await;
     let mut client = server.client().await;
-    let opened = client
-        .open(open_request("moog-mb-e", "stewart-utias"))
-        .await
-        .expect("opens");
+    let opened = open_default(&mut client).await;
     let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
     for k in 0..20u64 {
         let fx = if k < 5 { 0.5 } else { f64::INFINITY };
@@ -470,10 +458,7 @@ async fn consecutive_bad_states_park_the_session_with_aborted() {
 async fn stopping_the_server_parks_a_streaming_session() {
     let server = TestServer::start("grpc-shutdown").await;
     let mut client = server.client().await;
-    let opened = client
-        .open(open_request("moog-mb-e", "stewart-utias"))
-        .await
-        .expect("opens");
+    let opened = open_default(&mut client).await;
     let states = read_maneuver::read(&maneuver("b737_landing.csv")).expect("reads");
     let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
     for s in states.iter().take(600) {
@@ -524,10 +509,7 @@ async fn recordings_decode_in_python() {
     }
     let server = TestServer::start("grpc-python").await;
     let mut client = server.client().await;
-    let opened = client
-        .open(open_request("moog-mb-e", "stewart-utias"))
-        .await
-        .expect("opens");
+    let opened = open_default(&mut client).await;
     let states: Vec<_> = read_maneuver::read(&maneuver("b747_turn_entries.csv"))
         .expect("reads")
         .into_iter()

@@ -138,6 +138,14 @@ pub fn open_request(cueing: &str, platform: &str) -> v1::OpenSessionRequest {
     }
 }
 
+/// Opens a session with the default presets (`moog-mb-e` on `stewart-utias`).
+pub async fn open_default(client: &mut Client) -> v1::OpenSessionResponse {
+    client
+        .open(open_request("moog-mb-e", "stewart-utias"))
+        .await
+        .expect("opens")
+}
+
 /// What streaming a whole maneuver gave back.
 pub struct Streamed {
     /// Commands answering states, in order.
