@@ -639,3 +639,56 @@ async fn a_client_that_stops_reading_commands_parks_its_session_with_aborted() {
         "parked to neutral, and recorded"
     );
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_client_drives_a_maneuver_in_every_pacing_and_equals_the_replay() {
+    use motion_client::drive::{Pacing, drive};
+    let server = TestServer::start("grpc-drive").await;
+    let input = maneuver("b747_turbulence.csv");
+    let states = read_maneuver::read(&input).expect("reads");
+    let replay = replay_csv(&input, "moog-mb-e", "stewart-utias");
+    let head = |n: usize| {
+        let text = String::from_utf8(replay.clone()).expect("utf-8");
+        text.lines()
+            .take(n + 1)
+            .map(|l| format!("{l}\n"))
+            .collect::<String>()
+            .into_bytes()
+    };
+    for (pacing, count) in [
+        (Pacing::Lockstep, states.len()),
+        (
+            Pacing::Interval(std::time::Duration::from_micros(500)),
+            states.len(),
+        ),
+        (Pacing::Realtime, 200),
+    ] {
+        let mut client = server.client().await;
+        let opened = open_default(&mut client).await;
+        let mut seen = 0;
+        let driven = drive(
+            &mut client,
+            &opened.session_id,
+            &states[..count],
+            pacing,
+            |_| seen += 1,
+        )
+        .await
+        .expect("drives");
+        assert!(driven.end.is_ok(), "{pacing:?}: {:?}", driven.end);
+        assert_eq!(
+            (driven.answers.len(), seen, driven.round_trips_us.len()),
+            (count, count, count),
+            "{pacing:?}"
+        );
+        assert!(
+            driven.parking > 0,
+            "{pacing:?}: parked after the last state"
+        );
+        assert!(driven.round_trip_percentile_us(50.0) > 0.0);
+        assert!(
+            csv_of(&driven.answers) == head(count),
+            "{pacing:?}: live ≠ replay"
+        );
+    }
+}

@@ -17,6 +17,7 @@
 //! # Ok(()) }
 //! ```
 
+pub mod drive;
 pub mod maneuver;
 
 pub use motion_proto::{csv, v1};

@@ -6,10 +6,11 @@
 //! is measured per state, from sending it to receiving its command.
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use anyhow::{Context as _, bail};
 use indicatif::{ProgressBar, ProgressStyle};
+use motion_client::drive::{Pacing, drive};
 use motion_client::{Client, maneuver, v1};
 
 /// `motion-cli stream` arguments.
@@ -75,27 +76,6 @@ fn source(spec: &str) -> anyhow::Result<v1::ConfigSource> {
     })
 }
 
-enum Pacing {
-    Lockstep,
-    Interval(Duration),
-    Realtime,
-}
-
-/// Round-trip latencies, µs.
-struct Latencies(Vec<f64>);
-
-impl Latencies {
-    fn percentile(&self, p: f64) -> f64 {
-        let mut sorted = self.0.clone();
-        sorted.sort_by(f64::total_cmp);
-        if sorted.is_empty() {
-            return f64::NAN;
-        }
-        let rank = ((p / 100.0) * (sorted.len() - 1) as f64).round() as usize;
-        sorted[rank.min(sorted.len() - 1)]
-    }
-}
-
 /// Runs the subcommand.
 pub async fn run(server: &str, args: StreamArgs) -> anyhow::Result<()> {
     let states = maneuver::read(&args.input)?;
@@ -140,125 +120,37 @@ pub async fn run(server: &str, args: StreamArgs) -> anyhow::Result<()> {
         ProgressStyle::with_template("{bar:40} {pos}/{len} states {elapsed_precise} ({eta} left)")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let (tx, mut commands) = client.stream(&opened.session_id).await?;
-    let mut sent_at = vec![None; states.len()];
-    let mut answers = Vec::with_capacity(states.len());
-    let mut latencies = Latencies(Vec::with_capacity(states.len()));
-    let mut parking = 0usize;
-    let end = match pacing {
-        Pacing::Lockstep => {
-            let mut end = Ok(());
-            for state in &states {
-                let started = Instant::now();
-                tx.send(*state).await?;
-                match commands.message().await {
-                    Ok(Some(c)) => {
-                        latencies.0.push(started.elapsed().as_secs_f64() * 1e6);
-                        answers.push(c);
-                        progress.inc(1);
-                    }
-                    Ok(None) => break,
-                    Err(status) => {
-                        end = Err(status);
-                        break;
-                    }
-                }
-            }
-            drop(tx);
-            if end.is_ok() {
-                end = drain(&mut commands, &mut parking).await;
-            }
-            end
-        }
-        paced => {
-            let start = Instant::now();
-            let schedule: Vec<Duration> = states
-                .iter()
-                .enumerate()
-                .map(|(k, s)| match &paced {
-                    Pacing::Interval(dt) => dt.mul_f64(k as f64),
-                    _ => Duration::from_secs_f64((s.time_s - states[0].time_s).max(0.0)),
-                })
-                .collect();
-            let to_send = states.clone();
-            let (sent_tx, mut sent_rx) = tokio::sync::mpsc::unbounded_channel();
-            let sender = tokio::spawn(async move {
-                for (state, at) in to_send.into_iter().zip(schedule) {
-                    tokio::time::sleep_until(tokio::time::Instant::from_std(start + at)).await;
-                    let _ = sent_tx.send((state.seq, Instant::now()));
-                    if tx.send(state).await.is_err() {
-                        break;
-                    }
-                }
-            });
-            let end = loop {
-                match commands.message().await {
-                    Ok(Some(c)) => {
-                        while let Ok((seq, at)) = sent_rx.try_recv() {
-                            if let Some(slot) = sent_at.get_mut(seq as usize) {
-                                *slot = Some(at);
-                            }
-                        }
-                        let answers_state = c.phase != v1::Phase::Parking as i32
-                            && c.phase != v1::Phase::Parked as i32;
-                        if answers_state && answers.len() < states.len() {
-                            if let Some(Some(at)) = sent_at.get(c.seq as usize) {
-                                latencies.0.push(at.elapsed().as_secs_f64() * 1e6);
-                            }
-                            answers.push(c);
-                            progress.inc(1);
-                        } else {
-                            parking += 1;
-                        }
-                    }
-                    Ok(None) => break Ok(()),
-                    Err(status) => break Err(status),
-                }
-            };
-            sender.abort();
-            end
-        }
-    };
+    let driven = drive(&mut client, &opened.session_id, &states, pacing, |_| {
+        progress.inc(1)
+    })
+    .await?;
     progress.finish_and_clear();
     if let Some(path) = &args.out {
         let mut out = std::io::BufWriter::new(
             std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
         );
         motion_client::csv::write_header(&mut out)?;
-        for c in &answers {
+        for c in &driven.answers {
             motion_client::csv::write_row(&mut out, c)?;
         }
         std::io::Write::flush(&mut out)?;
     }
     let info = client.close(&opened.session_id).await?;
     println!(
-        "states sent {}, commands {} (+{parking} parking)",
+        "states sent {}, commands {} (+{} parking)",
         states.len(),
-        answers.len()
+        driven.answers.len(),
+        driven.parking
     );
-    if let Err(status) = &end {
+    if let Err(status) = &driven.end {
         println!("stream ended: {:?}: {}", status.code(), status.message());
     }
     println!(
         "round trip p50 {:.0} µs  p99 {:.0} µs  max {:.0} µs",
-        latencies.percentile(50.0),
-        latencies.percentile(99.0),
-        latencies.percentile(100.0)
+        driven.round_trip_percentile_us(50.0),
+        driven.round_trip_percentile_us(99.0),
+        driven.round_trip_percentile_us(100.0)
     );
     print!("{}", super::report::session(&info));
     Ok(())
-}
-
-/// Reads the parking commands after the last state, until the server ends the stream.
-async fn drain(
-    commands: &mut motion_client::CommandStream,
-    parking: &mut usize,
-) -> Result<(), tonic::Status> {
-    loop {
-        match commands.message().await {
-            Ok(Some(_)) => *parking += 1,
-            Ok(None) => return Ok(()),
-            Err(status) => return Err(status),
-        }
-    }
 }
