@@ -454,7 +454,7 @@ impl Registry {
                 }
             }
             // Opens in flight end themselves once they see the flag; wait for them.
-            tokio::task::yield_now().await;
+            tokio::time::sleep(std::time::Duration::from_millis(10)).await;
         }
     }
 
