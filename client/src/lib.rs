@@ -74,6 +74,7 @@ impl ClientError {
     }
 }
 
+/// A status received on the command stream (the server ended it with an error).
 impl From<tonic::Status> for ClientError {
     fn from(status: tonic::Status) -> Self {
         ClientError::Rpc {

@@ -470,11 +470,6 @@ impl Registry {
         };
         self.conclude(slot, end).await;
     }
-
-    /// The store.
-    pub fn store(&self) -> &Store {
-        &self.store
-    }
 }
 
 fn session_metadata(id: &str, created_at: &str, r: &Resolved) -> BTreeMap<String, String> {

@@ -17,7 +17,7 @@
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -80,7 +80,6 @@ enum Item {
 pub struct Recorder {
     queue: SyncSender<Item>,
     writer: JoinHandle<Result<u64, RecordingError>>,
-    path: PathBuf,
 }
 
 fn now_ns() -> u64 {
@@ -141,11 +140,7 @@ impl Recorder {
             .name("mcap-writer".into())
             .spawn(move || write_loop(writer, items, channels, &thread_path))
             .map_err(|error| RecordingError::Io { path: shown, error })?;
-        Ok(Self {
-            queue,
-            writer,
-            path: path.to_owned(),
-        })
+        Ok(Self { queue, writer })
     }
 
     fn push(&self, item: Item) -> Result<(), RecordingError> {
@@ -177,11 +172,6 @@ impl Recorder {
             .map_err(|_| RecordingError::WriterStopped)??;
         queued.map_err(|_| RecordingError::WriterStopped)?;
         Ok(written)
-    }
-
-    /// The file.
-    pub fn path(&self) -> &Path {
-        &self.path
     }
 }
 
