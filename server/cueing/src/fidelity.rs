@@ -36,12 +36,14 @@ pub const PERCEPTION_THRESHOLDS: [f64; 6] = [
 ];
 
 /// Refusal kinds, for counting without allocating.
-const REJECT_KINDS: [&str; 5] = [
+const REJECT_KINDS: [&str; 7] = [
     "not_finite",
     "out_of_bounds",
     "time_not_increasing",
     "step_too_short",
     "time_jump",
+    "missing",
+    "unreadable",
 ];
 
 fn reject_kind(reason: &RejectReason) -> usize {
@@ -52,6 +54,7 @@ fn reject_kind(reason: &RejectReason) -> usize {
         RejectReason::StepTooShort { .. } => 3,
         RejectReason::TimeJump { .. } => 4,
         RejectReason::Missing { .. } => 5,
+        RejectReason::Unreadable { .. } => 6,
     }
 }
 
@@ -62,7 +65,7 @@ pub struct FidelityAccumulator {
     inverse_normalisation: [f64; 6],
     position_limits: Dof6,
     accepted: u64,
-    rejected_by_kind: [u64; 6],
+    rejected_by_kind: [u64; REJECT_KINDS.len()],
     limited: u64,
     limited_by_flag: [u64; 7],
     duration_s: f64,
@@ -131,7 +134,7 @@ impl FidelityAccumulator {
             inverse_normalisation: [a[0], a[1], a[2], v[3], v[4], v[5]].map(f64::recip),
             position_limits: limits.position,
             accepted: 0,
-            rejected_by_kind: [0; 6],
+            rejected_by_kind: [0; REJECT_KINDS.len()],
             limited: 0,
             limited_by_flag: [0; 7],
             duration_s: 0.0,
@@ -338,4 +341,72 @@ pub struct TaskErrorStats {
     pub mean: f64,
     /// Sample standard deviation.
     pub std_dev: f64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_refusal_kind_is_counted_under_its_name() {
+        let ones: Dof6 = [1.0; 6];
+        let mut acc = FidelityAccumulator::new(&Limits {
+            position: ones,
+            velocity: ones,
+            acceleration: ones,
+        });
+        let reasons = [
+            RejectReason::NotFinite {
+                field: "time_s",
+                value: f64::NAN,
+            },
+            RejectReason::OutOfBounds {
+                field: "specific_force",
+                value: 1e3,
+                bound: 1e2,
+            },
+            RejectReason::TimeNotIncreasing {
+                time_s: 0.0,
+                previous_s: 1.0,
+            },
+            RejectReason::StepTooShort {
+                dt_s: 1e-6,
+                bound_s: 1e-4,
+            },
+            RejectReason::TimeJump {
+                dt_s: 1.0,
+                bound_s: 0.1,
+            },
+            RejectReason::Missing {
+                field: "specific_force",
+            },
+            RejectReason::Unreadable {
+                why: "not protobuf",
+            },
+        ];
+        for (k, reason) in reasons.iter().enumerate() {
+            for _ in 0..=k {
+                acc.reject(reason);
+            }
+        }
+        let report = acc.report();
+        let counts: Vec<(&str, u64)> = report
+            .rejected_by_reason
+            .iter()
+            .map(|r| (r.reason.as_str(), r.count))
+            .collect();
+        assert_eq!(
+            counts,
+            [
+                ("not_finite", 1),
+                ("out_of_bounds", 2),
+                ("time_not_increasing", 3),
+                ("step_too_short", 4),
+                ("time_jump", 5),
+                ("missing", 6),
+                ("unreadable", 7),
+            ]
+        );
+        assert_eq!(report.rejected, 28);
+    }
 }

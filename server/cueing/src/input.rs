@@ -92,6 +92,13 @@ pub enum RejectReason {
         /// The field, e.g. `specific_force`.
         field: &'static str,
     },
+    /// The message could not be read as a vehicle state (a transport carrying raw bytes: not
+    /// protobuf, another message, a payload marked with another schema).
+    #[error("the message is not a motion.v1.VehicleState: {why}")]
+    Unreadable {
+        /// What is wrong with it.
+        why: &'static str,
+    },
     /// The time step is longer than the bound: a time jump, refused once.
     #[error("time step {dt_s} s is longer than the bound {bound_s} s (time jump)")]
     TimeJump {
