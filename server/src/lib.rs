@@ -4,8 +4,9 @@
 //! machine, sample by sample); everything else carries samples to it and commands away, or
 //! observes it (DESIGN.md §2):
 //!
-//! - [`grpc`]: the `motion.v1.MotionCueing` service — registry of live sessions and one task per
-//!   stream (watchdog, parking on the server's clock);
+//! - [`sessions`]: opening, the registry of live sessions, and one task per running session
+//!   (watchdog, parking on the server's clock), fed by a transport:
+//! - [`grpc`]: the `motion.v1.MotionCueing` service; [`zenoh`]: the same sessions over Zenoh;
 //! - [`recording`]: MCAP files written by a thread of their own; [`storage`]: the SQLite sessions
 //!   table;
 //! - [`replay`]: logged states from CSV through the same session, offline;
@@ -20,5 +21,6 @@ pub mod replay;
 pub mod report_table;
 pub mod server;
 pub mod session;
+pub mod sessions;
 pub mod storage;
 pub mod wire;

@@ -10,7 +10,8 @@ use motion_proto::v1::motion_cueing_server::MotionCueingServer;
 use tokio::net::TcpListener;
 use tokio_stream::wrappers::TcpListenerStream;
 
-use crate::grpc::{Registry, Service};
+use crate::grpc::Service;
+use crate::sessions::Registry;
 use crate::storage::{StorageError, Store};
 
 /// Why serving stopped.

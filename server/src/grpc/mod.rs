@@ -1,23 +1,23 @@
 //! The gRPC transport: service `motion.v1.MotionCueing` (DESIGN.md §9).
 //!
-//! A thin adapter: it resolves configurations, keeps the registry of live sessions, and runs one
-//! task per streaming session ([`stream`]) that feeds the [`crate::session::SessionCore`] and
-//! carries its commands away. Errors become `tonic::Status` here, with a message naming the field,
-//! the value and the bound.
+//! A thin adapter over [`crate::sessions`]: requests go to the registry, and a `StreamSession`
+//! becomes a session's state source and command sink ([`stream`]). Errors become
+//! `tonic::Status` here, with the message naming the field, the value and the bound.
 
-mod open;
-mod registry;
 pub mod stream;
 
 use std::pin::Pin;
 use std::sync::Arc;
+use std::time::Duration;
 
 use futures::Stream;
 use motion_proto::v1 as pb;
 use motion_proto::v1::motion_cueing_server::MotionCueing;
+use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
-pub use registry::Registry;
+use crate::sessions::{FirstState, Registry, open};
+use stream::{COMMAND_QUEUE, GrpcCommands, GrpcStates};
 
 /// Request metadata key carrying the session id on `StreamSession`.
 pub const SESSION_ID_METADATA: &str = "motion-session-id";
@@ -65,11 +65,18 @@ impl MotionCueing for Service {
                 Status::invalid_argument(format!("metadata `{SESSION_ID_METADATA}` is not text"))
             })?
             .to_owned();
-        let commands = self
-            .registry
-            .start_stream(&id, request.into_inner())
+        let (tx, rx) = tokio::sync::mpsc::channel(COMMAND_QUEUE);
+        self.registry
+            .start_stream(
+                &id,
+                GrpcStates(request.into_inner()),
+                |params| {
+                    GrpcCommands::new(tx, Duration::from_secs_f64(params.watchdog_timeout_s))
+                },
+                FirstState::Watchdog,
+            )
             .await?;
-        Ok(Response::new(Box::pin(commands)))
+        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
     }
 
     async fn close_session(

@@ -5,9 +5,8 @@ use std::sync::Arc;
 use motion_cueing::presets::{self, DEFAULT_CUEING, DEFAULT_PLATFORM, PresetKind};
 use motion_cueing::{CueingConfig, PlatformConfig};
 use motion_proto::v1 as pb;
-use tonic::Status;
 
-use super::Registry;
+use super::{Registry, ServiceError};
 use crate::session::SessionParams;
 use crate::storage::Labels;
 
@@ -24,7 +23,7 @@ fn text_of(
     field: &str,
     source: Option<pb::ConfigSource>,
     default: &str,
-) -> Result<String, Status> {
+) -> Result<String, ServiceError> {
     match source.and_then(|s| s.source) {
         None => Ok(presets::find(kind, default)
             .map(|p| p.toml.to_owned())
@@ -37,7 +36,7 @@ fn text_of(
                     .filter(|p| p.kind == kind)
                     .map(|p| p.name)
                     .collect();
-                Status::invalid_argument(format!(
+                ServiceError::invalid_argument(format!(
                     "{field}.preset = `{name}` is not a {} preset (known: {})",
                     kind.name(),
                     known.join(", ")
@@ -48,7 +47,7 @@ fn text_of(
 }
 
 /// Everything an opened session is made of.
-pub struct Resolved {
+pub(crate) struct Resolved {
     pub cueing: CueingConfig,
     pub platform: PlatformConfig,
     pub cueing_toml: String,
@@ -58,7 +57,7 @@ pub struct Resolved {
     pub labels: Labels,
 }
 
-fn resolve(request: pb::OpenSessionRequest) -> Result<Resolved, Status> {
+fn resolve(request: pb::OpenSessionRequest) -> Result<Resolved, ServiceError> {
     let cueing_toml = text_of(PresetKind::Cueing, "cueing", request.cueing, DEFAULT_CUEING)?;
     let platform_toml = text_of(
         PresetKind::Platform,
@@ -67,9 +66,9 @@ fn resolve(request: pb::OpenSessionRequest) -> Result<Resolved, Status> {
         DEFAULT_PLATFORM,
     )?;
     let cueing = CueingConfig::from_toml(&cueing_toml)
-        .map_err(|e| Status::invalid_argument(format!("cueing: {e}")))?;
+        .map_err(|e| ServiceError::invalid_argument(format!("cueing: {e}")))?;
     let platform = PlatformConfig::from_toml(&platform_toml)
-        .map_err(|e| Status::invalid_argument(format!("platform: {e}")))?;
+        .map_err(|e| ServiceError::invalid_argument(format!("platform: {e}")))?;
     let defaults = SessionParams::default();
     let rate = if request.nominal_rate_hz == 0.0 {
         defaults.nominal_rate_hz
@@ -77,7 +76,7 @@ fn resolve(request: pb::OpenSessionRequest) -> Result<Resolved, Status> {
         request.nominal_rate_hz
     };
     if !(rate.is_finite() && (MIN_RATE_HZ..=MAX_RATE_HZ).contains(&rate)) {
-        return Err(Status::invalid_argument(format!(
+        return Err(ServiceError::invalid_argument(format!(
             "nominal_rate_hz = {rate} is out of range [{MIN_RATE_HZ}, {MAX_RATE_HZ}]"
         )));
     }
@@ -87,7 +86,7 @@ fn resolve(request: pb::OpenSessionRequest) -> Result<Resolved, Status> {
         request.watchdog_timeout_ms
     };
     if !WATCHDOG_MS.contains(&watchdog_ms) {
-        return Err(Status::invalid_argument(format!(
+        return Err(ServiceError::invalid_argument(format!(
             "watchdog_timeout_ms = {watchdog_ms} is out of range [{}, {}]",
             WATCHDOG_MS.start(),
             WATCHDOG_MS.end()
@@ -95,7 +94,7 @@ fn resolve(request: pb::OpenSessionRequest) -> Result<Resolved, Status> {
     }
     let engage = request.engage_time_s.unwrap_or(defaults.engage_time_s);
     if !(engage.is_finite() && (0.0..=MAX_ENGAGE_S).contains(&engage)) {
-        return Err(Status::invalid_argument(format!(
+        return Err(ServiceError::invalid_argument(format!(
             "engage_time_s = {engage} is out of range [0, {MAX_ENGAGE_S}]"
         )));
     }
@@ -131,7 +130,7 @@ fn resolve(request: pb::OpenSessionRequest) -> Result<Resolved, Status> {
 pub async fn open(
     registry: &Arc<Registry>,
     request: pb::OpenSessionRequest,
-) -> Result<pb::OpenSessionResponse, Status> {
+) -> Result<pb::OpenSessionResponse, ServiceError> {
     let resolved = resolve(request)?;
     let params = resolved.params;
     let record = resolved.record;
@@ -153,10 +152,11 @@ pub async fn open(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sessions::ErrorKind;
 
-    fn code_and_message(r: Result<Resolved, Status>) -> (tonic::Code, String) {
+    fn code_and_message(r: Result<Resolved, ServiceError>) -> (ErrorKind, String) {
         let e = r.err().expect("refused");
-        (e.code(), e.message().to_owned())
+        (e.kind, e.message)
     }
 
     #[test]
@@ -175,7 +175,7 @@ mod tests {
             nominal_rate_hz: -5.0,
             ..Default::default()
         }));
-        assert_eq!(code, tonic::Code::InvalidArgument);
+        assert_eq!(code, ErrorKind::InvalidArgument);
         assert_eq!(msg, "nominal_rate_hz = -5 is out of range [10, 10000]");
         let (_, msg) = code_and_message(resolve(pb::OpenSessionRequest {
             watchdog_timeout_ms: 60_000,

@@ -7,11 +7,10 @@ use std::sync::atomic::{AtomicBool, AtomicU8, AtomicU64, AtomicUsize, Ordering};
 
 use motion_proto::v1 as pb;
 use tokio::sync::watch;
-use tokio_stream::wrappers::ReceiverStream;
-use tonic::{Status, Streaming};
 
 use super::open::Resolved;
-use super::stream;
+use super::task::{self, CommandSink, FirstState, StateSource};
+use super::{ErrorKind, ServiceError};
 use crate::recording::Recorder;
 use crate::session::{ParkReason, Phase, SessionCore, SessionParams};
 use crate::storage::{Labels, SessionEnd, SessionRow, Store, now_rfc3339};
@@ -19,10 +18,6 @@ use crate::wire::phase_to_wire;
 
 /// Most sessions a server runs at once.
 pub const MAX_SESSIONS: usize = 64;
-
-/// Commands queued toward one client before the session waits for it (at most the watchdog
-/// timeout, then the session parks).
-pub const COMMAND_QUEUE: usize = 256;
 
 /// A session opened but not streamed within this time is closed.
 pub const IDLE_OPEN_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
@@ -104,11 +99,6 @@ pub struct Registry {
     shutting_down: AtomicBool,
 }
 
-fn internal(what: &str, error: impl std::fmt::Display) -> Status {
-    tracing::error!("{what}: {error}");
-    Status::internal(format!("{what}: {error}"))
-}
-
 fn labels_to_wire(l: &Labels) -> pb::SessionLabels {
     pb::SessionLabels {
         pilot: l.pilot.clone(),
@@ -154,18 +144,18 @@ impl Registry {
 
     /// Creates a session: engine, recording, database row. A session that has not started
     /// streaming within [`IDLE_OPEN_TIMEOUT`] is closed.
-    pub(super) async fn open(self: &Arc<Self>, r: Resolved) -> Result<String, Status> {
+    pub(crate) async fn open(self: &Arc<Self>, r: Resolved) -> Result<String, ServiceError> {
         // Reserve a place under the lock, so concurrent opens cannot exceed the limit.
         {
             let sessions = self
                 .sessions
                 .lock()
-                .map_err(|_| Status::internal("session registry poisoned"))?;
+                .map_err(|_| ServiceError::new(ErrorKind::Internal, "session registry poisoned"))?;
             if self.shutting_down.load(Ordering::SeqCst) {
-                return Err(Status::unavailable("the server is shutting down"));
+                return Err(ServiceError::unavailable("the server is shutting down"));
             }
             if sessions.len() + self.opening.load(Ordering::SeqCst) >= MAX_SESSIONS {
-                return Err(Status::resource_exhausted(format!(
+                return Err(ServiceError::new(ErrorKind::ResourceExhausted, format!(
                     "{MAX_SESSIONS} sessions are running, the most this server runs"
                 )));
             }
@@ -194,10 +184,10 @@ impl Registry {
         Ok(id)
     }
 
-    async fn create(self: &Arc<Self>, r: Resolved) -> Result<String, Status> {
+    async fn create(self: &Arc<Self>, r: Resolved) -> Result<String, ServiceError> {
         let id = uuid::Uuid::new_v4().to_string();
         let core = SessionCore::new(&r.cueing, &r.platform, r.params)
-            .map_err(|e| Status::invalid_argument(e.to_string()))?;
+            .map_err(|e| ServiceError::invalid_argument(e.to_string()))?;
         let created_at = now_rfc3339();
         let recording_path = r.record.then(|| format!("{RECORDINGS_DIR}/{id}.mcap"));
         let recorder = match &recording_path {
@@ -212,8 +202,8 @@ impl Registry {
                     Recorder::create(&file, metadata).map_err(|e| e.to_string())
                 })
                 .await
-                .map_err(|e| internal("recording", e))?;
-                Some(created.map_err(|e| internal("recording", e))?)
+                .map_err(|e| ServiceError::internal("recording", e))?;
+                Some(created.map_err(|e| ServiceError::internal("recording", e))?)
             }
             None => None,
         };
@@ -236,7 +226,7 @@ impl Registry {
                 drop(recorder);
                 let _ = std::fs::remove_file(self.data_dir.join(relative));
             }
-            return Err(internal("storing the session", e));
+            return Err(ServiceError::internal("storing the session", e));
         }
         let slot = Arc::new(Slot {
             id: id.clone(),
@@ -254,51 +244,53 @@ impl Registry {
             let mut sessions = self
                 .sessions
                 .lock()
-                .map_err(|_| Status::internal("session registry poisoned"))?;
+                .map_err(|_| ServiceError::new(ErrorKind::Internal, "session registry poisoned"))?;
             sessions.insert(id.clone(), Arc::clone(&slot));
             self.shutting_down.load(Ordering::SeqCst)
         };
         if shutting_down {
             // The shutdown may have missed it: end it here, at neutral.
             let _ = self.end(&id, ParkReason::Shutdown).await;
-            return Err(Status::unavailable("the server is shutting down"));
+            return Err(ServiceError::unavailable("the server is shutting down"));
         }
         tracing::info!(session = %id, "opened");
         Ok(id)
     }
 
-    /// Starts the stream of a session that has not streamed yet.
-    pub(super) async fn start_stream(
+    /// Starts the stream of a session that has not streamed yet: its task reads states from
+    /// `source` and sends commands to `sink` until the session has parked.
+    pub async fn start_stream<Sink: CommandSink + 'static>(
         self: &Arc<Self>,
         id: &str,
-        inbound: Streaming<pb::VehicleState>,
-    ) -> Result<ReceiverStream<Result<pb::PlatformCommand, Status>>, Status> {
+        source: impl StateSource + 'static,
+        sink: impl FnOnce(&SessionParams) -> Sink,
+        first: FirstState,
+    ) -> Result<(), ServiceError> {
         let slot = match self.slot(id) {
             Some(slot) => slot,
             None if self.store.get(id).await.ok().flatten().is_some() => {
-                return Err(Status::failed_precondition(format!(
+                return Err(ServiceError::failed_precondition(format!(
                     "session {id} has ended"
                 )));
             }
-            None => return Err(Status::not_found(format!("no session {id}"))),
+            None => return Err(ServiceError::not_found(format!("no session {id}"))),
         };
         if self.shutting_down.load(Ordering::SeqCst) {
-            return Err(Status::unavailable("the server is shutting down"));
+            return Err(ServiceError::unavailable("the server is shutting down"));
         }
         // Subscribe before taking the session, so a park request sent right after is seen.
         let park = slot.park.subscribe();
         let ready = slot.ready.lock().ok().and_then(|mut r| r.take());
         let Some(Ready { core, recorder }) = ready else {
-            return Err(Status::failed_precondition(format!(
+            return Err(ServiceError::failed_precondition(format!(
                 "session {id} is already streaming"
             )));
         };
-        let (tx, rx) = tokio::sync::mpsc::channel(COMMAND_QUEUE);
+        let sink = sink(core.params());
         let running = Arc::clone(&slot);
-        let task =
-            tokio::spawn(
-                async move { stream::run(&running, core, recorder, inbound, tx, park).await },
-            );
+        let task = tokio::spawn(async move {
+            task::run(&running, core, recorder, source, sink, first, park).await
+        });
         let registry = Arc::clone(self);
         tokio::spawn(async move {
             match task.await {
@@ -312,11 +304,19 @@ impl Registry {
                 }
             }
         });
-        Ok(ReceiverStream::new(rx))
+        Ok(())
+    }
+
+    /// Waits until a session has ended and returns its summary (at once for an ended one).
+    pub async fn ended(&self, id: &str) -> Result<pb::SessionInfo, ServiceError> {
+        let Some(slot) = self.slot(id) else {
+            return self.stored(id).await;
+        };
+        wait_done(&slot).await
     }
 
     /// Ends a session: parks it if it is streaming and waits until it has ended.
-    pub(super) async fn close(self: &Arc<Self>, id: &str) -> Result<pb::SessionInfo, Status> {
+    pub async fn close(self: &Arc<Self>, id: &str) -> Result<pb::SessionInfo, ServiceError> {
         self.end(id, ParkReason::Closed).await
     }
 
@@ -324,7 +324,7 @@ impl Registry {
         self: &Arc<Self>,
         id: &str,
         reason: ParkReason,
-    ) -> Result<pb::SessionInfo, Status> {
+    ) -> Result<pb::SessionInfo, ServiceError> {
         let Some(slot) = self.slot(id) else {
             return self.stored(id).await;
         };
@@ -337,20 +337,14 @@ impl Registry {
             let finishing = Arc::clone(&slot);
             return tokio::spawn(async move { registry.finish(&finishing, core, recorder).await })
                 .await
-                .map_err(|e| internal("ending the session", e));
+                .map_err(|e| ServiceError::internal("ending the session", e));
         }
-        let mut done = slot.done.subscribe();
         slot.park.send_replace(Some(reason));
-        let info = done
-            .wait_for(Option::is_some)
-            .await
-            .map_err(|_| Status::internal("the session task stopped"))?;
-        info.clone()
-            .ok_or_else(|| Status::internal("the session ended without a summary"))
+        wait_done(&slot).await
     }
 
     /// The state of a session, live or stored.
-    pub(super) async fn info(&self, id: &str) -> Result<pb::SessionInfo, Status> {
+    pub async fn info(&self, id: &str) -> Result<pb::SessionInfo, ServiceError> {
         match self.slot(id) {
             Some(slot) => Ok(slot.info(
                 slot.live.phase(),
@@ -361,15 +355,15 @@ impl Registry {
         }
     }
 
-    async fn stored(&self, id: &str) -> Result<pb::SessionInfo, Status> {
+    async fn stored(&self, id: &str) -> Result<pb::SessionInfo, ServiceError> {
         match self
             .store
             .get(id)
             .await
-            .map_err(|e| internal("reading the session", e))?
+            .map_err(|e| ServiceError::internal("reading the session", e))?
         {
             Some(row) => Ok(row_to_wire(row)),
-            None => Err(Status::not_found(format!("no session {id}"))),
+            None => Err(ServiceError::not_found(format!("no session {id}"))),
         }
     }
 
@@ -450,7 +444,7 @@ impl Registry {
             let ends = ids.iter().map(|id| self.end(id, ParkReason::Shutdown));
             for result in futures::future::join_all(ends).await {
                 if let Err(e) = result {
-                    tracing::warn!("parking at shutdown: {}", e.message());
+                    tracing::warn!("parking at shutdown: {e}");
                 }
             }
             // Opens in flight end themselves once they see the flag; wait for them.
@@ -470,6 +464,18 @@ impl Registry {
         };
         self.conclude(slot, end).await;
     }
+}
+
+/// Waits for a session's summary.
+async fn wait_done(slot: &Slot) -> Result<pb::SessionInfo, ServiceError> {
+    let mut done = slot.done.subscribe();
+    let info = done
+        .wait_for(Option::is_some)
+        .await
+        .map_err(|_| ServiceError::new(ErrorKind::Internal, "the session task stopped"))?;
+    info.clone().ok_or_else(|| {
+        ServiceError::new(ErrorKind::Internal, "the session ended without a summary")
+    })
 }
 
 fn session_metadata(id: &str, created_at: &str, r: &Resolved) -> BTreeMap<String, String> {

@@ -1,103 +1,90 @@
-//! One streaming session's task: states in, commands out, the watchdog, and parking on the
-//! server's own clock (DESIGN.md §8).
+//! One streaming session's task, whatever the transport: states in, commands out, the watchdog,
+//! and parking on the server's own clock (DESIGN.md §8).
 //!
-//! Each state is answered as soon as it is computed, with its `seq`. The watchdog deadline moves
-//! only on a valid state. Commands go to the client through a bounded queue; a client that stops
-//! reading for longer than the watchdog timeout, or vanishes, breaks the stream, and the session
-//! parks on its own — other sessions never wait for it, each has its own task. Recording is a
-//! non-blocking hand-off to the writer thread.
+//! A transport hands the task a [`StateSource`] (what arrived: a state, a message that could not
+//! be read as one, the end of the stream, a lost client) and a [`CommandSink`] (where commands go).
+//! Each state is answered as soon as it is computed, with its `seq`; a message that could not be
+//! read is refused like a bad state and answered with the last readable state's `seq`. The
+//! watchdog deadline moves only on a valid state. Other sessions never wait for this one: each has
+//! its own task. Recording is a non-blocking hand-off to the writer thread.
 
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
+use motion_cueing::RejectReason;
 use motion_proto::v1 as pb;
-use tokio::sync::{mpsc, watch};
+use tokio::sync::watch;
 use tokio::time::{Instant, MissedTickBehavior};
-use tonic::{Status, Streaming};
 
 use super::registry::Slot;
+use super::{ErrorKind, ServiceError};
 use crate::recording::Recorder;
 use crate::session::{ParkReason, SessionCore};
 use crate::wire::{command_to_wire, sample_from_wire};
 
-/// How long the session waits to hand its final status to a slow client.
-const FINAL_STATUS_WAIT: Duration = Duration::from_secs(2);
-
 /// Refused states logged one by one per session before only every hundredth is.
 const REFUSALS_LOGGED: u64 = 20;
 
-/// The status the stream ends with after parking for `reason` (`None`: it ends normally).
-pub fn status_for(reason: &ParkReason) -> Option<Status> {
-    let message = format!("parked: {reason}");
-    match reason {
-        ParkReason::Closed | ParkReason::StreamEnded | ParkReason::NeverStreamed { .. } => None,
-        ParkReason::Watchdog { .. } => Some(Status::deadline_exceeded(message)),
+/// What a transport received for a session.
+#[derive(Debug)]
+pub enum Inbound {
+    /// A vehicle state.
+    State(pb::VehicleState),
+    /// A message that is not a vehicle state: refused and counted; the session goes on.
+    Unreadable {
+        /// Why, as the command's `reject_reason` says it.
+        reason: RejectReason,
+        /// The decoder's own words, for the log.
+        detail: String,
+    },
+    /// The client ended its stream: the session parks normally.
+    Ended,
+    /// The client is gone (transport error, lost liveliness): the session parks.
+    Lost(String),
+}
+
+/// Where a session's states come from.
+pub trait StateSource: Send {
+    /// The next thing received (cancel-safe: the task selects on it with its timers).
+    fn next(&mut self) -> impl Future<Output = Inbound> + Send;
+}
+
+/// Where a session's commands go.
+pub trait CommandSink: Send {
+    /// Sends a command; `Err` with the reason to park when the client just stopped taking them.
+    fn send(
+        &mut self,
+        command: pb::PlatformCommand,
+    ) -> impl Future<Output = Result<(), ParkReason>> + Send;
+    /// The client is gone: nothing more needs to reach it.
+    fn lost(&mut self);
+    /// The session has parked; `status` is why, when it was not the client's doing.
+    fn end(self, status: Option<ServiceError>) -> impl Future<Output = ()> + Send;
+}
+
+/// How long the task waits for the first state, and what it parks for when none comes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FirstState {
+    /// Within the watchdog timeout, as every later one (gRPC: the client started a stream).
+    Watchdog,
+    /// Within this time (Zenoh: the session starts at open; the watchdog arms on the first
+    /// state, and a client that never publishes is treated as one that never streamed).
+    Within(Duration),
+}
+
+/// The status a stream ends with after parking for `reason` (`None`: it ends normally).
+pub fn end_status(reason: &ParkReason) -> Option<ServiceError> {
+    let kind = match reason {
+        ParkReason::Closed | ParkReason::StreamEnded | ParkReason::NeverStreamed { .. } => {
+            return None;
+        }
+        ParkReason::Watchdog { .. } => ErrorKind::DeadlineExceeded,
         // A client that stopped reading, if it reads again, learns why.
-        ParkReason::TooManyRejections { .. } | ParkReason::StreamBroken(_) => {
-            Some(Status::aborted(message))
-        }
-        ParkReason::Shutdown => Some(Status::unavailable(message)),
-        ParkReason::RecordingFailed(_) => Some(Status::data_loss(message)),
-    }
-}
-
-/// The client's side of the stream as the session sees it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Client {
-    /// Reading commands.
-    Reading,
-    /// Read nothing for the whole patience: still sent to, without waiting.
-    Slow,
-    /// Gone.
-    Gone,
-}
-
-struct Outbound {
-    tx: mpsc::Sender<Result<pb::PlatformCommand, Status>>,
-    patience: Duration,
-    client: Client,
-}
-
-impl Outbound {
-    /// Sends a command; `Err` with the reason when the client just stopped reading or went.
-    async fn send(&mut self, command: pb::PlatformCommand) -> Result<(), ParkReason> {
-        match self.client {
-            Client::Gone => Ok(()),
-            Client::Slow => {
-                if let Err(mpsc::error::TrySendError::Closed(_)) = self.tx.try_send(Ok(command)) {
-                    self.client = Client::Gone;
-                }
-                Ok(())
-            }
-            Client::Reading => match self.tx.send_timeout(Ok(command), self.patience).await {
-                Ok(()) => Ok(()),
-                Err(mpsc::error::SendTimeoutError::Timeout(_)) => {
-                    self.client = Client::Slow;
-                    Err(ParkReason::StreamBroken(format!(
-                        "the client read no command for {} ms",
-                        self.patience.as_millis()
-                    )))
-                }
-                Err(mpsc::error::SendTimeoutError::Closed(_)) => {
-                    self.client = Client::Gone;
-                    Err(ParkReason::StreamBroken(
-                        "the client stopped receiving".into(),
-                    ))
-                }
-            },
-        }
-    }
-
-    /// Ends the stream with `status`, waiting up to [`FINAL_STATUS_WAIT`] (or the patience, if
-    /// longer) for a slow client to make room.
-    async fn end(self, status: Status) {
-        if self.client != Client::Gone {
-            let _ = self
-                .tx
-                .send_timeout(Err(status), self.patience.max(FINAL_STATUS_WAIT))
-                .await;
-        }
-    }
+        ParkReason::TooManyRejections { .. } | ParkReason::StreamBroken(_) => ErrorKind::Aborted,
+        ParkReason::Shutdown => ErrorKind::Unavailable,
+        ParkReason::RecordingFailed(_) => ErrorKind::DataLoss,
+    };
+    Some(ServiceError::new(kind, format!("parked: {reason}")))
 }
 
 fn record(
@@ -121,19 +108,30 @@ pub(super) async fn run(
     slot: &Slot,
     mut core: SessionCore,
     mut recorder: Option<Recorder>,
-    mut inbound: Streaming<pb::VehicleState>,
-    tx: mpsc::Sender<Result<pb::PlatformCommand, Status>>,
+    mut source: impl StateSource,
+    mut sink: impl CommandSink,
+    first: FirstState,
     mut park: watch::Receiver<Option<ParkReason>>,
 ) -> (SessionCore, Option<Recorder>) {
     let params = *core.params();
     let watchdog = Duration::from_secs_f64(params.watchdog_timeout_s);
-    let mut out = Outbound {
-        tx,
-        patience: watchdog,
-        client: Client::Reading,
+    let (first_wait, missed) = match first {
+        FirstState::Watchdog => (
+            watchdog,
+            ParkReason::Watchdog {
+                timeout_s: params.watchdog_timeout_s,
+            },
+        ),
+        FirstState::Within(wait) => (
+            wait,
+            ParkReason::NeverStreamed {
+                idle_s: wait.as_secs_f64(),
+            },
+        ),
     };
+    let mut missed = Some(missed);
     // One timer for the session, moved on each valid state (no timer created per state).
-    let watchdog_timer = tokio::time::sleep(watchdog);
+    let watchdog_timer = tokio::time::sleep(first_wait);
     tokio::pin!(watchdog_timer);
     let mut last_seq = 0;
     let mut logged = 0u64;
@@ -149,34 +147,51 @@ pub(super) async fn run(
                 }
             }
             () = &mut watchdog_timer => {
-                core.start_parking(ParkReason::Watchdog { timeout_s: params.watchdog_timeout_s });
+                core.start_parking(missed.take().unwrap_or(ParkReason::Watchdog {
+                    timeout_s: params.watchdog_timeout_s,
+                }));
             }
-            next = inbound.message() => match next {
-                Ok(None) => core.start_parking(ParkReason::StreamEnded),
-                Err(status) => {
-                    out.client = Client::Gone;
-                    core.start_parking(ParkReason::StreamBroken(status.message().to_owned()));
+            next = source.next() => {
+                let (state, sample) = match next {
+                    Inbound::Ended => {
+                        core.start_parking(ParkReason::StreamEnded);
+                        continue;
+                    }
+                    Inbound::Lost(why) => {
+                        sink.lost();
+                        core.start_parking(ParkReason::StreamBroken(why));
+                        continue;
+                    }
+                    Inbound::State(state) => {
+                        last_seq = state.seq;
+                        let sample = sample_from_wire(&state);
+                        (Some(state), sample)
+                    }
+                    Inbound::Unreadable { reason, detail } => {
+                        tracing::debug!(session = %slot.id, "unreadable message: {detail}");
+                        (None, Err((f64::NAN, reason)))
+                    }
+                };
+                let Some(outcome) = core.on_sample(sample) else { break };
+                if outcome.valid {
+                    if missed.take().is_some() {
+                        tracing::debug!(session = %slot.id, "first state: the watchdog is armed");
+                    }
+                    watchdog_timer.as_mut().reset(Instant::now() + watchdog);
+                } else if let Some(reason) = &outcome.command.command.rejection {
+                    logged += 1;
+                    if logged <= REFUSALS_LOGGED || logged.is_multiple_of(100) {
+                        tracing::warn!(session = %slot.id, seq = last_seq, refused = logged, "refused state: {reason}");
+                    }
                 }
-                Ok(Some(state)) => {
-                    let Some(outcome) = core.on_sample(sample_from_wire(&state)) else { break };
-                    last_seq = state.seq;
-                    if outcome.valid {
-                        watchdog_timer.as_mut().reset(Instant::now() + watchdog);
-                    } else if let Some(reason) = &outcome.command.command.rejection {
-                        logged += 1;
-                        if logged <= REFUSALS_LOGGED || logged.is_multiple_of(100) {
-                            tracing::warn!(session = %slot.id, seq = state.seq, refused = logged, "refused state: {reason}");
-                        }
-                    }
-                    let command = command_to_wire(state.seq, &outcome.command);
-                    let (samples, rejected) = core.counts();
-                    slot.live.samples.store(samples, Ordering::Relaxed);
-                    slot.live.rejected.store(rejected, Ordering::Relaxed);
-                    slot.live.set_phase(core.phase());
-                    record(&mut recorder, &mut core, Some(state), &command);
-                    if let Err(reason) = out.send(command).await {
-                        core.start_parking(reason);
-                    }
+                let command = command_to_wire(last_seq, &outcome.command);
+                let (samples, rejected) = core.counts();
+                slot.live.samples.store(samples, Ordering::Relaxed);
+                slot.live.rejected.store(rejected, Ordering::Relaxed);
+                slot.live.set_phase(core.phase());
+                record(&mut recorder, &mut core, state, &command);
+                if let Err(reason) = sink.send(command).await {
+                    core.start_parking(reason);
                 }
             }
         }
@@ -193,11 +208,9 @@ pub(super) async fn run(
         let command = command_to_wire(last_seq, &phased);
         record(&mut recorder, &mut core, None, &command);
         // A client that went away while parking changes nothing: the platform still parks.
-        let _ = out.send(command).await;
+        let _ = sink.send(command).await;
     }
     slot.live.set_phase(core.phase());
-    if let Some(status) = core.park_reason().and_then(status_for) {
-        out.end(status).await;
-    }
+    sink.end(core.park_reason().and_then(end_status)).await;
     (core, recorder)
 }

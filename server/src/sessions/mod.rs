@@ -1,0 +1,15 @@
+//! Sessions, whatever carries them: opening (resolving and checking a request), the registry of
+//! live sessions and how each one ends, and the task that runs one session between a transport's
+//! [`StateSource`] and [`CommandSink`] (DESIGN.md §2, §8).
+//!
+//! gRPC ([`crate::grpc`]) and Zenoh ([`crate::zenoh`]) are adapters over this module: identical
+//! input and configuration give identical commands over either.
+
+mod error;
+pub mod open;
+mod registry;
+pub mod task;
+
+pub use error::{ErrorKind, ServiceError};
+pub use registry::{IDLE_OPEN_TIMEOUT, MAX_SESSIONS, RECORDINGS_DIR, Registry};
+pub use task::{CommandSink, FirstState, Inbound, StateSource, end_status};
