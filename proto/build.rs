@@ -5,7 +5,11 @@
 use anyhow::Context as _;
 use prost::Message as _;
 
-const PROTOS: &[&str] = &["motion/v1/types.proto", "motion/v1/service.proto"];
+const PROTOS: &[&str] = &[
+    "motion/v1/types.proto",
+    "motion/v1/service.proto",
+    "motion/v1/zenoh.proto",
+];
 
 fn main() -> anyhow::Result<()> {
     for proto in PROTOS {

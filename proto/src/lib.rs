@@ -12,6 +12,7 @@ pub mod v1 {
 }
 
 pub mod csv;
+pub mod keys;
 
 /// The encoded `google.protobuf.FileDescriptorSet` of every `motion/v1` file, as compiled into
 /// this build.

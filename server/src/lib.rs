@@ -24,3 +24,4 @@ pub mod session;
 pub mod sessions;
 pub mod storage;
 pub mod wire;
+pub mod zenoh;

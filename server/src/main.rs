@@ -1,7 +1,7 @@
 //! `motion-server`: the motion-cueing service's command line.
 //!
-//! - `motion-server serve` (the default) serves gRPC until Ctrl-C or SIGTERM, then parks every
-//!   session, finishes the recordings and closes the database.
+//! - `motion-server serve` (the default) serves gRPC and Zenoh until Ctrl-C or SIGTERM, then
+//!   parks every session, finishes the recordings and closes the database.
 //! - `motion-server presets` lists every preset; `motion-server presets show NAME` prints one as
 //!   TOML that can be saved, edited and passed back with `--cueing FILE.toml` / `--platform`.
 //! - `motion-server replay --input FILE.csv --out OUT.csv` runs logged vehicle states through a
@@ -15,6 +15,7 @@ use anyhow::{Context as _, bail};
 use clap::{Parser, Subcommand};
 use motion_cueing::presets::{self, DEFAULT_CUEING, DEFAULT_PLATFORM, PresetKind};
 use motion_server::session::{SessionCore, SessionParams};
+use motion_server::zenoh::ZenohOptions;
 use motion_server::{config_source, replay, report_table};
 
 /// Refused rows reported one by one on stderr before only the count is kept.
@@ -64,7 +65,20 @@ struct ServeArgs {
     /// Where the database and recordings live [default: ./motion-data].
     #[arg(long, env = "MOTION_DATA_DIR")]
     data_dir: Option<PathBuf>,
-    /// A TOML file with `grpc_addr`, `http_addr` and `data_dir`; flags and the environment win.
+    /// Zenoh endpoint to listen on, repeatable [default: tcp/127.0.0.1:7447].
+    #[arg(long, env = "MOTION_ZENOH_LISTEN", value_delimiter = ',')]
+    zenoh_listen: Vec<String>,
+    /// Zenoh endpoint to connect to (a router or peer), repeatable.
+    #[arg(long, env = "MOTION_ZENOH_CONNECT", value_delimiter = ',')]
+    zenoh_connect: Vec<String>,
+    /// A Zenoh JSON5 configuration file (multicast scouting is turned off whatever it says).
+    #[arg(long, env = "MOTION_ZENOH_CONFIG")]
+    zenoh_config: Option<PathBuf>,
+    /// Do not join Zenoh.
+    #[arg(long, env = "MOTION_NO_ZENOH", conflicts_with_all = ["zenoh_listen", "zenoh_connect", "zenoh_config"])]
+    no_zenoh: bool,
+    /// A TOML file with `grpc_addr`, `http_addr`, `data_dir`, `zenoh_listen`, `zenoh_connect`,
+    /// `zenoh_config` and `no_zenoh`; flags and the environment win.
     #[arg(long, env = "MOTION_CONFIG")]
     config: Option<PathBuf>,
 }
@@ -76,6 +90,10 @@ struct ServeFile {
     grpc_addr: Option<SocketAddr>,
     http_addr: Option<SocketAddr>,
     data_dir: Option<PathBuf>,
+    zenoh_listen: Option<Vec<String>>,
+    zenoh_connect: Option<Vec<String>>,
+    zenoh_config: Option<PathBuf>,
+    no_zenoh: Option<bool>,
 }
 
 #[derive(clap::Args)]
@@ -156,15 +174,35 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         .data_dir
         .or(file.data_dir)
         .unwrap_or_else(|| PathBuf::from("motion-data"));
+    let no_zenoh = args.no_zenoh || file.no_zenoh.unwrap_or(false);
+    let zenoh = if no_zenoh {
+        None
+    } else {
+        let options = ZenohOptions {
+            listen: or_file(args.zenoh_listen, file.zenoh_listen),
+            connect: or_file(args.zenoh_connect, file.zenoh_connect),
+            config_file: args.zenoh_config.or(file.zenoh_config),
+        };
+        Some(options.config()?)
+    };
     let runtime = tokio::runtime::Runtime::new().context("starting the runtime")?;
     runtime.block_on(async {
         let listener = tokio::net::TcpListener::bind(grpc_addr)
             .await
             .with_context(|| format!("binding gRPC on {grpc_addr}"))?;
         tracing::info!(http = %http_addr, "the REST API is not served by this version");
-        motion_server::server::run(&data_dir, listener, shutdown_signal()).await?;
+        motion_server::server::run(&data_dir, listener, zenoh, shutdown_signal()).await?;
         Ok(())
     })
+}
+
+/// The flag's values, or the file's when no flag (nor the environment) gave any.
+fn or_file(flags: Vec<String>, file: Option<Vec<String>>) -> Vec<String> {
+    if flags.is_empty() {
+        file.unwrap_or_default()
+    } else {
+        flags
+    }
 }
 
 /// Resolves on Ctrl-C or SIGTERM.

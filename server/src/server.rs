@@ -1,6 +1,7 @@
-//! Serving: `run(data_dir, listener, shutdown)` in the style of mini-redis — the caller binds,
-//! `run` serves until `shutdown` resolves, then parks every session, finishes their recordings
-//! and closes the database before returning.
+//! Serving: `run(data_dir, listener, zenoh, shutdown)` in the style of mini-redis — the caller
+//! binds gRPC (and says how to join Zenoh, if at all), `run` serves until `shutdown` resolves,
+//! then parks every session, finishes their recordings, leaves Zenoh and closes the database
+//! before returning.
 
 use std::future::Future;
 use std::path::Path;
@@ -12,6 +13,7 @@ use tokio_stream::wrappers::TcpListenerStream;
 
 use crate::grpc::Service;
 use crate::sessions::Registry;
+use crate::zenoh::ZenohTransport;
 use crate::storage::{StorageError, Store};
 
 /// Why serving stopped.
@@ -26,12 +28,17 @@ pub enum ServeError {
     /// The gRPC server failed.
     #[error("gRPC server: {0}")]
     Transport(String),
+    /// Zenoh could not be joined.
+    #[error(transparent)]
+    Zenoh(#[from] crate::zenoh::ZenohError),
 }
 
-/// Serves gRPC on `listener` with data in `data_dir` until `shutdown` resolves.
+/// Serves gRPC on `listener` (and Zenoh with `zenoh`, unless `None`) with data in `data_dir`
+/// until `shutdown` resolves.
 pub async fn run(
     data_dir: &Path,
     listener: TcpListener,
+    zenoh: Option<zenoh::Config>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), ServeError> {
     let store = Store::open(data_dir).await?;
@@ -39,6 +46,16 @@ pub async fn run(
         tracing::warn!(session = %id, "closed as aborted: it was left open when the server last stopped");
     }
     let registry = Arc::new(Registry::new(store.clone(), data_dir));
+    let zenoh = match zenoh {
+        Some(config) => match ZenohTransport::start(config, Arc::clone(&registry)).await {
+            Ok(z) => Some(z),
+            Err(e) => {
+                store.close().await;
+                return Err(e.into());
+            }
+        },
+        None => None,
+    };
     let (health_reporter, health) = tonic_health::server::health_reporter();
     health_reporter
         .set_serving::<MotionCueingServer<Service>>()
@@ -67,6 +84,9 @@ pub async fn run(
             parking.park_all().await;
         })
         .await;
+    if let Some(zenoh) = zenoh {
+        zenoh.stop().await;
+    }
     store.close().await;
     tracing::info!("stopped");
     result.map_err(|e| ServeError::Transport(e.to_string()))

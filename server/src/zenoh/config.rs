@@ -1,0 +1,146 @@
+//! The server's Zenoh configuration: peer mode on `tcp/127.0.0.1:7447` by default, a JSON5 file
+//! for real deployments, and always **multicast scouting off** — peers find each other through
+//! explicit `listen` / `connect` endpoints, never by sending to a multicast group.
+
+use std::path::{Path, PathBuf};
+
+/// Where the server listens for Zenoh when nothing else is said.
+pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
+
+/// How the server joins Zenoh.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ZenohOptions {
+    /// Endpoints to listen on (default [`DEFAULT_LISTEN`] unless a file says otherwise).
+    pub listen: Vec<String>,
+    /// Endpoints to connect to (routers or peers).
+    pub connect: Vec<String>,
+    /// A Zenoh JSON5 configuration file; `listen` and `connect` override its endpoints.
+    pub config_file: Option<PathBuf>,
+}
+
+/// A configuration that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ZenohConfigError {
+    /// The file could not be read or parsed.
+    #[error("Zenoh configuration {path}: {error}")]
+    File {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        error: String,
+    },
+    /// A key could not be set.
+    #[error("Zenoh configuration `{key}` = {value}: {error}")]
+    Key {
+        /// The key, e.g. `listen/endpoints`.
+        key: &'static str,
+        /// The value tried.
+        value: String,
+        /// Why.
+        error: String,
+    },
+}
+
+fn set(
+    config: &mut zenoh::Config,
+    key: &'static str,
+    value: String,
+) -> Result<(), ZenohConfigError> {
+    config
+        .insert_json5(key, &value)
+        .map_err(|e| ZenohConfigError::Key {
+            key,
+            value,
+            error: e.to_string(),
+        })
+}
+
+fn json_list(endpoints: &[String]) -> String {
+    serde_json::to_string(endpoints).unwrap_or_else(|_| "[]".into())
+}
+
+impl ZenohOptions {
+    /// The Zenoh configuration these options give.
+    pub fn config(&self) -> Result<zenoh::Config, ZenohConfigError> {
+        let mut config = match &self.config_file {
+            Some(path) => read(path)?,
+            None => {
+                let mut c = zenoh::Config::default();
+                set(&mut c, "mode", "\"peer\"".into())?;
+                set(&mut c, "listen/endpoints", json_list(&[DEFAULT_LISTEN.into()]))?;
+                c
+            }
+        };
+        set(&mut config, "scouting/multicast/enabled", "false".into())?;
+        if !self.listen.is_empty() {
+            set(&mut config, "listen/endpoints", json_list(&self.listen))?;
+        }
+        if !self.connect.is_empty() {
+            set(&mut config, "connect/endpoints", json_list(&self.connect))?;
+        }
+        Ok(config)
+    }
+}
+
+fn read(path: &Path) -> Result<zenoh::Config, ZenohConfigError> {
+    zenoh::Config::from_file(path).map_err(|e| ZenohConfigError::File {
+        path: path.to_owned(),
+        error: e.to_string(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn get(config: &zenoh::Config, key: &str) -> String {
+        config.get_json(key).expect("key exists")
+    }
+
+    #[test]
+    fn defaults_listen_on_loopback_with_multicast_off() {
+        let c = ZenohOptions::default().config().expect("valid");
+        assert_eq!(get(&c, "mode"), "\"peer\"");
+        assert_eq!(get(&c, "listen/endpoints"), "[\"tcp/127.0.0.1:7447\"]");
+        assert_eq!(get(&c, "scouting/multicast/enabled"), "false");
+    }
+
+    #[test]
+    fn a_file_is_read_and_multicast_stays_off() {
+        let dir = std::env::temp_dir().join(format!("zenoh-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let file = dir.join("zenoh.json5");
+        std::fs::write(
+            &file,
+            "{ mode: \"peer\", scouting: { multicast: { enabled: true } },\n  listen: { endpoints: [\"tcp/127.0.0.1:7450\"] } }\n",
+        )
+        .expect("writes");
+        let options = ZenohOptions {
+            connect: vec!["tcp/127.0.0.1:7451".into()],
+            config_file: Some(file.clone()),
+            ..Default::default()
+        };
+        let c = options.config().expect("valid");
+        assert_eq!(get(&c, "listen/endpoints"), "[\"tcp/127.0.0.1:7450\"]");
+        assert_eq!(get(&c, "connect/endpoints"), "[\"tcp/127.0.0.1:7451\"]");
+        assert_eq!(get(&c, "scouting/multicast/enabled"), "false");
+        std::fs::write(&file, "{ mode: \"peer\", bogus_key: 1 }").expect("writes");
+        let err = options.config().expect_err("unknown key");
+        assert!(err.to_string().starts_with("Zenoh configuration "), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn bad_endpoints_are_named() {
+        let options = ZenohOptions {
+            listen: vec!["not an endpoint".into()],
+            ..Default::default()
+        };
+        let err = options.config().expect_err("refused");
+        assert!(
+            err.to_string()
+                .starts_with("Zenoh configuration `listen/endpoints` = [\"not an endpoint\"]"),
+            "{err}"
+        );
+    }
+}

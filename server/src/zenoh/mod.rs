@@ -1,0 +1,206 @@
+//! The Zenoh transport: the same sessions as over gRPC, on the key expressions of
+//! [`motion_proto::keys`] (DESIGN.md §9; documented in `proto/motion/v1/zenoh.proto`).
+//!
+//! - queryable `motion/v1/sessions/open`: `OpenSessionRequest` in, `OpenSessionResponse` out; the
+//!   session starts at once ([`session::attach`]);
+//! - queryables `motion/v1/session/*/close` and `motion/v1/session/*/info`: `SessionInfo` out;
+//! - a failed query is answered with a `ServiceError` reply carrying the gRPC code.
+//!
+//! Each query is served in a task of its own, so a slow close never holds up an open.
+
+mod config;
+mod payload;
+mod session;
+
+use std::future::Future;
+use std::sync::Arc;
+
+use motion_proto::keys;
+use motion_proto::v1 as pb;
+use prost::Message as _;
+use tokio_util::task::TaskTracker;
+use zenoh::handlers::FifoChannel;
+use zenoh::query::Query;
+
+pub use config::{DEFAULT_LISTEN, ZenohConfigError, ZenohOptions};
+pub use payload::decode_state;
+pub use session::STATE_QUEUE;
+
+use crate::sessions::{Registry, ServiceError, open};
+
+/// Queries queued per queryable before Zenoh's receiving thread waits.
+const QUERY_QUEUE: usize = 64;
+
+/// Longest wait at shutdown for the ends of parked sessions to go out.
+const END_WAIT: std::time::Duration = std::time::Duration::from_secs(5);
+
+/// The server's Zenoh side: its session and the tasks serving it.
+pub struct ZenohTransport {
+    session: zenoh::Session,
+    /// The queryables' loops and the queries being served.
+    queries: TaskTracker,
+    /// One per running session: publishes its end once it has ended.
+    ends: TaskTracker,
+}
+
+/// Zenoh could not be joined.
+#[derive(Debug, thiserror::Error)]
+#[error("Zenoh: {what}: {error}")]
+pub struct ZenohError {
+    what: &'static str,
+    error: String,
+}
+
+impl ZenohError {
+    fn new(what: &'static str, error: impl std::fmt::Display) -> Self {
+        Self {
+            what,
+            error: error.to_string(),
+        }
+    }
+}
+
+async fn reply<M: prost::Message>(query: &Query, result: Result<M, ServiceError>) {
+    let sent = match result {
+        Ok(message) => {
+            query
+                .reply(query.key_expr().clone(), message.encode_to_vec())
+                .await
+        }
+        Err(e) => {
+            let error = pb::ServiceError {
+                code: e.kind.grpc_code() as i32,
+                message: e.message,
+            };
+            query.reply_err(error.encode_to_vec()).await
+        }
+    };
+    if let Err(e) = sent {
+        tracing::warn!(key = %query.key_expr(), "replying: {e}");
+    }
+}
+
+fn session_id(query: &Query) -> Result<String, ServiceError> {
+    keys::session_of(query.key_expr().as_str())
+        .map(str::to_owned)
+        .ok_or_else(|| {
+            ServiceError::invalid_argument(format!(
+                "`{}` names no session (motion/v1/session/{{id}}/...)",
+                query.key_expr()
+            ))
+        })
+}
+
+impl ZenohTransport {
+    /// Joins Zenoh with `config` and serves the queryables over `registry`.
+    pub async fn start(
+        config: zenoh::Config,
+        registry: Arc<Registry>,
+    ) -> Result<Self, ZenohError> {
+        let listen = config.get_json("listen/endpoints").unwrap_or_default();
+        let session = zenoh::open(config)
+            .await
+            .map_err(|e| ZenohError::new("opening the session", e))?;
+        let transport = Self {
+            session,
+            queries: TaskTracker::new(),
+            ends: TaskTracker::new(),
+        };
+        let zenoh = transport.session.clone();
+        let tracker = transport.ends.clone();
+        let r = Arc::clone(&registry);
+        transport
+            .serve(keys::OPEN, move |query| {
+                let (zenoh, tracker, registry) = (zenoh.clone(), tracker.clone(), Arc::clone(&r));
+                async move {
+                    let opened = open_session(&zenoh, &registry, &tracker, &query).await;
+                    reply(&query, opened).await;
+                }
+            })
+            .await?;
+        let r = Arc::clone(&registry);
+        transport
+            .serve(keys::ANY_CLOSE, move |query| {
+                let registry = Arc::clone(&r);
+                async move {
+                    let closed = match session_id(&query) {
+                        Ok(id) => registry.close(&id).await,
+                        Err(e) => Err(e),
+                    };
+                    reply(&query, closed).await;
+                }
+            })
+            .await?;
+        transport
+            .serve(keys::ANY_INFO, move |query| {
+                let registry = Arc::clone(&registry);
+                async move {
+                    let info = match session_id(&query) {
+                        Ok(id) => registry.info(&id).await,
+                        Err(e) => Err(e),
+                    };
+                    reply(&query, info).await;
+                }
+            })
+            .await?;
+        tracing::info!(zenoh = %listen, zid = %transport.session.zid(), "joined Zenoh");
+        Ok(transport)
+    }
+
+    /// Serves the queryable `key`, each query in a task of its own.
+    async fn serve<F, Fut>(&self, key: &'static str, handle: F) -> Result<(), ZenohError>
+    where
+        F: Fn(Query) -> Fut + Send + 'static,
+        Fut: Future<Output = ()> + Send + 'static,
+    {
+        let queryable = self
+            .session
+            .declare_queryable(key)
+            .with(FifoChannel::new(QUERY_QUEUE))
+            .await
+            .map_err(|e| ZenohError::new("declaring a queryable", e))?;
+        let tasks = self.queries.clone();
+        self.queries.spawn(async move {
+            while let Ok(query) = queryable.recv_async().await {
+                tasks.spawn(handle(query));
+            }
+        });
+        Ok(())
+    }
+
+    /// Leaves Zenoh once every session has ended (call after the registry parked them all):
+    /// waits (at most [`END_WAIT`]) for the sessions' ends to be published, then closes the Zenoh
+    /// session and waits for the queries being served.
+    pub async fn stop(self) {
+        self.ends.close();
+        if tokio::time::timeout(END_WAIT, self.ends.wait()).await.is_err() {
+            tracing::warn!("{} session ends not published on Zenoh", self.ends.len());
+        }
+        if let Err(e) = self.session.close().await {
+            tracing::warn!("closing the Zenoh session: {e}");
+        }
+        self.queries.close();
+        self.queries.wait().await;
+    }
+}
+
+/// Opens a session from a query and declares its Zenoh side before the reply.
+async fn open_session(
+    zenoh: &zenoh::Session,
+    registry: &Arc<Registry>,
+    tracker: &TaskTracker,
+    query: &Query,
+) -> Result<pb::OpenSessionResponse, ServiceError> {
+    let payload = query.payload().map(|p| p.to_bytes()).unwrap_or_default();
+    let request = pb::OpenSessionRequest::decode(payload.as_ref()).map_err(|e| {
+        ServiceError::invalid_argument(format!(
+            "the query payload is not a motion.v1.OpenSessionRequest: {e}"
+        ))
+    })?;
+    let opened = open::open(registry, request).await?;
+    if let Err(e) = session::attach(zenoh, registry, tracker, &opened.session_id).await {
+        let _ = registry.close(&opened.session_id).await;
+        return Err(e);
+    }
+    Ok(opened)
+}
