@@ -143,7 +143,7 @@ fn main() {
         let (stop_service, stopped) = tokio::sync::oneshot::channel::<()>();
         let service_dir = data.clone();
         let service = tokio::spawn(async move {
-            motion_server::server::run(&service_dir, listener, async {
+            motion_server::server::run(&service_dir, listener, None, async {
                 let _ = stopped.await;
             })
             .await

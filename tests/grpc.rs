@@ -2,13 +2,15 @@
 
 mod common;
 
-use common::{TestServer, csv_of, maneuver, open_default, open_request, replay_csv, stream_all};
+use common::{
+    TestServer, csv_of, ended, maneuver, open_default, open_request, replay_csv, stream_all,
+};
 use motion_client::{maneuver as read_maneuver, v1};
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_streamed_maneuver_equals_the_offline_replay_and_is_recorded() {
     let server = TestServer::start("grpc-replay").await;
-    let mut client = server.client().await;
+    let mut client = server.connection("grpc").await;
     let opened = open_default(&mut client).await;
     let input = maneuver("b747_turbulence.csv");
     let states = read_maneuver::read(&input).expect("reads");
@@ -99,7 +101,9 @@ async fn two_sessions_with_different_configs_do_not_interfere() {
         let states = states.clone();
         let url = server.url();
         async move {
-            let mut client = motion_client::Client::connect(url).await.expect("connects");
+            let mut client = motion_client::Connection::Grpc(
+                motion_client::Client::connect(url).await.expect("connects"),
+            );
             let opened = client
                 .open(open_request(cueing, platform))
                 .await
@@ -121,17 +125,6 @@ async fn two_sessions_with_different_configs_do_not_interfere() {
 }
 
 /// Polls GetSession until the session has ended (bounded).
-async fn ended(client: &mut motion_client::Client, id: &str) -> v1::SessionInfo {
-    for _ in 0..500 {
-        let info = client.get(id).await.expect("known");
-        if !info.ended_at.is_empty() {
-            return info;
-        }
-        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
-    }
-    panic!("session {id} did not end");
-}
-
 fn inside_stewart_limits(c: &v1::PlatformCommand) {
     let pose = c.pose.expect("pose");
     let v = c.velocity.expect("velocity");
@@ -166,7 +159,7 @@ fn inside_stewart_limits(c: &v1::PlatformCommand) {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
     let server = TestServer::start("grpc-watchdog").await;
-    let mut client = server.client().await;
+    let mut client = server.connection("grpc").await;
     let mut request = open_request("moog-mb-e", "stewart-utias");
     request.nominal_rate_hz = 100.0;
     request.watchdog_timeout_ms = 500;
@@ -230,7 +223,7 @@ async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_client_that_disconnects_mid_stream_gets_its_session_parked_and_recorded() {
     let server = TestServer::start("grpc-disconnect").await;
-    let mut client = server.client().await;
+    let mut client = server.connection("grpc").await;
     let opened = open_default(&mut client).await;
     let states = read_maneuver::read(&maneuver("b747_turn_entries.csv")).expect("reads");
     {
@@ -283,7 +276,7 @@ async fn a_client_that_disconnects_mid_stream_gets_its_session_parked_and_record
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn bad_input_gets_the_documented_answers() {
     let server = TestServer::start("grpc-bad").await;
-    let mut client = server.client().await;
+    let mut client = server.connection("grpc").await;
 
     // Invalid configurations and parameters: INVALID_ARGUMENT naming the field.
     let mut bad = open_request("moog-mb-e", "stewart-utias");
@@ -415,7 +408,7 @@ async fn bad_input_gets_the_documented_answers() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn consecutive_bad_states_park_the_session_with_aborted() {
     let server = TestServer::start("grpc-rejections").await;
-    let mut client = server.client().await;
+    let mut client = server.connection("grpc").await;
     let opened = open_default(&mut client).await;
     let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
     for k in 0..20u64 {
@@ -457,7 +450,7 @@ async fn consecutive_bad_states_park_the_session_with_aborted() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn stopping_the_server_parks_a_streaming_session() {
     let server = TestServer::start("grpc-shutdown").await;
-    let mut client = server.client().await;
+    let mut client = server.connection("grpc").await;
     let opened = open_default(&mut client).await;
     let states = read_maneuver::read(&maneuver("b737_landing.csv")).expect("reads");
     let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
@@ -508,7 +501,7 @@ async fn recordings_decode_in_python() {
         return;
     }
     let server = TestServer::start("grpc-python").await;
-    let mut client = server.client().await;
+    let mut client = server.connection("grpc").await;
     let opened = open_default(&mut client).await;
     let states: Vec<_> = read_maneuver::read(&maneuver("b747_turn_entries.csv"))
         .expect("reads")
@@ -592,7 +585,7 @@ async fn a_python_grpc_client_runs_a_session() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_client_that_stops_reading_commands_parks_its_session_with_aborted() {
     let server = TestServer::start("grpc-slow-reader").await;
-    let mut client = server.client().await;
+    let mut client = server.connection("grpc").await;
     let mut request = open_request("moog-mb-e", "stewart-utias");
     request.watchdog_timeout_ms = 200;
     let opened = client.open(request).await.expect("opens");
@@ -606,7 +599,7 @@ async fn a_client_that_stops_reading_commands_parks_its_session_with_aborted() {
             }
         }
     });
-    let mut watcher = server.client().await;
+    let mut watcher = server.connection("grpc").await;
     for _ in 0..500 {
         let info = watcher.get(&opened.session_id).await.expect("known");
         if info.phase == v1::Phase::Parked as i32 || !info.ended_at.is_empty() {
@@ -641,9 +634,9 @@ async fn a_client_that_stops_reading_commands_parks_its_session_with_aborted() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_client_drives_a_maneuver_in_every_pacing_and_equals_the_replay() {
+async fn the_client_drives_a_maneuver_in_every_pacing_over_both_transports_and_equals_the_replay() {
     use motion_client::drive::{Pacing, drive};
-    let server = TestServer::start("grpc-drive").await;
+    let server = TestServer::start_with_zenoh("grpc-drive").await;
     let input = maneuver("b747_turbulence.csv");
     let states = read_maneuver::read(&input).expect("reads");
     let replay = replay_csv(&input, "moog-mb-e", "stewart-utias");
@@ -655,15 +648,18 @@ async fn the_client_drives_a_maneuver_in_every_pacing_and_equals_the_replay() {
             .collect::<String>()
             .into_bytes()
     };
-    for (pacing, count) in [
-        (Pacing::Lockstep, states.len()),
-        (
-            Pacing::Interval(std::time::Duration::from_micros(500)),
-            states.len(),
-        ),
-        (Pacing::Realtime, 200),
-    ] {
-        let mut client = server.client().await;
+    for (transport, pacing, count) in ["grpc", "zenoh"].into_iter().flat_map(|t| {
+        [
+            (t, Pacing::Lockstep, states.len()),
+            (
+                t,
+                Pacing::Interval(std::time::Duration::from_micros(500)),
+                states.len(),
+            ),
+            (t, Pacing::Realtime, 200),
+        ]
+    }) {
+        let mut client = server.connection(transport).await;
         let opened = open_default(&mut client).await;
         let mut seen = 0;
         let driven = drive(
@@ -675,20 +671,22 @@ async fn the_client_drives_a_maneuver_in_every_pacing_and_equals_the_replay() {
         )
         .await
         .expect("drives");
-        assert!(driven.end.is_ok(), "{pacing:?}: {:?}", driven.end);
+        let pacing = format!("{transport} {pacing:?}");
+        assert!(driven.end.is_ok(), "{pacing}: {:?}", driven.end);
         assert_eq!(
             (driven.answers.len(), seen, driven.round_trips_us.len()),
             (count, count, count),
-            "{pacing:?}"
+            "{pacing}"
         );
-        assert!(
-            driven.parking > 0,
-            "{pacing:?}: parked after the last state"
+        assert_eq!(
+            driven.parking.last().map(|c| c.phase),
+            Some(v1::Phase::Parked as i32),
+            "{pacing}: parked after the last state"
         );
         assert!(driven.round_trip_percentile_us(50.0) > 0.0);
         assert!(
             csv_of(&driven.answers) == head(count),
-            "{pacing:?}: live ≠ replay"
+            "{pacing}: live ≠ replay"
         );
     }
 }

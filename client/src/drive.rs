@@ -4,7 +4,7 @@
 use std::time::{Duration, Instant};
 
 use crate::v1;
-use crate::{Client, ClientError};
+use crate::{ClientError, Connection};
 
 /// How states are sent.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -23,7 +23,7 @@ pub struct Driven {
     /// The commands that answer the states, in order.
     pub answers: Vec<v1::PlatformCommand>,
     /// Parking commands after them.
-    pub parking: usize,
+    pub parking: Vec<v1::PlatformCommand>,
     /// Round trip of each answered state, µs.
     pub round_trips_us: Vec<f64>,
     /// How the server ended the stream (`Ok`: normally).
@@ -50,7 +50,7 @@ fn is_parking(c: &v1::PlatformCommand) -> bool {
 /// the session, ends the stream and reads every command until the server ends it.
 /// `on_answer` sees each answer as it arrives (a progress bar).
 pub async fn drive(
-    client: &mut Client,
+    client: &mut Connection,
     session_id: &str,
     states: &[v1::VehicleState],
     pacing: Pacing,
@@ -59,7 +59,7 @@ pub async fn drive(
     let (tx, mut commands) = client.stream(session_id).await?;
     let mut driven = Driven {
         answers: Vec::with_capacity(states.len()),
-        parking: 0,
+        parking: Vec::new(),
         round_trips_us: Vec::with_capacity(states.len()),
         end: Ok(()),
     };
@@ -75,8 +75,8 @@ pub async fn drive(
                     on_answer(&c);
                     driven.answers.push(c);
                 }
-                Ok(Some(_)) => {
-                    driven.parking += 1;
+                Ok(Some(c)) => {
+                    driven.parking.push(c);
                     break;
                 }
                 Ok(None) => break,
@@ -123,7 +123,7 @@ pub async fn drive(
                     on_answer(&c);
                     driven.answers.push(c);
                 }
-                Ok(Some(_)) => driven.parking += 1,
+                Ok(Some(c)) => driven.parking.push(c),
                 Ok(None) => return Ok(driven),
                 Err(status) => {
                     driven.end = Err(status);
@@ -134,7 +134,7 @@ pub async fn drive(
     }
     loop {
         match commands.message().await {
-            Ok(Some(_)) => driven.parking += 1,
+            Ok(Some(c)) => driven.parking.push(c),
             Ok(None) => return Ok(driven),
             Err(status) => {
                 driven.end = Err(status);

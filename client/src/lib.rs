@@ -1,8 +1,9 @@
 //! `motion-client`: the client side of the motion-cueing service.
 //!
 //! It speaks only the wire contract ([`motion_proto`]) and never depends on the server. A
-//! [`Client`] connects to a server, opens a session, streams vehicle states and receives platform
-//! commands as an async stream, and closes the session:
+//! [`Client`] connects to a server over gRPC ([`zenoh::ZenohClient`] over Zenoh, with the same
+//! calls; [`Connection`] is either), opens a session, streams vehicle states and receives
+//! platform commands as an async stream, and closes the session:
 //!
 //! ```no_run
 //! # async fn demo() -> Result<(), motion_client::ClientError> {
@@ -19,6 +20,7 @@
 
 pub mod drive;
 pub mod maneuver;
+pub mod zenoh;
 
 pub use motion_proto::{csv, v1};
 
@@ -62,6 +64,30 @@ pub enum ClientError {
     /// The state stream is closed (the session parked or the connection dropped).
     #[error("the state stream is closed")]
     StreamClosed,
+    /// Zenoh failed: joining, declaring, querying.
+    #[error("Zenoh: {what}: {error}")]
+    Zenoh {
+        /// What was being done.
+        what: String,
+        /// Why it failed.
+        error: String,
+    },
+    /// No server answered a Zenoh query.
+    #[error("no motion server answered on `{key}` within {timeout_s} s (is one connected?)")]
+    NoReply {
+        /// The key queried.
+        key: String,
+        /// How long the query waited, s.
+        timeout_s: f64,
+    },
+    /// A reply was not the message it should be.
+    #[error("the reply to {what} did not decode: {error}")]
+    Decode {
+        /// The call or message.
+        what: &'static str,
+        /// Why.
+        error: String,
+    },
 }
 
 impl ClientError {
@@ -84,9 +110,10 @@ impl From<tonic::Status> for ClientError {
     }
 }
 
-/// The sending half of a session's stream: states go out in order.
+/// The sending half of a session's stream: states go out in order; dropping every clone ends
+/// the stream.
 #[derive(Debug, Clone)]
-pub struct StateSender(mpsc::Sender<VehicleState>);
+pub struct StateSender(pub(crate) mpsc::Sender<VehicleState>);
 
 impl StateSender {
     /// Sends a state (waits while the queue toward the server is full).
@@ -99,8 +126,87 @@ impl StateSender {
 }
 
 /// The receiving half: one command per state, then parking commands, then the end (with the
-/// status that says why the session parked, when it was not the client's doing).
-pub type CommandStream = tonic::Streaming<v1::PlatformCommand>;
+/// status that says why the session parked, when it was not the client's doing) — over either
+/// transport.
+pub struct CommandStream(Commands);
+
+enum Commands {
+    Grpc(tonic::Streaming<v1::PlatformCommand>),
+    Zenoh(Box<zenoh::ZenohCommands>),
+}
+
+impl std::fmt::Debug for CommandStream {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self.0 {
+            Commands::Grpc(_) => "CommandStream(gRPC)",
+            Commands::Zenoh(_) => "CommandStream(Zenoh)",
+        })
+    }
+}
+
+impl CommandStream {
+    pub(crate) fn zenoh(commands: zenoh::ZenohCommands) -> Self {
+        Self(Commands::Zenoh(Box::new(commands)))
+    }
+
+    /// The next command; `Ok(None)` once the session ended normally, `Err` with the status that
+    /// says why it parked otherwise.
+    pub async fn message(&mut self) -> Result<Option<v1::PlatformCommand>, tonic::Status> {
+        match &mut self.0 {
+            Commands::Grpc(s) => s.message().await,
+            Commands::Zenoh(s) => s.message().await,
+        }
+    }
+}
+
+/// A server over either transport, for code that runs the same session over both.
+#[derive(Debug, Clone)]
+pub enum Connection {
+    /// gRPC.
+    Grpc(Client),
+    /// Zenoh.
+    Zenoh(zenoh::ZenohClient),
+}
+
+impl Connection {
+    /// Opens a session.
+    pub async fn open(
+        &mut self,
+        request: v1::OpenSessionRequest,
+    ) -> Result<v1::OpenSessionResponse, ClientError> {
+        match self {
+            Connection::Grpc(c) => c.open(request).await,
+            Connection::Zenoh(c) => c.open(request).await,
+        }
+    }
+
+    /// Starts streaming a session.
+    pub async fn stream(
+        &mut self,
+        session_id: &str,
+    ) -> Result<(StateSender, CommandStream), ClientError> {
+        match self {
+            Connection::Grpc(c) => c.stream(session_id).await,
+            Connection::Zenoh(c) => c.stream(session_id).await,
+        }
+    }
+
+    /// Closes a session and returns its summary.
+    pub async fn close(&mut self, session_id: &str) -> Result<v1::SessionInfo, ClientError> {
+        match self {
+            Connection::Grpc(c) => c.close(session_id).await,
+            Connection::Zenoh(c) => c.close(session_id).await,
+        }
+    }
+
+    /// The state of a session.
+    pub async fn get(&mut self, session_id: &str) -> Result<v1::SessionInfo, ClientError> {
+        match self {
+            Connection::Grpc(c) => c.get(session_id).await,
+            Connection::Zenoh(c) => c.get(session_id).await,
+        }
+    }
+}
 
 /// A connection to a motion-cueing server.
 #[derive(Debug, Clone)]
@@ -158,7 +264,10 @@ impl Client {
                     call: "StreamSession",
                     status,
                 })?;
-        Ok((StateSender(tx), response.into_inner()))
+        Ok((
+            StateSender(tx),
+            CommandStream(Commands::Grpc(response.into_inner())),
+        ))
     }
 
     /// Closes a session (parking it if it moves) and returns its summary.

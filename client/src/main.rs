@@ -2,6 +2,8 @@
 //!
 //! - `motion-cli stream --input FILE.csv` streams a maneuver to a server and writes the commands;
 //! - `motion-cli session show ID` prints a session's summary.
+//!
+//! Both go over gRPC (`--server`) or, with `--transport zenoh`, over Zenoh (`--zenoh-connect`).
 
 mod cli;
 
@@ -22,6 +24,23 @@ struct Cli {
         default_value = "http://127.0.0.1:50051"
     )]
     server: String,
+    /// The transport: gRPC to `--server`, or Zenoh to `--zenoh-connect`.
+    #[arg(
+        long,
+        global = true,
+        env = "MOTION_TRANSPORT",
+        value_enum,
+        default_value = "grpc"
+    )]
+    transport: cli::Transport,
+    /// The Zenoh endpoint of the server (or a router), with `--transport zenoh`.
+    #[arg(
+        long,
+        global = true,
+        env = "MOTION_ZENOH_CONNECT",
+        default_value = motion_client::zenoh::DEFAULT_ENDPOINT
+    )]
+    zenoh_connect: String,
     #[command(subcommand)]
     command: Command,
 }
@@ -49,12 +68,17 @@ enum SessionAction {
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
     let runtime = tokio::runtime::Runtime::new()?;
+    let target = cli::Target {
+        transport: cli.transport,
+        server: cli.server,
+        zenoh_connect: cli.zenoh_connect,
+    };
     runtime.block_on(async move {
         match cli.command {
-            Command::Stream(args) => cli::stream::run(&cli.server, *args).await,
+            Command::Stream(args) => cli::stream::run(&target, *args).await,
             Command::Session {
                 action: SessionAction::Show { id },
-            } => cli::session::show(&cli.server, &id).await,
+            } => cli::session::show(&target, &id).await,
         }
     })
 }

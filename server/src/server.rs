@@ -13,8 +13,8 @@ use tokio_stream::wrappers::TcpListenerStream;
 
 use crate::grpc::Service;
 use crate::sessions::Registry;
-use crate::zenoh::ZenohTransport;
 use crate::storage::{StorageError, Store};
+use crate::zenoh::ZenohTransport;
 
 /// Why serving stopped.
 #[derive(Debug, thiserror::Error)]

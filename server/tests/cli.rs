@@ -188,3 +188,33 @@ fn errors_name_what_is_wrong() {
         stderr(&o)
     );
 }
+
+#[test]
+fn serve_names_a_bad_zenoh_endpoint_a_taken_port_and_conflicting_flags() {
+    let dir = TempDir::new("cli-zenoh");
+    let data = dir.path("data");
+    let serve = |zenoh: &[&str]| {
+        let mut args = vec!["serve", "--grpc-addr", "127.0.0.1:0", "--data-dir", &data];
+        args.extend_from_slice(zenoh);
+        motion_server(&args)
+    };
+    let o = serve(&["--zenoh-listen", "bogus"]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("Zenoh configuration `listen/endpoints` = [\"bogus\"]"),
+        "{}",
+        stderr(&o)
+    );
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").expect("binds");
+    let port = taken.local_addr().expect("address").port();
+    let o = serve(&["--zenoh-listen", &format!("tcp/127.0.0.1:{port}")]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("Zenoh: opening the session"),
+        "{}",
+        stderr(&o)
+    );
+    let o = serve(&["--no-zenoh", "--zenoh-connect", "tcp/127.0.0.1:7447"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
+}

@@ -5,7 +5,8 @@ use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use motion_client::{Client, v1};
+use motion_client::zenoh::ZenohClient;
+use motion_client::{Client, Connection, v1};
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 
@@ -38,6 +39,8 @@ impl Drop for TempDir {
 /// A running server; stops (parking its sessions) when `stop` is awaited or it is dropped.
 pub struct TestServer {
     pub addr: SocketAddr,
+    /// Its Zenoh endpoint (`tcp/127.0.0.1:PORT`), when it joined Zenoh.
+    pub zenoh: Option<String>,
     pub data: TempDir,
     shutdown: Option<oneshot::Sender<()>>,
     task: Option<JoinHandle<()>>,
@@ -51,14 +54,40 @@ impl TestServer {
     }
 
     pub async fn start_in(data: TempDir) -> Self {
+        Self::serve(data, None).await
+    }
+
+    /// Starts a server that also serves Zenoh, peer mode on a free loopback port with multicast
+    /// scouting off.
+    pub async fn start_with_zenoh(name: &str) -> Self {
+        Self::start_with_zenoh_config(name, |_| {}).await
+    }
+
+    /// As [`Self::start_with_zenoh`], with the Zenoh configuration changed by `change`.
+    pub async fn start_with_zenoh_config(
+        name: &str,
+        change: impl FnOnce(&mut zenoh::Config),
+    ) -> Self {
+        let endpoint = free_zenoh_endpoint();
+        let options = motion_server::zenoh::ZenohOptions {
+            listen: vec![endpoint.clone()],
+            ..Default::default()
+        };
+        let mut config = options.config().expect("zenoh config");
+        change(&mut config);
+        Self::serve(TempDir::new(name), Some((endpoint, config))).await
+    }
+
+    async fn serve(data: TempDir, zenoh: Option<(String, zenoh::Config)>) -> Self {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await
             .expect("binds");
         let addr = listener.local_addr().expect("address");
         let (tx, rx) = oneshot::channel();
         let dir = data.0.clone();
+        let (endpoint, config) = zenoh.unzip();
         let task = tokio::spawn(async move {
-            motion_server::server::run(&dir, listener, async {
+            motion_server::server::run(&dir, listener, config, async {
                 let _ = rx.await;
             })
             .await
@@ -66,6 +95,7 @@ impl TestServer {
         });
         let server = Self {
             addr,
+            zenoh: endpoint,
             data,
             shutdown: Some(tx),
             task: Some(task),
@@ -94,6 +124,22 @@ impl TestServer {
         Client::connect(self.url()).await.expect("connects")
     }
 
+    /// A Zenoh client (client mode, multicast scouting off) connected to this server.
+    pub async fn zenoh_client(&self) -> ZenohClient {
+        let endpoint = self.zenoh.as_deref().expect("the server serves Zenoh");
+        ZenohClient::connect(endpoint)
+            .await
+            .expect("connects over Zenoh")
+    }
+
+    /// A connection over `transport` ("grpc" or "zenoh").
+    pub async fn connection(&self, transport: &str) -> Connection {
+        match transport {
+            "grpc" => Connection::Grpc(self.client().await),
+            _ => Connection::Zenoh(self.zenoh_client().await),
+        }
+    }
+
     pub fn data_dir(&self) -> &Path {
         &self.data.0
     }
@@ -120,6 +166,15 @@ impl Drop for TestServer {
     }
 }
 
+/// `tcp/127.0.0.1:PORT` on a port that was free a moment ago.
+pub fn free_zenoh_endpoint() -> String {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port();
+    format!("tcp/127.0.0.1:{port}")
+}
+
 /// An open request with preset names.
 pub fn open_request(cueing: &str, platform: &str) -> v1::OpenSessionRequest {
     let preset = |name: &str| {
@@ -139,7 +194,7 @@ pub fn open_request(cueing: &str, platform: &str) -> v1::OpenSessionRequest {
 }
 
 /// Opens a session with the default presets (`moog-mb-e` on `stewart-utias`).
-pub async fn open_default(client: &mut Client) -> v1::OpenSessionResponse {
+pub async fn open_default(client: &mut Connection) -> v1::OpenSessionResponse {
     client
         .open(open_request("moog-mb-e", "stewart-utias"))
         .await
@@ -159,7 +214,7 @@ pub struct Streamed {
 /// Streams `states` (pipelined: sending and receiving at once), then ends the stream and reads
 /// every command until the server ends it.
 pub async fn stream_all(
-    client: &mut Client,
+    client: &mut Connection,
     session_id: &str,
     states: Vec<v1::VehicleState>,
 ) -> Streamed {
@@ -196,6 +251,25 @@ pub async fn stream_all(
     }
 }
 
+/// Drives `states` in lock step (each state once the previous command has arrived, as a
+/// simulator waiting for its motion answer does), then ends the stream and reads every command
+/// until the server ends it.
+pub async fn drive_lockstep(
+    client: &mut Connection,
+    session_id: &str,
+    states: &[v1::VehicleState],
+) -> Streamed {
+    use motion_client::drive::{Pacing, drive};
+    let driven = drive(client, session_id, states, Pacing::Lockstep, |_| {})
+        .await
+        .expect("drives");
+    Streamed {
+        answers: driven.answers,
+        parking: driven.parking,
+        end: driven.end,
+    }
+}
+
 /// The replay CSV of `commands`.
 pub fn csv_of(commands: &[v1::PlatformCommand]) -> Vec<u8> {
     let mut out = Vec::new();
@@ -225,4 +299,16 @@ pub fn replay_csv(input: &Path, cueing: &str, platform: &str) -> Vec<u8> {
     let file = std::fs::File::open(input).expect("maneuver");
     motion_server::replay::replay_csv(file, &mut out, &mut session, |_, _| {}).expect("replays");
     out
+}
+
+/// Waits until the session has ended and returns its summary.
+pub async fn ended(client: &mut Connection, id: &str) -> v1::SessionInfo {
+    for _ in 0..500 {
+        let info = client.get(id).await.expect("known");
+        if !info.ended_at.is_empty() {
+            return info;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    panic!("session {id} did not end");
 }

@@ -1,5 +1,38 @@
-//! The subcommands of `motion-cli`.
+//! The subcommands of `motion-cli`, and how they reach the server.
 
 pub mod report;
 pub mod session;
 pub mod stream;
+
+use motion_client::zenoh::ZenohClient;
+use motion_client::{Client, Connection};
+
+/// Which transport carries the session.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Transport {
+    /// gRPC to `--server`.
+    Grpc,
+    /// Zenoh to `--zenoh-connect`.
+    Zenoh,
+}
+
+/// Where the server is.
+#[derive(Debug, Clone)]
+pub struct Target {
+    /// The transport.
+    pub transport: Transport,
+    /// The gRPC URL.
+    pub server: String,
+    /// The Zenoh endpoint.
+    pub zenoh_connect: String,
+}
+
+impl Target {
+    /// Connects over the chosen transport.
+    pub async fn connect(&self) -> anyhow::Result<Connection> {
+        Ok(match self.transport {
+            Transport::Grpc => Connection::Grpc(Client::connect(self.server.clone()).await?),
+            Transport::Zenoh => Connection::Zenoh(ZenohClient::connect(&self.zenoh_connect).await?),
+        })
+    }
+}

@@ -1,11 +1,13 @@
 //! `motion-cli session show ID`.
 
 use anyhow::Context as _;
-use motion_client::{Client, v1};
+use motion_client::v1;
+
+use super::Target;
 
 /// Prints a session's summary.
-pub async fn show(server: &str, id: &str) -> anyhow::Result<()> {
-    let mut client = Client::connect(server).await?;
+pub async fn show(target: &Target, id: &str) -> anyhow::Result<()> {
+    let mut client = target.connect().await?;
     let info = client
         .get(id)
         .await

@@ -11,7 +11,7 @@ use std::time::Duration;
 use anyhow::{Context as _, bail};
 use indicatif::{ProgressBar, ProgressStyle};
 use motion_client::drive::{Pacing, drive};
-use motion_client::{Client, maneuver, v1};
+use motion_client::{maneuver, v1};
 
 /// `motion-cli stream` arguments.
 #[derive(clap::Args)]
@@ -77,7 +77,7 @@ fn source(spec: &str) -> anyhow::Result<v1::ConfigSource> {
 }
 
 /// Runs the subcommand.
-pub async fn run(server: &str, args: StreamArgs) -> anyhow::Result<()> {
+pub async fn run(target: &super::Target, args: StreamArgs) -> anyhow::Result<()> {
     let states = maneuver::read(&args.input)?;
     if states.len() < 2 {
         bail!(
@@ -96,7 +96,7 @@ pub async fn run(server: &str, args: StreamArgs) -> anyhow::Result<()> {
         (None, true) => Pacing::Realtime,
         (None, false) => Pacing::Lockstep,
     };
-    let mut client = Client::connect(server).await?;
+    let mut client = target.connect().await?;
     let request = v1::OpenSessionRequest {
         cueing: Some(source(&args.cueing)?),
         platform: Some(source(&args.platform)?),
@@ -140,7 +140,7 @@ pub async fn run(server: &str, args: StreamArgs) -> anyhow::Result<()> {
         "states sent {}, commands {} (+{} parking)",
         states.len(),
         driven.answers.len(),
-        driven.parking
+        driven.parking.len()
     );
     if let Err(status) = &driven.end {
         println!("stream ended: {:?}: {}", status.code(), status.message());

@@ -70,9 +70,7 @@ impl MotionCueing for Service {
             .start_stream(
                 &id,
                 GrpcStates(request.into_inner()),
-                |params| {
-                    GrpcCommands::new(tx, Duration::from_secs_f64(params.watchdog_timeout_s))
-                },
+                |params| GrpcCommands::new(tx, Duration::from_secs_f64(params.watchdog_timeout_s)),
                 FirstState::Watchdog,
             )
             .await?;

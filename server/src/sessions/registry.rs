@@ -155,9 +155,10 @@ impl Registry {
                 return Err(ServiceError::unavailable("the server is shutting down"));
             }
             if sessions.len() + self.opening.load(Ordering::SeqCst) >= MAX_SESSIONS {
-                return Err(ServiceError::new(ErrorKind::ResourceExhausted, format!(
-                    "{MAX_SESSIONS} sessions are running, the most this server runs"
-                )));
+                return Err(ServiceError::new(
+                    ErrorKind::ResourceExhausted,
+                    format!("{MAX_SESSIONS} sessions are running, the most this server runs"),
+                ));
             }
             self.opening.fetch_add(1, Ordering::SeqCst);
         }

@@ -67,7 +67,18 @@ impl ZenohOptions {
             None => {
                 let mut c = zenoh::Config::default();
                 set(&mut c, "mode", "\"peer\"".into())?;
-                set(&mut c, "listen/endpoints", json_list(&[DEFAULT_LISTEN.into()]))?;
+                set(
+                    &mut c,
+                    "listen/endpoints",
+                    json_list(&[DEFAULT_LISTEN.into()]),
+                )?;
+                // Commands go out express, one per batch: room for a burst of them per link
+                // before congestion control starts dropping (the most Zenoh allows).
+                set(
+                    &mut c,
+                    "transport/link/tx/queue/size/real_time",
+                    "16".into(),
+                )?;
                 c
             }
         };

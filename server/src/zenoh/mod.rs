@@ -93,10 +93,7 @@ fn session_id(query: &Query) -> Result<String, ServiceError> {
 
 impl ZenohTransport {
     /// Joins Zenoh with `config` and serves the queryables over `registry`.
-    pub async fn start(
-        config: zenoh::Config,
-        registry: Arc<Registry>,
-    ) -> Result<Self, ZenohError> {
+    pub async fn start(config: zenoh::Config, registry: Arc<Registry>) -> Result<Self, ZenohError> {
         let listen = config.get_json("listen/endpoints").unwrap_or_default();
         let session = zenoh::open(config)
             .await
@@ -173,7 +170,10 @@ impl ZenohTransport {
     /// session and waits for the queries being served.
     pub async fn stop(self) {
         self.ends.close();
-        if tokio::time::timeout(END_WAIT, self.ends.wait()).await.is_err() {
+        if tokio::time::timeout(END_WAIT, self.ends.wait())
+            .await
+            .is_err()
+        {
             tracing::warn!("{} session ends not published on Zenoh", self.ends.len());
         }
         if let Err(e) = self.session.close().await {

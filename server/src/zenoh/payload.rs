@@ -2,9 +2,11 @@
 //!
 //! Protobuf decoding is lenient: unknown fields are skipped, so another message of the package
 //! (a `PlatformCommand` put on the state key by mistake) often decodes "successfully" into a
-//! state of garbage. Here a payload is a state only if its encoding, when it names a schema, names
-//! `motion.v1.VehicleState`, it decodes, and every top-level field is one `VehicleState` declares
-//! (the field numbers come from the descriptor set compiled into this build, not a copy).
+//! state of garbage. Here a payload is a state only if its Zenoh encoding is raw bytes
+//! (`zenoh/bytes`, the default, or `application/octet-stream`) or `application/protobuf`, and
+//! names no schema or `motion.v1.VehicleState`; it decodes; and every top-level field is one
+//! `VehicleState` declares (the field numbers come from the descriptor set compiled into this
+//! build, not a copy).
 
 use std::sync::LazyLock;
 
@@ -34,15 +36,37 @@ fn unreadable(why: &'static str, detail: impl Into<String>) -> Unreadable {
     (RejectReason::Unreadable { why }, detail.into())
 }
 
-/// Reads `payload` as a state; `schema` is the schema its Zenoh encoding names, if any.
-pub fn decode_state(payload: &[u8], schema: Option<&str>) -> Result<pb::VehicleState, Unreadable> {
-    if let Some(schema) = schema
-        && schema != VEHICLE_STATE_SCHEMA
-    {
-        return Err(unreadable(
-            "its encoding names another schema",
-            format!("schema `{schema}`, expected `{VEHICLE_STATE_SCHEMA}`"),
-        ));
+/// Encodings a state may come in (without or with the state's schema).
+const STATE_ENCODINGS: [&str; 3] = [
+    "zenoh/bytes",
+    "application/octet-stream",
+    "application/protobuf",
+];
+
+/// Reads `payload` as a state; `encoding` is its Zenoh encoding as text (`type[;schema]`) when
+/// the caller has not already found it to be `application/protobuf;motion.v1.VehicleState`.
+pub fn decode_state(
+    payload: &[u8],
+    encoding: Option<&str>,
+) -> Result<pb::VehicleState, Unreadable> {
+    if let Some(encoding) = encoding {
+        let (kind, schema) = encoding
+            .split_once(';')
+            .map_or((encoding, None), |(k, s)| (k, Some(s)));
+        if !STATE_ENCODINGS.contains(&kind) {
+            return Err(unreadable(
+                "its encoding is not protobuf",
+                format!("encoding `{encoding}`"),
+            ));
+        }
+        if let Some(schema) = schema
+            && schema != VEHICLE_STATE_SCHEMA
+        {
+            return Err(unreadable(
+                "its encoding names another schema",
+                format!("schema `{schema}`, expected `{VEHICLE_STATE_SCHEMA}`"),
+            ));
+        }
     }
     let state = pb::VehicleState::decode(payload)
         .map_err(|e| unreadable("not protobuf, or fields of the wrong type", e.to_string()))?;
@@ -127,7 +151,18 @@ mod tests {
     fn a_state_decodes_with_or_without_its_schema() {
         let bytes = state().encode_to_vec();
         assert_eq!(decode_state(&bytes, None), Ok(state()));
-        assert_eq!(decode_state(&bytes, Some(VEHICLE_STATE_SCHEMA)), Ok(state()));
+        for encoding in [
+            "zenoh/bytes",
+            "application/octet-stream",
+            "application/protobuf",
+            "application/protobuf;motion.v1.VehicleState",
+        ] {
+            assert_eq!(
+                decode_state(&bytes, Some(encoding)),
+                Ok(state()),
+                "{encoding}"
+            );
+        }
         assert_eq!(
             decode_state(&[], None),
             Ok(pb::VehicleState::default()),
@@ -143,8 +178,15 @@ mod tests {
         };
         let bytes = state().encode_to_vec();
         assert_eq!(
-            why(decode_state(&bytes, Some("motion.v1.PlatformCommand"))),
+            why(decode_state(
+                &bytes,
+                Some("application/protobuf;motion.v1.PlatformCommand")
+            )),
             "its encoding names another schema"
+        );
+        assert_eq!(
+            why(decode_state(&bytes, Some("application/json"))),
+            "its encoding is not protobuf"
         );
         assert_eq!(
             why(decode_state(b"{\"seq\": 1}", None)),

@@ -179,12 +179,7 @@ pub async fn attach(
         status: status_tx,
     };
     registry
-        .start_stream(
-            id,
-            source,
-            |_| sink,
-            FirstState::Within(IDLE_OPEN_TIMEOUT),
-        )
+        .start_stream(id, source, |_| sink, FirstState::Within(IDLE_OPEN_TIMEOUT))
         .await?;
     let registry = Arc::clone(registry);
     let id = id.to_owned();

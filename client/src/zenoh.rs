@@ -1,0 +1,319 @@
+//! The client over Zenoh: the same sessions as [`crate::Client`] gives over gRPC, on the key
+//! expressions of [`motion_proto::keys`].
+//!
+//! The client runs in Zenoh client mode, connected to the server (or a router) by an explicit
+//! endpoint, with multicast scouting off. Opening is a query; streaming declares the command
+//! subscriber and the client's liveliness token before the first state goes out (Zenoh sends
+//! declarations ahead of data on a link, so the first command cannot be missed), and a DELETE on
+//! the state key ends the stream, as ending a gRPC stream does.
+//!
+//! States go out reliably (congestion control `Block`: never dropped, the sender waits for room);
+//! commands come back as the server sends them, `Drop` under congestion: a client must read them
+//! as fast as it sends states (a simulator in lock step, or at its frame rate, does).
+
+use std::time::Duration;
+
+use motion_proto::keys;
+use prost::Message as _;
+use tokio::sync::mpsc;
+use zenoh::Wait as _;
+use zenoh::bytes::Encoding;
+use zenoh::handlers::{FifoChannel, FifoChannelHandler};
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::Subscriber;
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::{Sample, SampleKind};
+
+use crate::{ClientError, CommandStream, STATE_QUEUE, StateSender, v1};
+
+/// The server's default Zenoh endpoint.
+pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
+
+/// Commands queued from Zenoh before its receiving thread waits for the reader.
+pub const COMMAND_QUEUE: usize = 1024;
+
+/// How long a query waits for its reply. Closing waits for the platform to park.
+const OPEN_TIMEOUT: Duration = Duration::from_secs(10);
+const CLOSE_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// After the session's liveliness token goes, how long to wait for the end it should have sent.
+const END_GRACE: Duration = Duration::from_secs(1);
+
+type Fifo = Subscriber<FifoChannelHandler<Sample>>;
+
+fn zenoh_error(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> ClientError {
+    let what = what.into();
+    move |e| ClientError::Zenoh {
+        what,
+        error: e.to_string(),
+    }
+}
+
+/// A Zenoh connection to a motion-cueing server.
+#[derive(Clone)]
+pub struct ZenohClient {
+    session: zenoh::Session,
+}
+
+impl std::fmt::Debug for ZenohClient {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ZenohClient")
+            .field("zid", &self.session.zid())
+            .finish()
+    }
+}
+
+impl ZenohClient {
+    /// Connects in client mode to `endpoint`, e.g. `tcp/127.0.0.1:7447`.
+    pub async fn connect(endpoint: &str) -> Result<Self, ClientError> {
+        let mut config = zenoh::Config::default();
+        let connect = |what: &str| {
+            let what = format!("connecting to {endpoint}: {what}");
+            move |e: zenoh::Error| ClientError::Zenoh {
+                what,
+                error: e.to_string(),
+            }
+        };
+        config
+            .insert_json5("mode", "\"client\"")
+            .map_err(connect("mode"))?;
+        config
+            .insert_json5("scouting/multicast/enabled", "false")
+            .map_err(connect("scouting"))?;
+        let endpoints = serde_json::to_string(&[endpoint]).unwrap_or_default();
+        config
+            .insert_json5("connect/endpoints", &endpoints)
+            .map_err(connect("not a Zenoh endpoint (e.g. tcp/127.0.0.1:7447)"))?;
+        Self::with_config(config).await.map_err(|e| match e {
+            ClientError::Zenoh { error, .. } => ClientError::Zenoh {
+                what: format!("connecting to {endpoint}"),
+                error,
+            },
+            other => other,
+        })
+    }
+
+    /// Joins Zenoh with a configuration of the caller's (keep multicast scouting off).
+    pub async fn with_config(config: zenoh::Config) -> Result<Self, ClientError> {
+        let session = zenoh::open(config)
+            .await
+            .map_err(zenoh_error("opening a Zenoh session"))?;
+        Ok(Self { session })
+    }
+
+    /// The Zenoh session, to declare more (a monitor's subscriber, say).
+    pub fn session(&self) -> &zenoh::Session {
+        &self.session
+    }
+
+    async fn query<M: prost::Message + Default>(
+        &self,
+        call: &'static str,
+        key: &str,
+        payload: Vec<u8>,
+        timeout: Duration,
+    ) -> Result<M, ClientError> {
+        let replies = self
+            .session
+            .get(key)
+            .payload(payload)
+            .timeout(timeout)
+            .await
+            .map_err(zenoh_error(format!("querying {key}")))?;
+        let Ok(reply) = replies.recv_async().await else {
+            return Err(ClientError::NoReply {
+                key: key.to_owned(),
+                timeout_s: timeout.as_secs_f64(),
+            });
+        };
+        let decode = |what: &'static str, bytes: &[u8]| {
+            M::decode(bytes).map_err(|e| ClientError::Decode {
+                what,
+                error: e.to_string(),
+            })
+        };
+        match reply.result() {
+            Ok(sample) => decode(call, &sample.payload().to_bytes()),
+            Err(error) => {
+                let error =
+                    v1::ServiceError::decode(error.payload().to_bytes().as_ref()).map_err(|e| {
+                        ClientError::Decode {
+                            what: "ServiceError",
+                            error: e.to_string(),
+                        }
+                    })?;
+                Err(ClientError::Rpc {
+                    call,
+                    status: tonic::Status::new(tonic::Code::from(error.code), error.message),
+                })
+            }
+        }
+    }
+
+    /// Opens a session; it starts at once, waiting for its first state.
+    pub async fn open(
+        &self,
+        request: v1::OpenSessionRequest,
+    ) -> Result<v1::OpenSessionResponse, ClientError> {
+        self.query(
+            "OpenSession",
+            keys::OPEN,
+            request.encode_to_vec(),
+            OPEN_TIMEOUT,
+        )
+        .await
+    }
+
+    /// Streams a session: states go into the sender, commands come out of the stream; dropping
+    /// the sender ends the stream (a DELETE on the state key) and the session parks.
+    pub async fn stream(
+        &self,
+        session_id: &str,
+    ) -> Result<(StateSender, CommandStream), ClientError> {
+        let commands = self
+            .session
+            .declare_subscriber(keys::command(session_id))
+            .with(FifoChannel::new(COMMAND_QUEUE))
+            .await
+            .map_err(zenoh_error("subscribing to the commands"))?;
+        let session_live = self
+            .session
+            .liveliness()
+            .declare_subscriber(keys::live_session(session_id))
+            .history(true)
+            .with(FifoChannel::new(4))
+            .await
+            .map_err(zenoh_error("subscribing to the session's liveliness"))?;
+        let token = self
+            .session
+            .liveliness()
+            .declare_token(keys::live_client(session_id))
+            .await
+            .map_err(zenoh_error("declaring the client's liveliness token"))?;
+        // Reliable and in order, as over gRPC: a state is never dropped on the way.
+        let publisher = self
+            .session
+            .declare_publisher(keys::state(session_id))
+            .express(true)
+            .priority(Priority::RealTime)
+            .congestion_control(CongestionControl::Block)
+            .encoding(Encoding::APPLICATION_PROTOBUF.with_schema(keys::VEHICLE_STATE_SCHEMA))
+            .await
+            .map_err(zenoh_error("declaring the state publisher"))?;
+        // Zenoh puts are synchronous and a blocking one waits for room on the link: they run on
+        // a thread of their own, never on the async runtime's workers.
+        let (tx, mut rx) = mpsc::channel::<v1::VehicleState>(STATE_QUEUE);
+        std::thread::Builder::new()
+            .name("motion-zenoh-states".into())
+            .spawn(move || {
+                while let Some(state) = rx.blocking_recv() {
+                    if publisher.put(state.encode_to_vec()).wait().is_err() {
+                        return;
+                    }
+                }
+                let _ = publisher.delete().wait();
+            })
+            .map_err(|e| ClientError::Zenoh {
+                what: "starting the state publisher thread".into(),
+                error: e.to_string(),
+            })?;
+        let stream = ZenohCommands {
+            commands,
+            session_live,
+            session_key: keys::live_session(session_id),
+            _token: token,
+            lost_at: None,
+            ended: false,
+        };
+        Ok((StateSender(tx), CommandStream::zenoh(stream)))
+    }
+
+    /// Closes a session (parking it if it moves) and returns its summary.
+    pub async fn close(&self, session_id: &str) -> Result<v1::SessionInfo, ClientError> {
+        self.query(
+            "CloseSession",
+            &keys::close(session_id),
+            Vec::new(),
+            CLOSE_TIMEOUT,
+        )
+        .await
+    }
+
+    /// The state of a session.
+    pub async fn get(&self, session_id: &str) -> Result<v1::SessionInfo, ClientError> {
+        self.query(
+            "GetSession",
+            &keys::info(session_id),
+            Vec::new(),
+            OPEN_TIMEOUT,
+        )
+        .await
+    }
+}
+
+/// A session's commands over Zenoh, until the server's end (a DELETE carrying `SessionEnded`).
+pub struct ZenohCommands {
+    commands: Fifo,
+    session_live: Fifo,
+    session_key: String,
+    /// Held while the commands are read: the server parks the session if it disappears.
+    _token: LivelinessToken,
+    lost_at: Option<tokio::time::Instant>,
+    ended: bool,
+}
+
+impl ZenohCommands {
+    fn read(&mut self, sample: &Sample) -> Result<Option<v1::PlatformCommand>, tonic::Status> {
+        let bytes = sample.payload().to_bytes();
+        if sample.kind() == SampleKind::Put {
+            return v1::PlatformCommand::decode(bytes.as_ref())
+                .map(Some)
+                .map_err(|e| tonic::Status::data_loss(format!("a command did not decode: {e}")));
+        }
+        self.ended = true;
+        let end = sample
+            .attachment()
+            .map(|a| v1::SessionEnded::decode(a.to_bytes().as_ref()))
+            .transpose()
+            .map_err(|e| {
+                tonic::Status::data_loss(format!("the session's end did not decode: {e}"))
+            })?
+            .unwrap_or_default();
+        match end.code {
+            0 => Ok(None),
+            code => Err(tonic::Status::new(tonic::Code::from(code), end.message)),
+        }
+    }
+
+    /// The next command; `Ok(None)` once the session ended normally, `Err` with the status that
+    /// says why it parked otherwise.
+    pub async fn message(&mut self) -> Result<Option<v1::PlatformCommand>, tonic::Status> {
+        if self.ended {
+            return Ok(None);
+        }
+        loop {
+            let grace = self.lost_at.map(|at| at + END_GRACE);
+            tokio::select! {
+                biased;
+                sample = self.commands.recv_async() => return match sample {
+                    Ok(sample) => self.read(&sample),
+                    Err(_) => Err(tonic::Status::unavailable("the Zenoh session closed")),
+                },
+                live = self.session_live.recv_async(), if self.lost_at.is_none() => match live {
+                    Ok(s) if s.kind() == SampleKind::Delete => {
+                        self.lost_at = Some(tokio::time::Instant::now());
+                    }
+                    Ok(_) => {}
+                    Err(_) => return Err(tonic::Status::unavailable("the Zenoh session closed")),
+                },
+                () = async { tokio::time::sleep_until(grace.unwrap_or_else(tokio::time::Instant::now)).await }, if grace.is_some() => {
+                    self.ended = true;
+                    return Err(tonic::Status::unavailable(format!(
+                        "the session's liveliness token {} disappeared without an end: the server stopped or the connection broke",
+                        self.session_key
+                    )));
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,502 @@
+//! The service over Zenoh, end to end: a real server in-process (Zenoh peer on a free
+//! `tcp/127.0.0.1` port, multicast scouting off), real Zenoh clients in client mode.
+
+mod common;
+
+use std::time::Duration;
+
+use common::{
+    TestServer, csv_of, drive_lockstep, ended, maneuver, open_default, open_request, replay_csv,
+};
+use motion_client::{maneuver as read_maneuver, v1};
+use motion_proto::keys;
+use prost::Message as _;
+use zenoh::handlers::FifoChannel;
+use zenoh::sample::SampleKind;
+
+/// A raw Zenoh client session (client mode, multicast off) to `endpoint`, for what the
+/// motion client library would not do: bad payloads, monitors, a crash.
+async fn raw_session(endpoint: &str) -> zenoh::Session {
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", "\"client\"").expect("mode");
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .expect("scouting");
+    config
+        .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+        .expect("endpoint");
+    zenoh::open(config).await.expect("joins Zenoh")
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_maneuver_over_zenoh_equals_grpc_and_the_offline_replay_and_monitors_see_it() {
+    let server = TestServer::start_with_zenoh("zenoh-replay").await;
+    let input = maneuver("b747_turbulence.csv");
+    let states = read_maneuver::read(&input).expect("reads");
+    let replay = replay_csv(&input, "moog-mb-e", "stewart-utias");
+
+    // A monitor on every session's commands, from a Zenoh session of its own.
+    let monitor = raw_session(server.zenoh.as_deref().expect("zenoh")).await;
+    let watching = monitor
+        .declare_subscriber(keys::ALL_COMMANDS)
+        .with(FifoChannel::new(states.len() * 2))
+        .await
+        .expect("subscribes");
+
+    let mut zenoh = server.connection("zenoh").await;
+    let opened = open_default(&mut zenoh).await;
+    let over_zenoh = drive_lockstep(&mut zenoh, &opened.session_id, &states).await;
+    assert!(over_zenoh.end.is_ok(), "{:?}", over_zenoh.end);
+    assert_eq!(over_zenoh.answers.len(), states.len());
+    assert!(
+        csv_of(&over_zenoh.answers) == replay,
+        "Zenoh ≠ offline replay"
+    );
+    let info = zenoh.close(&opened.session_id).await.expect("closes");
+    assert_eq!(info.end_reason, "the client ended its stream");
+    assert_eq!(info.sample_count, states.len() as u64);
+    assert_eq!(info.phase, v1::Phase::Parked as i32);
+    // The recording holds what went out, as over gRPC.
+    let recording = motion_server::recording::read(&server.data_dir().join(&info.recording_path))
+        .expect("recording");
+    assert!(recording.complete);
+    assert_eq!(recording.states, states);
+    let sent: Vec<_> = over_zenoh
+        .answers
+        .iter()
+        .chain(&over_zenoh.parking)
+        .cloned()
+        .collect();
+    assert!(recording.commands == sent, "recorded ≠ sent");
+
+    let mut grpc = server.connection("grpc").await;
+    let opened_grpc = open_default(&mut grpc).await;
+    let over_grpc = drive_lockstep(&mut grpc, &opened_grpc.session_id, &states).await;
+    assert!(
+        over_grpc.answers == over_zenoh.answers,
+        "identical input and config give identical commands over both transports"
+    );
+
+    // The monitor took every command of the Zenoh session, the same, then its end.
+    let key = keys::command(&opened.session_id);
+    let mut seen = Vec::new();
+    let end = loop {
+        let sample = tokio::time::timeout(Duration::from_secs(10), watching.recv_async())
+            .await
+            .expect("the monitor hears the session")
+            .expect("sample");
+        if sample.key_expr().as_str() != key {
+            continue;
+        }
+        match sample.kind() {
+            SampleKind::Put => seen.push(
+                v1::PlatformCommand::decode(sample.payload().to_bytes().as_ref()).expect("decodes"),
+            ),
+            SampleKind::Delete => {
+                break v1::SessionEnded::decode(
+                    sample
+                        .attachment()
+                        .expect("the end is attached")
+                        .to_bytes()
+                        .as_ref(),
+                )
+                .expect("decodes");
+            }
+        }
+    };
+    assert!(seen == sent, "the monitor saw what the simulator saw");
+    assert_eq!(end.code, 0);
+    let ended_info = end.info.expect("summary");
+    assert_eq!(ended_info.session_id, opened.session_id);
+    assert_eq!(ended_info.sample_count, states.len() as u64);
+    monitor.close().await.expect("closes");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_zenoh_sessions_at_once_each_equal_their_replay() {
+    let server = TestServer::start_with_zenoh("zenoh-two").await;
+    let input = maneuver("b747_throttle_impulse.csv");
+    let states = read_maneuver::read(&input).expect("reads");
+    let run = |cueing: &'static str, platform: &'static str| {
+        let states = states.clone();
+        let connecting = server.connection("zenoh");
+        async move {
+            let mut client = connecting.await;
+            let opened = client
+                .open(open_request(cueing, platform))
+                .await
+                .expect("opens");
+            let streamed = drive_lockstep(&mut client, &opened.session_id, &states).await;
+            (cueing, platform, streamed)
+        }
+    };
+    let results = futures::future::join_all([
+        run("moog-mb-e", "stewart-utias"),
+        run("classical-third-order", "moog-mb-e-6dof-24"),
+    ])
+    .await;
+    for (cueing, platform, streamed) in results {
+        assert!(streamed.end.is_ok(), "{cueing}: {:?}", streamed.end);
+        assert!(
+            csv_of(&streamed.answers) == replay_csv(&input, cueing, platform),
+            "{cueing} on {platform}: live ≠ replay"
+        );
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_watchdog_parks_a_zenoh_session_on_the_servers_clock() {
+    let server = TestServer::start_with_zenoh("zenoh-watchdog").await;
+    let mut client = server.connection("zenoh").await;
+    let opened = client
+        .open(v1::OpenSessionRequest {
+            watchdog_timeout_ms: 100,
+            ..open_request("moog-mb-e", "stewart-utias")
+        })
+        .await
+        .expect("opens");
+    // A session that has not had its first state yet is not parked by the watchdog.
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    let info = client.get(&opened.session_id).await.expect("info");
+    assert!(info.ended_at.is_empty(), "waiting for its first state");
+
+    let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
+    let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
+    for state in &states[..400] {
+        tx.send(*state).await.expect("sends");
+        let answer = commands.message().await.expect("answer").expect("command");
+        assert_eq!(answer.seq, state.seq);
+    }
+    // The simulator stalls (its stream stays open): the server parks on its own clock.
+    let mut parking = 0;
+    let end = loop {
+        match commands.message().await {
+            Ok(Some(c)) => {
+                assert!(
+                    c.phase == v1::Phase::Parking as i32 || c.phase == v1::Phase::Parked as i32
+                );
+                parking += 1;
+            }
+            Ok(None) => break Ok(()),
+            Err(status) => break Err(status),
+        }
+    };
+    let status = end.expect_err("the stream ends with the watchdog's status");
+    assert_eq!(status.code(), tonic::Code::DeadlineExceeded);
+    assert_eq!(
+        status.message(),
+        "parked: watchdog: no valid state for 100 ms"
+    );
+    assert!(parking > 0, "parking commands went out");
+    let info = ended(&mut client, &opened.session_id).await;
+    assert_eq!(info.phase, v1::Phase::Parked as i32);
+    assert_eq!(info.end_reason, "watchdog: no valid state for 100 ms");
+    drop(tx);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_whose_liveliness_token_disappears_is_parked() {
+    let server = TestServer::start_with_zenoh("zenoh-liveliness").await;
+    let endpoint = server.zenoh.clone().expect("zenoh");
+    let mut observer = server.connection("zenoh").await;
+    let opened = open_default(&mut observer).await;
+    let id = opened.session_id.clone();
+
+    // The simulator: its own Zenoh session, holding the client token, streaming states.
+    let simulator = raw_session(&endpoint).await;
+    let _token = simulator
+        .liveliness()
+        .declare_token(keys::live_client(&id))
+        .await
+        .expect("token");
+    let commands = simulator
+        .declare_subscriber(keys::command(&id))
+        .with(FifoChannel::new(1024))
+        .await
+        .expect("subscribes");
+    let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
+    for state in &states[..300] {
+        simulator
+            .put(keys::state(&id), state.encode_to_vec())
+            .await
+            .expect("puts");
+        let sample = commands.recv_async().await.expect("command");
+        let command =
+            v1::PlatformCommand::decode(sample.payload().to_bytes().as_ref()).expect("decodes");
+        assert_eq!(command.seq, state.seq);
+    }
+    // The simulator dies; its watchdog (5 s in these tests) has not fired when the server
+    // parks the session for the lost token.
+    simulator.close().await.expect("closes");
+    let info = ended(&mut observer, &id).await;
+    assert_eq!(info.phase, v1::Phase::Parked as i32);
+    assert_eq!(
+        info.end_reason,
+        format!(
+            "the stream broke: the client's liveliness token {} disappeared",
+            keys::live_client(&id)
+        )
+    );
+    assert_eq!(info.sample_count, 300);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_payloads_are_refused_and_counted_and_the_session_goes_on() {
+    let server = TestServer::start_with_zenoh("zenoh-bad").await;
+    let endpoint = server.zenoh.clone().expect("zenoh");
+    let mut observer = server.connection("zenoh").await;
+    let opened = open_default(&mut observer).await;
+    let id = opened.session_id.clone();
+    // No client token: nothing parks the session for lack of one.
+    let simulator = raw_session(&endpoint).await;
+    let commands = simulator
+        .declare_subscriber(keys::command(&id))
+        .with(FifoChannel::new(64))
+        .await
+        .expect("subscribes");
+    let state = |seq: u64, fx: f64| {
+        motion_client::vehicle_state(seq, seq as f64 * 0.01, [fx, 0.0, -9.81], [0.0; 3])
+    };
+    let not_a_state = v1::PlatformCommand {
+        seq: 77,
+        time_s: 0.5,
+        phase: v1::Phase::Active as i32,
+        rejected: true,
+        reject_reason: "a command, not a state".into(),
+        ..Default::default()
+    };
+    let schema = |name: &str| zenoh::bytes::Encoding::APPLICATION_PROTOBUF.with_schema(name);
+    let payloads: Vec<(Vec<u8>, zenoh::bytes::Encoding, Option<&str>)> = vec![
+        (
+            state(0, 0.0).encode_to_vec(),
+            schema(keys::VEHICLE_STATE_SCHEMA),
+            None,
+        ),
+        (
+            state(1, 0.1).encode_to_vec(),
+            zenoh::bytes::Encoding::default(),
+            None,
+        ),
+        (
+            b"{\"seq\": 2, \"fx\": 0.1}".to_vec(),
+            zenoh::bytes::Encoding::default(),
+            Some("not protobuf"),
+        ),
+        (
+            not_a_state.encode_to_vec(),
+            zenoh::bytes::Encoding::default(),
+            Some("fields a VehicleState does not"),
+        ),
+        (
+            state(3, 0.1).encode_to_vec(),
+            schema("motion.v1.PlatformCommand"),
+            Some("another schema"),
+        ),
+        (
+            state(4, f64::NAN).encode_to_vec(),
+            schema(keys::VEHICLE_STATE_SCHEMA),
+            Some("specific_force.x = NaN is not finite"),
+        ),
+        (
+            state(5, 0.2).encode_to_vec(),
+            schema(keys::VEHICLE_STATE_SCHEMA),
+            None,
+        ),
+    ];
+    for (k, (payload, encoding, refused)) in payloads.iter().enumerate() {
+        simulator
+            .put(keys::state(&id), payload.clone())
+            .encoding(encoding.clone())
+            .await
+            .expect("puts");
+        let sample = tokio::time::timeout(Duration::from_secs(10), commands.recv_async())
+            .await
+            .expect("every message is answered")
+            .expect("sample");
+        let c = v1::PlatformCommand::decode(sample.payload().to_bytes().as_ref()).expect("decodes");
+        match refused {
+            None => assert!(!c.rejected, "payload {k}: {}", c.reject_reason),
+            Some(why) => {
+                assert!(c.rejected, "payload {k} refused");
+                assert!(
+                    c.reject_reason.contains(why),
+                    "payload {k}: {}",
+                    c.reject_reason
+                );
+            }
+        }
+    }
+    let info = observer.get(&id).await.expect("info");
+    assert!(info.ended_at.is_empty(), "the session goes on");
+    assert_eq!((info.sample_count, info.rejected_count), (7, 4));
+    let info = observer.close(&id).await.expect("closes");
+    let report: serde_json::Value =
+        serde_json::from_str(&info.fidelity_report_json).expect("report");
+    let by_reason = |name: &str| {
+        report["rejected_by_reason"]
+            .as_array()
+            .expect("array")
+            .iter()
+            .find(|r| r["reason"] == name)
+            .map(|r| r["count"].clone())
+    };
+    assert_eq!(by_reason("unreadable"), Some(3.into()));
+    assert_eq!(by_reason("not_finite"), Some(1.into()));
+    simulator.close().await.expect("closes");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn queries_answer_errors_with_their_grpc_code() {
+    let server = TestServer::start_with_zenoh("zenoh-errors").await;
+    let mut client = server.connection("zenoh").await;
+    let err = client
+        .open(v1::OpenSessionRequest {
+            nominal_rate_hz: 5.0,
+            ..Default::default()
+        })
+        .await
+        .expect_err("refused");
+    let status = err.status().expect("a status");
+    assert_eq!(status.code(), tonic::Code::InvalidArgument);
+    assert_eq!(
+        status.message(),
+        "nominal_rate_hz = 5 is out of range [10, 10000]"
+    );
+    let err = client.get("no-such-session").await.expect_err("unknown");
+    assert_eq!(err.status().map(|s| s.code()), Some(tonic::Code::NotFound));
+    let err = client.close("no-such-session").await.expect_err("unknown");
+    assert_eq!(err.status().map(|s| s.code()), Some(tonic::Code::NotFound));
+
+    // A query payload that is not an OpenSessionRequest.
+    let raw = raw_session(server.zenoh.as_deref().expect("zenoh")).await;
+    let replies = raw
+        .get(keys::OPEN)
+        .payload(vec![0xff, 0xff, 0xff])
+        .await
+        .expect("queries");
+    let reply = replies.recv_async().await.expect("a reply");
+    let error = reply.result().expect_err("an error reply");
+    let error = v1::ServiceError::decode(error.payload().to_bytes().as_ref()).expect("decodes");
+    assert_eq!(error.code, tonic::Code::InvalidArgument as i32);
+    assert!(
+        error
+            .message
+            .starts_with("the query payload is not a motion.v1.OpenSessionRequest"),
+        "{}",
+        error.message
+    );
+    raw.close().await.expect("closes");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stopping_the_server_parks_zenoh_sessions_and_tells_their_clients() {
+    let server = TestServer::start_with_zenoh("zenoh-shutdown").await;
+    let mut client = server.connection("zenoh").await;
+    let opened = open_default(&mut client).await;
+    let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
+    let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
+    for state in &states[..1000] {
+        tx.send(*state).await.expect("sends");
+        commands.message().await.expect("answer").expect("command");
+    }
+    let stopping = tokio::spawn(server.stop());
+    let mut last = None;
+    let end = loop {
+        match commands.message().await {
+            Ok(Some(c)) => last = Some(c),
+            Ok(None) => break Ok(()),
+            Err(status) => break Err(status),
+        }
+    };
+    let status = end.expect_err("ended by the server");
+    assert_eq!(status.code(), tonic::Code::Unavailable, "{status:?}");
+    assert_eq!(status.message(), "parked: the server shut down");
+    let last = last.expect("parking commands");
+    assert_eq!(last.phase, v1::Phase::Parked as i32);
+    assert_eq!(last.pose, Some(v1::Dof6::default()));
+    stopping.await.expect("stops");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_subscriber_that_stops_reading_never_stalls_a_session_or_the_others() {
+    // Small socket buffers on the server's side of every link, so a reader that stops fills its
+    // link within a few dozen commands.
+    let server = TestServer::start_with_zenoh_config("zenoh-slow", |c| {
+        c.insert_json5("transport/link/tcp/so_sndbuf", "8192")
+            .expect("so_sndbuf");
+    })
+    .await;
+    let endpoint = server.zenoh.clone().expect("zenoh");
+    // A monitor on every session's commands whose handler stops at the first one until released.
+    let slow = raw_session(&format!("{endpoint}#so_rcvbuf=4096")).await;
+    let (release, released) = std::sync::mpsc::channel::<()>();
+    let released = std::sync::Mutex::new(released);
+    let heard = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let counter = std::sync::Arc::clone(&heard);
+    let _stuck = slow
+        .declare_subscriber(keys::ALL_COMMANDS)
+        .callback(move |_| {
+            if counter.fetch_add(1, std::sync::atomic::Ordering::SeqCst) == 0
+                && let Ok(r) = released.lock()
+            {
+                let _ = r.recv_timeout(Duration::from_secs(120));
+            }
+        })
+        .await
+        .expect("subscribes");
+
+    // Two sessions at once, each driven in lock step: every state waits for its command.
+    let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
+    let watchdog_ms = 2_000;
+    let drive = || {
+        let connecting = server.connection("zenoh");
+        let states = states.clone();
+        async move {
+            use motion_client::drive::{Pacing, drive};
+            let mut client = connecting.await;
+            let opened = client
+                .open(v1::OpenSessionRequest {
+                    watchdog_timeout_ms: watchdog_ms,
+                    ..open_request("moog-mb-e", "stewart-utias")
+                })
+                .await
+                .expect("opens");
+            let driven = drive(
+                &mut client,
+                &opened.session_id,
+                &states,
+                Pacing::Lockstep,
+                |_| {},
+            )
+            .await
+            .expect("drives");
+            let info = client.close(&opened.session_id).await.expect("closes");
+            (driven, info)
+        }
+    };
+    let results = futures::future::join_all([drive(), drive()]).await;
+    let replay = replay_csv(
+        &maneuver("b747_turbulence.csv"),
+        "moog-mb-e",
+        "stewart-utias",
+    );
+    for (driven, info) in &results {
+        assert!(driven.end.is_ok(), "{:?}", driven.end);
+        assert!(csv_of(&driven.answers) == replay, "every command, in order");
+        assert_eq!(info.end_reason, "the client ended its stream");
+        // Had a session waited for the stuck reader, a command would have come later than the
+        // session's own watchdog tolerates from its simulator (and a blocking publisher waits
+        // 5 s before giving up on a link).
+        let slowest_us = driven.round_trip_percentile_us(100.0);
+        assert!(
+            slowest_us < f64::from(watchdog_ms) * 1e3,
+            "a command took {slowest_us:.0} µs: the session waited for the stuck subscriber"
+        );
+    }
+    // The stuck reader really was congested: it lost commands rather than holding anyone up.
+    let sent = 2 * states.len();
+    let _ = release.send(());
+    let got = heard.load(std::sync::atomic::Ordering::SeqCst);
+    assert!(got < sent, "the stuck subscriber got {got} of {sent}");
+    slow.close().await.expect("closes");
+}
