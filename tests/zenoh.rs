@@ -500,3 +500,53 @@ async fn a_subscriber_that_stops_reading_never_stalls_a_session_or_the_others() 
     assert!(got < sent, "the stuck subscriber got {got} of {sent}");
     slow.close().await.expect("closes");
 }
+
+/// The .proto files compile as they are for Python and a Python simulator (eclipse-zenoh) runs a
+/// session over Zenoh: the README's example. CI installs eclipse-zenoh and grpcio-tools
+/// (`.ci/run`); elsewhere the test says it cannot run.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_python_zenoh_client_runs_a_session() {
+    let probe = std::process::Command::new("python3")
+        .args(["-c", "import zenoh, grpc_tools"])
+        .output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must install eclipse-zenoh and grpcio-tools"
+        );
+        eprintln!(
+            "skipped: python3 with eclipse-zenoh and grpcio-tools is not installed (pip install eclipse-zenoh grpcio-tools)"
+        );
+        return;
+    }
+    let server = TestServer::start_with_zenoh("zenoh-python").await;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = common::TempDir::new("python-zenoh-protos");
+    let output = tokio::process::Command::new("python3")
+        .arg(root.join("tests/python/zenoh_session.py"))
+        .arg(server.zenoh.as_deref().expect("zenoh"))
+        .arg(root.join("proto"))
+        .arg(&out.0)
+        .output()
+        .await
+        .expect("runs python3");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let result: serde_json::Value = serde_json::from_slice(&output.stdout).expect("JSON");
+    assert_eq!(result["answers"], 200);
+    assert_eq!(result["seqs_match"], true);
+    assert!(
+        result["max_x"].as_f64().is_some_and(|x| x > 0.0),
+        "the surge push moved the platform forward"
+    );
+    assert!(
+        result["parking"].as_u64().is_some_and(|n| n > 0),
+        "the platform parked back from the push"
+    );
+    assert_eq!(result["code"], 0);
+    assert_eq!(result["samples"], 200);
+    assert_eq!(result["end_reason"], "the client ended its stream");
+}

@@ -1,0 +1,85 @@
+"""A Python simulator on the service over Zenoh (eclipse-zenoh): compile the protos as they are
+with grpcio-tools, open a session with a query, hold the client's liveliness token, publish one
+second of level flight with a surge push at 200 Hz (each state once the previous command has
+come back), end the stream with a DELETE and print what came back.
+
+    python3 zenoh_session.py tcp/127.0.0.1:7447 path/to/proto OUT_DIR
+"""
+import json
+import queue
+import subprocess
+import sys
+
+endpoint, proto_dir, out_dir = sys.argv[1:4]
+subprocess.run(
+    [sys.executable, "-m", "grpc_tools.protoc", f"-I{proto_dir}", f"--python_out={out_dir}",
+     "motion/v1/types.proto", "motion/v1/service.proto", "motion/v1/zenoh.proto"],
+    check=True,
+)
+sys.path.insert(0, out_dir)
+
+import zenoh  # noqa: E402
+from motion.v1 import service_pb2, types_pb2, zenoh_pb2  # noqa: E402
+
+config = zenoh.Config.from_json5(
+    json.dumps({"mode": "client", "connect": {"endpoints": [endpoint]}}))
+config.insert_json5("scouting/multicast/enabled", "false")  # never scout by multicast
+
+with zenoh.open(config) as session:
+    request = service_pb2.OpenSessionRequest(
+        cueing=service_pb2.ConfigSource(preset="moog-mb-e"),
+        platform=service_pb2.ConfigSource(preset="stewart-utias"),
+        nominal_rate_hz=200,
+        watchdog_timeout_ms=5000,
+        labels=service_pb2.SessionLabels(pilot="python-zenoh"),
+    )
+    reply = next(iter(session.get("motion/v1/sessions/open",
+                                  payload=request.SerializeToString(), timeout=10.0)))
+    if reply.ok is None:
+        error = zenoh_pb2.ServiceError.FromString(reply.err.payload.to_bytes())
+        sys.exit(f"OpenSession: {error.code}: {error.message}")
+    opened = service_pb2.OpenSessionResponse.FromString(reply.ok.payload.to_bytes())
+    sid = opened.session_id
+
+    # Commands and the end arrive on one key: PUTs are commands, the final DELETE the end.
+    inbox = queue.Queue()
+    commands = session.declare_subscriber(f"motion/v1/session/{sid}/command", inbox.put)
+    token = session.liveliness().declare_token(f"motion/v1/live/client/{sid}")
+    states = session.declare_publisher(
+        f"motion/v1/session/{sid}/state",
+        encoding=zenoh.Encoding.APPLICATION_PROTOBUF.with_schema("motion.v1.VehicleState"),
+        congestion_control=zenoh.CongestionControl.BLOCK,
+        express=True,
+    )
+
+    answers = []
+    for k in range(200):
+        state = types_pb2.VehicleState(
+            seq=k,
+            time_s=k / 200,
+            specific_force=types_pb2.Vector3(x=1.0 if k >= 20 else 0.0, y=0.0, z=-9.81),
+            angular_velocity=types_pb2.Vector3(),
+        )
+        states.put(state.SerializeToString())
+        sample = inbox.get(timeout=10)
+        answers.append(types_pb2.PlatformCommand.FromString(sample.payload.to_bytes()))
+    states.delete()  # the end of the stream: the session parks
+
+    parking = 0
+    while True:
+        sample = inbox.get(timeout=30)
+        if sample.kind == zenoh.SampleKind.DELETE:
+            ended = zenoh_pb2.SessionEnded.FromString(sample.attachment.to_bytes())
+            break
+        parking += 1
+    token.undeclare()
+
+print(json.dumps({
+    "answers": len(answers),
+    "seqs_match": [c.seq for c in answers] == list(range(200)),
+    "max_x": max(c.pose.x for c in answers),
+    "parking": parking,
+    "code": ended.code,
+    "samples": ended.info.sample_count,
+    "end_reason": ended.info.end_reason,
+}))
