@@ -1,23 +1,35 @@
-//! Round-trip latency of one session at 1 kHz in lock-step, against a bare tonic bidirectional
-//! echo of the same messages, measured in the same run on the same machine:
+//! Round-trip latency of one session at 1 kHz in lock-step, over gRPC against a bare tonic
+//! bidirectional echo of the same messages, and over Zenoh against a bare Zenoh ping-pong,
+//! measured in the same run on the same machine:
 //!
 //! ```sh
 //! cargo bench -p motion-tests --bench latency
 //! ```
 //!
-//! Both servers run in-process on 127.0.0.1:0. Each stream gets a state every millisecond and
-//! waits for its command before the next (a simulator that waits for its motion answer); the two
-//! streams are interleaved half a period apart so both see the same machine. The
-//! baseline answers each state with a precomputed command of the real size, so the difference is
-//! what the service adds: validation, washout, envelope, kinematics, recording hand-off.
+//! Every server runs in-process on loopback (gRPC on 127.0.0.1:0, Zenoh peers on free
+//! `tcp/127.0.0.1` ports, multicast scouting off). Each stream gets a state every millisecond and
+//! waits for its command before the next (a simulator that waits for its motion answer); the four
+//! streams are interleaved a quarter period apart so all see the same machine. The baselines
+//! answer each state with a precomputed command of the real size, through the same machinery
+//! (tonic streams; a Zenoh subscriber feeding a task that publishes express at `RealTime`), and
+//! the Zenoh clients of both paths are the same code, so each difference is what the service
+//! adds: validation, washout, envelope, kinematics, recording hand-off.
 
 use std::pin::Pin;
 use std::time::{Duration, Instant};
 
 use futures::{Stream, StreamExt as _};
+use motion_client::zenoh::ZenohClient;
 use motion_client::{Client, maneuver, v1};
+use motion_proto::keys;
 use motion_proto::v1::motion_cueing_server::{MotionCueing, MotionCueingServer};
+use prost::Message as _;
 use tonic::{Request, Response, Status, Streaming};
+use zenoh::Wait as _;
+use zenoh::handlers::{FifoChannel, FifoChannelHandler};
+use zenoh::pubsub::Subscriber;
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::sample::Sample;
 
 const SAMPLES: usize = 10_000;
 const PERIOD: Duration = Duration::from_millis(1);
@@ -116,6 +128,103 @@ impl Lockstep {
     }
 }
 
+/// Zenoh in client mode to `endpoint`, multicast scouting off.
+fn zenoh_config(mode: &str, key: &str, endpoint: &str) -> zenoh::Config {
+    let mut config = zenoh::Config::default();
+    for (k, v) in [
+        ("mode", format!("\"{mode}\"")),
+        ("scouting/multicast/enabled", "false".into()),
+        (key, format!("[\"{endpoint}\"]")),
+    ] {
+        config.insert_json5(k, &v).expect("zenoh config");
+    }
+    config
+}
+
+fn free_endpoint() -> String {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port();
+    format!("tcp/127.0.0.1:{port}")
+}
+
+/// The bare Zenoh baseline: a peer that answers every state on `bench/ping` with a command of the
+/// real size on `bench/pong`, as the service's session does (subscriber → task → express put).
+async fn zenoh_echo(endpoint: &str, template: v1::PlatformCommand) -> zenoh::Session {
+    let session = zenoh::open(zenoh_config("peer", "listen/endpoints", endpoint))
+        .await
+        .expect("joins Zenoh");
+    let pings = session
+        .declare_subscriber("bench/ping")
+        .with(FifoChannel::new(256))
+        .await
+        .expect("subscribes");
+    let pong = session
+        .declare_publisher("bench/pong")
+        .express(true)
+        .priority(Priority::RealTime)
+        .congestion_control(CongestionControl::Drop)
+        .await
+        .expect("publisher");
+    tokio::spawn(async move {
+        while let Ok(sample) = pings.recv_async().await {
+            let Ok(state) = v1::VehicleState::decode(sample.payload().to_bytes().as_ref()) else {
+                continue;
+            };
+            let answer = v1::PlatformCommand {
+                seq: state.seq,
+                time_s: state.time_s,
+                ..template.clone()
+            };
+            let _ = pong.put(answer.encode_to_vec()).await;
+        }
+    });
+    session
+}
+
+/// A lock-step stream over Zenoh on `out` / `back`, by the same means as the client library:
+/// states put from a thread of their own, commands from a FIFO subscriber.
+struct ZenohLockstep {
+    tx: tokio::sync::mpsc::Sender<v1::VehicleState>,
+    back: Subscriber<FifoChannelHandler<Sample>>,
+}
+
+impl ZenohLockstep {
+    async fn open(session: &zenoh::Session, out: String, back: String) -> Self {
+        let back = session
+            .declare_subscriber(back)
+            .with(FifoChannel::new(1024))
+            .await
+            .expect("subscribes");
+        let publisher = session
+            .declare_publisher(out)
+            .express(true)
+            .priority(Priority::RealTime)
+            .congestion_control(CongestionControl::Block)
+            .await
+            .expect("publisher");
+        let (tx, mut rx) = tokio::sync::mpsc::channel::<v1::VehicleState>(256);
+        std::thread::spawn(move || {
+            while let Some(state) = rx.blocking_recv() {
+                let _ = publisher.put(state.encode_to_vec()).wait();
+            }
+            let _ = publisher.delete().wait();
+        });
+        Self { tx, back }
+    }
+
+    async fn round_trip(&mut self, state: v1::VehicleState) -> f64 {
+        let sent = Instant::now();
+        self.tx.send(state).await.expect("sends");
+        let sample = self.back.recv_async().await.expect("answer");
+        let command =
+            v1::PlatformCommand::decode(sample.payload().to_bytes().as_ref()).expect("decodes");
+        assert_eq!(command.seq, state.seq, "the answer to this state");
+        sent.elapsed().as_secs_f64() * 1e6
+    }
+}
+
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[(((p / 100.0) * (sorted.len() - 1) as f64).round() as usize).min(sorted.len() - 1)]
 }
@@ -142,8 +251,14 @@ fn main() {
         let service_url = format!("http://{}", listener.local_addr().expect("address"));
         let (stop_service, stopped) = tokio::sync::oneshot::channel::<()>();
         let service_dir = data.clone();
+        let service_zenoh = free_endpoint();
+        let zenoh_options = motion_server::zenoh::ZenohOptions {
+            listen: vec![service_zenoh.clone()],
+            ..Default::default()
+        };
+        let config = zenoh_options.config().expect("zenoh config");
         let service = tokio::spawn(async move {
-            motion_server::server::run(&service_dir, listener, None, async {
+            motion_server::server::run(&service_dir, listener, Some(config), async {
                 let _ = stopped.await;
             })
             .await
@@ -154,6 +269,7 @@ fn main() {
         let mut probe = Lockstep::open(service_url.clone()).await;
         let (_, command) = probe.round_trip(states[0]).await;
         probe.close().await;
+        let command_template = command.clone();
 
         let echo_listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await
@@ -168,56 +284,90 @@ fn main() {
         );
         tokio::time::sleep(Duration::from_millis(100)).await;
 
-        // Interleaved, so both see the same machine: the session at t = k ms, the echo half a
-        // period later, each in lock-step at 1 kHz.
+        // The Zenoh baseline, and the Zenoh clients (one per path, the same code).
+        let echo_zenoh = free_endpoint();
+        let echo_peer = zenoh_echo(&echo_zenoh, command_template.clone()).await;
+        let zenoh_service = ZenohClient::connect(&service_zenoh)
+            .await
+            .expect("connects over Zenoh");
+        let opened = zenoh_service
+            .open(v1::OpenSessionRequest {
+                nominal_rate_hz: 1000.0,
+                engage_time_s: Some(0.0),
+                ..Default::default()
+            })
+            .await
+            .expect("opens over Zenoh");
+        let mut zenoh_session = ZenohLockstep::open(
+            zenoh_service.session(),
+            keys::state(&opened.session_id),
+            keys::command(&opened.session_id),
+        )
+        .await;
+        let echo_client = zenoh::open(zenoh_config("client", "connect/endpoints", &echo_zenoh))
+            .await
+            .expect("joins Zenoh");
+        let mut zenoh_echo =
+            ZenohLockstep::open(&echo_client, "bench/ping".into(), "bench/pong".into()).await;
+        tokio::time::sleep(Duration::from_millis(200)).await;
+
+        // Interleaved, so all see the same machine: each stream in lock-step at 1 kHz, a quarter
+        // period after the one before.
         let (mut session, mut echo) = (
             Lockstep::open(service_url).await,
             Lockstep::open(echo_url).await,
         );
-        let (mut service_rtt, mut echo_rtt) =
-            (Vec::with_capacity(SAMPLES), Vec::with_capacity(SAMPLES));
+        let mut rtt: [Vec<f64>; 4] = std::array::from_fn(|_| Vec::with_capacity(SAMPLES));
         let start = tokio::time::Instant::now();
         for (k, state) in states.iter().enumerate() {
-            tokio::time::sleep_until(start + PERIOD * k as u32).await;
-            service_rtt.push(session.round_trip(*state).await.0);
-            tokio::time::sleep_until(start + PERIOD * k as u32 + PERIOD / 2).await;
-            echo_rtt.push(echo.round_trip(*state).await.0);
+            let slot = |n: u32| start + PERIOD * k as u32 + PERIOD * n / 4;
+            tokio::time::sleep_until(slot(0)).await;
+            rtt[0].push(session.round_trip(*state).await.0);
+            tokio::time::sleep_until(slot(1)).await;
+            rtt[1].push(echo.round_trip(*state).await.0);
+            tokio::time::sleep_until(slot(2)).await;
+            rtt[2].push(zenoh_session.round_trip(*state).await);
+            tokio::time::sleep_until(slot(3)).await;
+            rtt[3].push(zenoh_echo.round_trip(*state).await);
         }
         session.close().await;
         echo.close().await;
+        drop(zenoh_session);
+        let _ = zenoh_service.close(&opened.session_id).await;
+        let _ = echo_client.close().await;
+        let _ = echo_peer.close().await;
 
         let _ = stop_service.send(());
         let _ = service.await;
         let _ = std::fs::remove_dir_all(&data);
 
         println!("round trip, {SAMPLES} states at 1 kHz in lock-step (µs):");
-        println!("{:<24}{:>10}{:>10}{:>10}", "", "p50", "p99", "p99.9");
-        let mut rows = Vec::new();
-        for (name, mut rtt) in [
-            ("motion-cueing session", service_rtt),
-            ("bare tonic echo", echo_rtt),
-        ] {
-            rtt.sort_by(f64::total_cmp);
-            let row = [
-                percentile(&rtt, 50.0),
-                percentile(&rtt, 99.0),
-                percentile(&rtt, 99.9),
-            ];
-            println!("{name:<24}{:>10.1}{:>10.1}{:>10.1}", row[0], row[1], row[2]);
-            rows.push(row);
+        println!("{:<28}{:>10}{:>10}{:>10}", "", "p50", "p99", "p99.9");
+        let rows: Vec<[f64; 3]> = rtt
+            .into_iter()
+            .map(|mut r| {
+                r.sort_by(f64::total_cmp);
+                [50.0, 99.0, 99.9].map(|p| percentile(&r, p))
+            })
+            .collect();
+        let names = [
+            "session over gRPC",
+            "bare tonic echo",
+            "session over Zenoh",
+            "bare Zenoh ping-pong",
+        ];
+        for (name, row) in names.iter().zip(&rows) {
+            println!("{name:<28}{:>10.1}{:>10.1}{:>10.1}", row[0], row[1], row[2]);
         }
-        let (s, e) = (rows[0], rows[1]);
-        println!(
-            "{:<24}{:>10.2}{:>10.2}{:>10.2}",
-            "ratio",
-            s[0] / e[0],
-            s[1] / e[1],
-            s[2] / e[2]
-        );
-        println!(
-            "p50 over the baseline: {:.1} µs (target ≤ 20 µs); p99 ratio {:.2} (target ≤ 1.5)",
-            s[0] - e[0],
-            s[1] / e[1]
-        );
+        for (transport, s, e) in [("gRPC", rows[0], rows[1]), ("Zenoh", rows[2], rows[3])] {
+            println!(
+                "{transport}: ratio {:.2} {:.2} {:.2}; p50 over the baseline {:.1} µs (target ≤ 20 µs); p99 ratio {:.2} (target ≤ 1.5)",
+                s[0] / e[0],
+                s[1] / e[1],
+                s[2] / e[2],
+                s[0] - e[0],
+                s[1] / e[1]
+            );
+        }
     });
 }
