@@ -14,6 +14,7 @@ use std::sync::Arc;
 use motion_proto::keys;
 use motion_proto::v1 as pb;
 use prost::Message as _;
+use tokio::sync::watch;
 use zenoh::bytes::Encoding;
 use zenoh::handlers::{FifoChannel, FifoChannelHandler};
 use zenoh::pubsub::{Publisher, Subscriber};
@@ -33,12 +34,24 @@ pub const STATE_QUEUE: usize = 256;
 
 type Fifo = Subscriber<FifoChannelHandler<Sample>>;
 
+/// What the server has seen of the client's liveliness token.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ClientToken {
+    /// None yet (a client need not declare one).
+    Unseen,
+    /// Declared.
+    Present,
+    /// Declared, then gone.
+    Gone,
+}
+
 /// The state key and the client's liveliness token.
 pub struct ZenohStates {
     states: Fifo,
-    client: Fifo,
+    /// Kept declared while the session runs; its callback moves `client`.
+    _client_subscriber: Subscriber<()>,
+    client: watch::Receiver<ClientToken>,
     client_key: String,
-    client_seen: bool,
     expected: Encoding,
 }
 
@@ -63,23 +76,24 @@ impl ZenohStates {
 impl StateSource for ZenohStates {
     async fn next(&mut self) -> Inbound {
         loop {
+            if *self.client.borrow_and_update() == ClientToken::Gone {
+                return Inbound::Lost(format!(
+                    "the client's liveliness token {} disappeared",
+                    self.client_key
+                ));
+            }
             tokio::select! {
                 sample = self.states.recv_async() => return match sample {
                     Ok(sample) => self.read(&sample),
                     Err(_) => Inbound::Lost("the Zenoh session closed".into()),
                 },
-                token = self.client.recv_async() => match token {
-                    Ok(t) if t.kind() == SampleKind::Put => self.client_seen = true,
-                    Ok(_) if self.client_seen => {
-                        return Inbound::Lost(format!(
-                            "the client's liveliness token {} disappeared",
-                            self.client_key
-                        ));
+                changed = self.client.changed() => {
+                    if changed.is_err() {
+                        // The subscriber went with the Zenoh session, at shutdown; the registry
+                        // parks the session then.
+                        std::future::pending::<()>().await;
                     }
-                    Ok(_) => {}
-                    // The session closes at shutdown; the registry parks the session then.
-                    Err(_) => std::future::pending::<()>().await,
-                },
+                }
             }
         }
     }
@@ -144,11 +158,20 @@ pub async fn attach(
         .await
         .map_err(failed("the state subscriber"))?;
     let client_key = keys::live_client(id);
-    let client = zenoh
+    let (token_seen, client) = watch::channel(ClientToken::Unseen);
+    let client_subscriber = zenoh
         .liveliness()
         .declare_subscriber(&client_key)
         .history(true)
-        .with(FifoChannel::new(4))
+        .callback(move |sample| {
+            token_seen.send_modify(|t| {
+                *t = match (sample.kind(), *t) {
+                    (SampleKind::Put, _) => ClientToken::Present,
+                    (SampleKind::Delete, ClientToken::Present) => ClientToken::Gone,
+                    (SampleKind::Delete, other) => other,
+                }
+            });
+        })
         .await
         .map_err(failed("the client liveliness subscriber"))?;
     let publisher = zenoh
@@ -167,9 +190,9 @@ pub async fn attach(
         .map_err(failed("the session liveliness token"))?;
     let source = ZenohStates {
         states,
+        _client_subscriber: client_subscriber,
         client,
         client_key,
-        client_seen: false,
         expected: Encoding::APPLICATION_PROTOBUF.with_schema(keys::VEHICLE_STATE_SCHEMA),
     };
     let (status_tx, status_rx) = tokio::sync::oneshot::channel();
