@@ -487,17 +487,7 @@ async fn stopping_the_server_parks_a_streaming_session() {
 /// installs both (`.ci/run`); elsewhere the test says it cannot run rather than pass silently.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn recordings_decode_in_python() {
-    let probe = std::process::Command::new("python3")
-        .args(["-c", "import mcap, mcap_protobuf"])
-        .output();
-    if !probe.is_ok_and(|o| o.status.success()) {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must install mcap and mcap-protobuf-support"
-        );
-        eprintln!(
-            "skipped: python3 with mcap and mcap-protobuf-support is not installed (pip install mcap mcap-protobuf-support)"
-        );
+    if !common::python_has("mcap, mcap_protobuf", "mcap mcap-protobuf-support") {
         return;
     }
     let server = TestServer::start("grpc-python").await;
@@ -544,15 +534,7 @@ async fn recordings_decode_in_python() {
 /// a session. CI installs grpcio-tools (`.ci/run`); elsewhere the test says it cannot run.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_python_grpc_client_runs_a_session() {
-    let probe = std::process::Command::new("python3")
-        .args(["-c", "import grpc, grpc_tools"])
-        .output();
-    if !probe.is_ok_and(|o| o.status.success()) {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must install grpcio-tools"
-        );
-        eprintln!("skipped: python3 with grpcio-tools is not installed (pip install grpcio-tools)");
+    if !common::python_has("grpc, grpc_tools", "grpcio-tools") {
         return;
     }
     let server = TestServer::start("grpc-python-client").await;

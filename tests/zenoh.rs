@@ -506,17 +506,7 @@ async fn a_subscriber_that_stops_reading_never_stalls_a_session_or_the_others() 
 /// (`.ci/run`); elsewhere the test says it cannot run.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_python_zenoh_client_runs_a_session() {
-    let probe = std::process::Command::new("python3")
-        .args(["-c", "import zenoh, grpc_tools"])
-        .output();
-    if !probe.is_ok_and(|o| o.status.success()) {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "CI must install eclipse-zenoh and grpcio-tools"
-        );
-        eprintln!(
-            "skipped: python3 with eclipse-zenoh and grpcio-tools is not installed (pip install eclipse-zenoh grpcio-tools)"
-        );
+    if !common::python_has("zenoh, grpc_tools", "eclipse-zenoh grpcio-tools") {
         return;
     }
     let server = TestServer::start_with_zenoh("zenoh-python").await;

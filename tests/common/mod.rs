@@ -312,3 +312,20 @@ pub async fn ended(client: &mut Connection, id: &str) -> v1::SessionInfo {
     }
     panic!("session {id} did not end");
 }
+
+/// Whether `python3` can import `modules` (comma-separated). CI installs the `packages` (`.ci/run`)
+/// and must have them; elsewhere a test that needs them says it cannot run rather than pass.
+pub fn python_has(modules: &str, packages: &str) -> bool {
+    let probe = std::process::Command::new("python3")
+        .args(["-c", &format!("import {modules}")])
+        .output();
+    if probe.is_ok_and(|o| o.status.success()) {
+        return true;
+    }
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "CI must install {packages}"
+    );
+    eprintln!("skipped: python3 with {packages} is not installed (pip install {packages})");
+    false
+}

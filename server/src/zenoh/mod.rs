@@ -80,6 +80,28 @@ async fn reply<M: prost::Message>(query: &Query, result: Result<M, ServiceError>
     }
 }
 
+/// A query about one session, answered with its `SessionInfo`.
+#[derive(Debug, Clone, Copy)]
+enum SessionCall {
+    /// `motion/v1/session/{id}/close`: park, end, then the summary.
+    Close,
+    /// `motion/v1/session/{id}/info`: the state now.
+    Info,
+}
+
+impl SessionCall {
+    async fn run(
+        self,
+        registry: &Arc<Registry>,
+        id: &str,
+    ) -> Result<pb::SessionInfo, ServiceError> {
+        match self {
+            SessionCall::Close => registry.close(id).await,
+            SessionCall::Info => registry.info(id).await,
+        }
+    }
+}
+
 fn session_id(query: &Query) -> Result<String, ServiceError> {
     keys::session_of(query.key_expr().as_str())
         .map(str::to_owned)
@@ -115,31 +137,24 @@ impl ZenohTransport {
                 }
             })
             .await?;
-        let r = Arc::clone(&registry);
-        transport
-            .serve(keys::ANY_CLOSE, move |query| {
-                let registry = Arc::clone(&r);
-                async move {
-                    let closed = match session_id(&query) {
-                        Ok(id) => registry.close(&id).await,
-                        Err(e) => Err(e),
-                    };
-                    reply(&query, closed).await;
-                }
-            })
-            .await?;
-        transport
-            .serve(keys::ANY_INFO, move |query| {
-                let registry = Arc::clone(&registry);
-                async move {
-                    let info = match session_id(&query) {
-                        Ok(id) => registry.info(&id).await,
-                        Err(e) => Err(e),
-                    };
-                    reply(&query, info).await;
-                }
-            })
-            .await?;
+        for (key, call) in [
+            (keys::ANY_CLOSE, SessionCall::Close),
+            (keys::ANY_INFO, SessionCall::Info),
+        ] {
+            let r = Arc::clone(&registry);
+            transport
+                .serve(key, move |query| {
+                    let registry = Arc::clone(&r);
+                    async move {
+                        let info = match session_id(&query) {
+                            Ok(id) => call.run(&registry, &id).await,
+                            Err(e) => Err(e),
+                        };
+                        reply(&query, info).await;
+                    }
+                })
+                .await?;
+        }
         tracing::info!(zenoh = %listen, zid = %transport.session.zid(), "joined Zenoh");
         Ok(transport)
     }
