@@ -540,3 +540,39 @@ async fn a_python_zenoh_client_runs_a_session() {
     assert_eq!(result["samples"], 200);
     assert_eq!(result["end_reason"], "the client ended its stream");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_servers_on_one_zenoh_network_open_each_session_once_and_answer_for_it() {
+    let first = TestServer::start_with_zenoh("zenoh-first").await;
+    let first_endpoint = first.zenoh.clone().expect("zenoh");
+    let second = TestServer::start_with_zenoh_config("zenoh-second", |c| {
+        c.insert_json5("connect/endpoints", &format!("[\"{first_endpoint}\"]"))
+            .expect("connect");
+    })
+    .await;
+    // A client of the second server; the first is one hop further.
+    let mut client = second.connection("zenoh").await;
+    let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
+    let mut ids = Vec::new();
+    for _ in 0..4 {
+        let opened = open_default(&mut client).await;
+        let streamed = drive_lockstep(&mut client, &opened.session_id, &states[..200]).await;
+        assert!(streamed.end.is_ok(), "{:?}", streamed.end);
+        // Closing and asking reach the server that has the session, whichever it is.
+        let info = client.close(&opened.session_id).await.expect("closes");
+        assert_eq!(info.sample_count, 200);
+        let again = client.get(&opened.session_id).await.expect("known");
+        assert_eq!(again.end_reason, "the client ended its stream");
+        ids.push(opened.session_id);
+    }
+    // Each session lives on exactly one server: one row, one recording, in one data directory.
+    for id in &ids {
+        let recorded = [first.data_dir(), second.data_dir()]
+            .iter()
+            .filter(|dir| dir.join("recordings").join(format!("{id}.mcap")).exists())
+            .count();
+        assert_eq!(recorded, 1, "session {id} was opened once");
+    }
+    let err = client.get("no-such-session").await.expect_err("unknown");
+    assert_eq!(err.status().map(|s| s.code()), Some(tonic::Code::NotFound));
+}

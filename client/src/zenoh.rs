@@ -22,6 +22,7 @@ use zenoh::handlers::{FifoChannel, FifoChannelHandler};
 use zenoh::liveliness::LivelinessToken;
 use zenoh::pubsub::Subscriber;
 use zenoh::qos::{CongestionControl, Priority};
+use zenoh::query::{ConsolidationMode, QueryTarget};
 use zenoh::sample::{Sample, SampleKind};
 
 use crate::{ClientError, CommandStream, STATE_QUEUE, StateSender, v1};
@@ -40,6 +41,16 @@ const CLOSE_TIMEOUT: Duration = Duration::from_secs(60);
 const END_GRACE: Duration = Duration::from_secs(1);
 
 type Fifo = Subscriber<FifoChannelHandler<Sample>>;
+
+/// Who answers a query.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Asked {
+    /// One server (opening: exactly one server creates the session); its first reply.
+    AnyServer,
+    /// Every server, waiting at most this long: the one that has the session answers with it,
+    /// the others `NOT_FOUND` (several servers may share a Zenoh network).
+    EveryServer(Duration),
+}
 
 fn zenoh_error(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> ClientError {
     let what = what.into();
@@ -111,43 +122,54 @@ impl ZenohClient {
         call: &'static str,
         key: &str,
         payload: Vec<u8>,
-        timeout: Duration,
+        asked: Asked,
     ) -> Result<M, ClientError> {
+        let (target, timeout) = match asked {
+            Asked::AnyServer => (QueryTarget::BestMatching, OPEN_TIMEOUT),
+            Asked::EveryServer(timeout) => (QueryTarget::All, timeout),
+        };
         let replies = self
             .session
             .get(key)
             .payload(payload)
+            .target(target)
+            // Every reply, even several on one key (several servers): the owner's must not be
+            // folded away.
+            .consolidation(ConsolidationMode::None)
             .timeout(timeout)
             .await
             .map_err(zenoh_error(format!("querying {key}")))?;
-        let Ok(reply) = replies.recv_async().await else {
-            return Err(ClientError::NoReply {
-                key: key.to_owned(),
-                timeout_s: timeout.as_secs_f64(),
-            });
-        };
-        let decode = |what: &'static str, bytes: &[u8]| {
-            M::decode(bytes).map_err(|e| ClientError::Decode {
-                what,
-                error: e.to_string(),
-            })
-        };
-        match reply.result() {
-            Ok(sample) => decode(call, &sample.payload().to_bytes()),
-            Err(error) => {
-                let error =
-                    v1::ServiceError::decode(error.payload().to_bytes().as_ref()).map_err(|e| {
+        let mut refused = None;
+        while let Ok(reply) = replies.recv_async().await {
+            match reply.result() {
+                Ok(sample) => {
+                    return M::decode(sample.payload().to_bytes().as_ref()).map_err(|e| {
                         ClientError::Decode {
-                            what: "ServiceError",
+                            what: call,
                             error: e.to_string(),
                         }
-                    })?;
-                Err(ClientError::Rpc {
-                    call,
-                    status: tonic::Status::new(tonic::Code::from(error.code), error.message),
-                })
+                    });
+                }
+                Err(error) => {
+                    let error = v1::ServiceError::decode(error.payload().to_bytes().as_ref())
+                        .map_err(|e| ClientError::Decode {
+                            what: "ServiceError",
+                            error: e.to_string(),
+                        })?;
+                    refused.get_or_insert(ClientError::Rpc {
+                        call,
+                        status: tonic::Status::new(tonic::Code::from(error.code), error.message),
+                    });
+                    if asked == Asked::AnyServer {
+                        break;
+                    }
+                }
             }
         }
+        Err(refused.unwrap_or_else(|| ClientError::NoReply {
+            key: key.to_owned(),
+            timeout_s: timeout.as_secs_f64(),
+        }))
     }
 
     /// Opens a session; it starts at once, waiting for its first state.
@@ -159,7 +181,7 @@ impl ZenohClient {
             "OpenSession",
             keys::OPEN,
             request.encode_to_vec(),
-            OPEN_TIMEOUT,
+            Asked::AnyServer,
         )
         .await
     }
@@ -234,7 +256,7 @@ impl ZenohClient {
             "CloseSession",
             &keys::close(session_id),
             Vec::new(),
-            CLOSE_TIMEOUT,
+            Asked::EveryServer(CLOSE_TIMEOUT),
         )
         .await
     }
@@ -245,7 +267,7 @@ impl ZenohClient {
             "GetSession",
             &keys::info(session_id),
             Vec::new(),
-            OPEN_TIMEOUT,
+            Asked::EveryServer(OPEN_TIMEOUT),
         )
         .await
     }

@@ -6,6 +6,10 @@
 //! - queryables `motion/v1/session/*/close` and `motion/v1/session/*/info`: `SessionInfo` out;
 //! - a failed query is answered with a `ServiceError` reply carrying the gRPC code.
 //!
+//! Several servers may share a Zenoh network: the open queryable is *complete*, so a client's
+//! best-matching query opens the session on exactly one of them; close and info are asked of
+//! every server, and the one that has the session answers with it (the others `NOT_FOUND`).
+//!
 //! Each query is served in a task of its own, so a slow close never holds up an open.
 
 mod config;
@@ -129,7 +133,7 @@ impl ZenohTransport {
         let tracker = transport.ends.clone();
         let r = Arc::clone(&registry);
         transport
-            .serve(keys::OPEN, move |query| {
+            .serve(keys::OPEN, true, move |query| {
                 let (zenoh, tracker, registry) = (zenoh.clone(), tracker.clone(), Arc::clone(&r));
                 async move {
                     let opened = open_session(&zenoh, &registry, &tracker, &query).await;
@@ -143,7 +147,7 @@ impl ZenohTransport {
         ] {
             let r = Arc::clone(&registry);
             transport
-                .serve(key, move |query| {
+                .serve(key, false, move |query| {
                     let registry = Arc::clone(&r);
                     async move {
                         let info = match session_id(&query) {
@@ -159,8 +163,15 @@ impl ZenohTransport {
         Ok(transport)
     }
 
-    /// Serves the queryable `key`, each query in a task of its own.
-    async fn serve<F, Fut>(&self, key: &'static str, handle: F) -> Result<(), ZenohError>
+    /// Serves the queryable `key`, each query in a task of its own. `complete`: this server
+    /// answers every query on the key (opening), so a query for the best match reaches exactly
+    /// one server even when several share the Zenoh network.
+    async fn serve<F, Fut>(
+        &self,
+        key: &'static str,
+        complete: bool,
+        handle: F,
+    ) -> Result<(), ZenohError>
     where
         F: Fn(Query) -> Fut + Send + 'static,
         Fut: Future<Output = ()> + Send + 'static,
@@ -168,6 +179,7 @@ impl ZenohTransport {
         let queryable = self
             .session
             .declare_queryable(key)
+            .complete(complete)
             .with(FifoChannel::new(QUERY_QUEUE))
             .await
             .map_err(|e| ZenohError::new("declaring a queryable", e))?;
