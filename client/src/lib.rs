@@ -58,8 +58,8 @@ pub enum ClientError {
     /// The server address is not a URL.
     #[error("`{0}` is not a server URL (e.g. http://127.0.0.1:50051)")]
     InvalidUrl(String),
-    /// The session id cannot travel in metadata.
-    #[error("session id `{0}` is not valid metadata")]
+    /// The session id cannot travel in metadata, or in a Zenoh key (a wildcard, a `/`).
+    #[error("`{0}` is not a session id")]
     SessionId(String),
     /// The state stream is closed (the session parked or the connection dropped).
     #[error("the state stream is closed")]

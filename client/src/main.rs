@@ -37,7 +37,7 @@ struct Cli {
     #[arg(
         long,
         global = true,
-        env = "MOTION_ZENOH_CONNECT",
+        env = "MOTION_ZENOH_SERVER",
         default_value = motion_client::zenoh::DEFAULT_ENDPOINT
     )]
     zenoh_connect: String,

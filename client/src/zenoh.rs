@@ -186,12 +186,42 @@ impl ZenohClient {
         .await
     }
 
+    /// Fails unless the session runs on Zenoh (its server holds its liveliness token): a session
+    /// that has ended, or was opened over gRPC, would never answer.
+    async fn running(&self, session_id: &str) -> Result<(), ClientError> {
+        let key = keys::live_session(session_id);
+        let tokens = self
+            .session
+            .liveliness()
+            .get(&key)
+            .timeout(OPEN_TIMEOUT)
+            .await
+            .map_err(zenoh_error(format!("querying {key}")))?;
+        while let Ok(reply) = tokens.recv_async().await {
+            if reply.result().is_ok() {
+                return Ok(());
+            }
+        }
+        // Not running here: say why, as the server knows it.
+        let info = self.get(session_id).await?;
+        Err(ClientError::Rpc {
+            call: "StreamSession",
+            status: tonic::Status::failed_precondition(if info.ended_at.is_empty() {
+                format!("session {session_id} is not a Zenoh session (it was opened over gRPC)")
+            } else {
+                format!("session {session_id} has ended")
+            }),
+        })
+    }
+
     /// Streams a session: states go into the sender, commands come out of the stream; dropping
     /// the sender ends the stream (a DELETE on the state key) and the session parks.
     pub async fn stream(
         &self,
         session_id: &str,
     ) -> Result<(StateSender, CommandStream), ClientError> {
+        let session_id = checked(session_id)?;
+        self.running(session_id).await?;
         let commands = self
             .session
             .declare_subscriber(keys::command(session_id))
@@ -252,6 +282,7 @@ impl ZenohClient {
 
     /// Closes a session (parking it if it moves) and returns its summary.
     pub async fn close(&self, session_id: &str) -> Result<v1::SessionInfo, ClientError> {
+        let session_id = checked(session_id)?;
         self.query(
             "CloseSession",
             &keys::close(session_id),
@@ -263,6 +294,7 @@ impl ZenohClient {
 
     /// The state of a session.
     pub async fn get(&self, session_id: &str) -> Result<v1::SessionInfo, ClientError> {
+        let session_id = checked(session_id)?;
         self.query(
             "GetSession",
             &keys::info(session_id),
@@ -270,6 +302,15 @@ impl ZenohClient {
             Asked::EveryServer(OPEN_TIMEOUT),
         )
         .await
+    }
+}
+
+/// `id` if it names one session (no Zenoh wildcard or separator).
+fn checked(id: &str) -> Result<&str, ClientError> {
+    if keys::is_session_id(id) {
+        Ok(id)
+    } else {
+        Err(ClientError::SessionId(id.to_owned()))
     }
 }
 

@@ -50,6 +50,12 @@ pub fn session_of(key: &str) -> Option<&str> {
     (!id.is_empty()).then_some(id)
 }
 
+/// Whether `id` can name one session in a key: not empty, and none of Zenoh's separators or
+/// wildcards (`/`, `*`, `$`, `?`, `#`), which would make a key name many.
+pub fn is_session_id(id: &str) -> bool {
+    !id.is_empty() && !id.contains(['/', '*', '$', '?', '#'])
+}
+
 /// The protobuf schema name of a message of package `motion.v1`, as Zenoh encodings carry it
 /// (`application/protobuf;motion.v1.VehicleState`).
 pub const VEHICLE_STATE_SCHEMA: &str = "motion.v1.VehicleState";
@@ -70,5 +76,9 @@ mod tests {
         assert_eq!(session_of(OPEN), None);
         assert_eq!(session_of("motion/v1/session//close"), None);
         assert_eq!(session_of("motion/v1/live/session/x"), None);
+        assert!(is_session_id(id));
+        for wild in ["", "*", "**", "a$*", "a/b", "x?y", "x#y"] {
+            assert!(!is_session_id(wild), "{wild}");
+        }
     }
 }

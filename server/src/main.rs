@@ -174,7 +174,11 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         .data_dir
         .or(file.data_dir)
         .unwrap_or_else(|| PathBuf::from("motion-data"));
-    let no_zenoh = args.no_zenoh || file.no_zenoh.unwrap_or(false);
+    // Flags beat the file: a Zenoh flag turns Zenoh on even when the file says `no_zenoh`.
+    let zenoh_flags = !args.zenoh_listen.is_empty()
+        || !args.zenoh_connect.is_empty()
+        || args.zenoh_config.is_some();
+    let no_zenoh = args.no_zenoh || (file.no_zenoh.unwrap_or(false) && !zenoh_flags);
     let zenoh = if no_zenoh {
         None
     } else {

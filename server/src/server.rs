@@ -41,8 +41,20 @@ pub async fn run(
     zenoh: Option<zenoh::Config>,
     shutdown: impl Future<Output = ()> + Send,
 ) -> Result<(), ServeError> {
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(motion_proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .map_err(|e| ServeError::Reflection(e.to_string()))?;
     let store = Store::open(data_dir).await?;
-    for id in store.recover_aborted().await? {
+    let recovered = match store.recover_aborted().await {
+        Ok(ids) => ids,
+        Err(e) => {
+            store.close().await;
+            return Err(e.into());
+        }
+    };
+    for id in recovered {
         tracing::warn!(session = %id, "closed as aborted: it was left open when the server last stopped");
     }
     let registry = Arc::new(Registry::new(store.clone(), data_dir));
@@ -60,17 +72,13 @@ pub async fn run(
     health_reporter
         .set_serving::<MotionCueingServer<Service>>()
         .await;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(motion_proto::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()
-        .map_err(|e| ServeError::Reflection(e.to_string()))?;
     let address = listener
         .local_addr()
         .map(|a| a.to_string())
         .unwrap_or_default();
     tracing::info!(grpc = %address, data_dir = %data_dir.display(), "serving");
     let parking = Arc::clone(&registry);
+    let after = Arc::clone(&registry);
     let result = tonic::transport::Server::builder()
         .add_service(health)
         .add_service(reflection)
@@ -84,6 +92,9 @@ pub async fn run(
             parking.park_all().await;
         })
         .await;
+    // Again, in case serving failed before the shutdown: no session outlives the server, and
+    // every one has ended before Zenoh goes and the database closes.
+    after.park_all().await;
     if let Some(zenoh) = zenoh {
         zenoh.stop().await;
     }

@@ -23,6 +23,7 @@ use motion_proto::keys;
 use motion_proto::v1 as pb;
 use prost::Message as _;
 use tokio_util::task::TaskTracker;
+use zenoh::Wait as _;
 use zenoh::handlers::FifoChannel;
 use zenoh::query::Query;
 
@@ -64,23 +65,28 @@ impl ZenohError {
     }
 }
 
-async fn reply<M: prost::Message>(query: &Query, result: Result<M, ServiceError>) {
-    let sent = match result {
-        Ok(message) => {
-            query
-                .reply(query.key_expr().clone(), message.encode_to_vec())
-                .await
-        }
-        Err(e) => {
-            let error = pb::ServiceError {
-                code: e.kind.grpc_code() as i32,
-                message: e.message,
-            };
-            query.reply_err(error.encode_to_vec()).await
-        }
-    };
-    if let Err(e) = sent {
-        tracing::warn!(key = %query.key_expr(), "replying: {e}");
+/// Answers `query`. Off the async runtime's workers: a reply is a synchronous put that waits
+/// for room on a congested querier's link (replies take the query's congestion control).
+async fn reply<M: prost::Message>(query: Query, result: Result<M, ServiceError>) {
+    let result = result.map(|message| message.encode_to_vec());
+    let sent = tokio::task::spawn_blocking(move || {
+        let sent = match result {
+            Ok(bytes) => query.reply(query.key_expr().clone(), bytes).wait(),
+            Err(e) => {
+                let error = pb::ServiceError {
+                    code: e.kind.grpc_code() as i32,
+                    message: e.message,
+                };
+                query.reply_err(error.encode_to_vec()).wait()
+            }
+        };
+        sent.map_err(|e| format!("replying on {}: {e}", query.key_expr()))
+    })
+    .await;
+    match sent {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => tracing::warn!("{e}"),
+        Err(e) => tracing::warn!("replying: {e}"),
     }
 }
 
@@ -94,6 +100,13 @@ enum SessionCall {
 }
 
 impl SessionCall {
+    fn name(self) -> &'static str {
+        match self {
+            SessionCall::Close => "close",
+            SessionCall::Info => "info",
+        }
+    }
+
     async fn run(
         self,
         registry: &Arc<Registry>,
@@ -106,13 +119,16 @@ impl SessionCall {
     }
 }
 
-fn session_id(query: &Query) -> Result<String, ServiceError> {
-    keys::session_of(query.key_expr().as_str())
+/// The session a query on `motion/v1/session/{id}/{call}` names; a wildcard names none (a
+/// query on `motion/**` must not close every session).
+fn session_id(query: &Query, call: &str) -> Result<String, ServiceError> {
+    let key = query.key_expr().as_str();
+    keys::session_of(key)
+        .filter(|id| keys::is_session_id(id) && key == format!("motion/v1/session/{id}/{call}"))
         .map(str::to_owned)
         .ok_or_else(|| {
             ServiceError::invalid_argument(format!(
-                "`{}` names no session (motion/v1/session/{{id}}/...)",
-                query.key_expr()
+                "`{key}` names no one session: query motion/v1/session/{{id}}/{call} with the id"
             ))
         })
 }
@@ -137,7 +153,7 @@ impl ZenohTransport {
                 let (zenoh, tracker, registry) = (zenoh.clone(), tracker.clone(), Arc::clone(&r));
                 async move {
                     let opened = open_session(&zenoh, &registry, &tracker, &query).await;
-                    reply(&query, opened).await;
+                    reply(query, opened).await;
                 }
             })
             .await?;
@@ -150,11 +166,11 @@ impl ZenohTransport {
                 .serve(key, false, move |query| {
                     let registry = Arc::clone(&r);
                     async move {
-                        let info = match session_id(&query) {
+                        let info = match session_id(&query, call.name()) {
                             Ok(id) => call.run(&registry, &id).await,
                             Err(e) => Err(e),
                         };
-                        reply(&query, info).await;
+                        reply(query, info).await;
                     }
                 })
                 .await?;
@@ -218,7 +234,19 @@ async fn open_session(
     tracker: &TaskTracker,
     query: &Query,
 ) -> Result<pb::OpenSessionResponse, ServiceError> {
-    let payload = query.payload().map(|p| p.to_bytes()).unwrap_or_default();
+    if query.key_expr().as_str() != keys::OPEN {
+        return Err(ServiceError::invalid_argument(format!(
+            "`{}` is not {}: a session opens only on that key",
+            query.key_expr(),
+            keys::OPEN
+        )));
+    }
+    // An empty payload is a request of defaults; no payload at all is no request.
+    let payload = query.payload().map(|p| p.to_bytes()).ok_or_else(|| {
+        ServiceError::invalid_argument(
+            "the query carries no OpenSessionRequest (send one as its payload; empty for the defaults)",
+        )
+    })?;
     let request = pb::OpenSessionRequest::decode(payload.as_ref()).map_err(|e| {
         ServiceError::invalid_argument(format!(
             "the query payload is not a motion.v1.OpenSessionRequest: {e}"

@@ -3,20 +3,29 @@
 //!
 //! Opening declares everything before the reply leaves, so nothing the client sends after the
 //! reply is lost: the subscriber on the state key, the liveliness subscriber on the client's
-//! token, the command publisher and the session's own token. Commands go out express, at priority
-//! `RealTime` (nothing else the service sends uses it) with congestion control `Drop`: a
-//! subscriber that cannot keep up loses commands, and the session never waits for it. When the
-//! session has ended, a DELETE on the command key carries its `SessionEnded`, then the session's
+//! token, the command publishers and the session's own token.
+//!
+//! Nothing here ever blocks Zenoh's receiving threads (a handful serve every link of the
+//! server): states go from Zenoh's callback into the session's queue with a `try_send`, and a
+//! state that finds the queue full (a client sending far ahead of the session, or while it parks)
+//! is refused and counted like a bad one, never waited for — ten in a row park the session, as
+//! ten bad states do. Commands go out express, at priority
+//! `RealTime` with congestion control `Drop`: a subscriber that cannot keep up loses commands,
+//! and the session never waits for it. When the session has ended, a DELETE on the command key
+//! carries its `SessionEnded`, sent reliably (`Block`, off the async runtime), then the session's
 //! token goes.
 
 use std::sync::Arc;
 
 use motion_proto::keys;
 use motion_proto::v1 as pb;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use motion_cueing::RejectReason;
 use prost::Message as _;
-use tokio::sync::watch;
+use tokio::sync::{mpsc, watch};
+use zenoh::Wait as _;
 use zenoh::bytes::Encoding;
-use zenoh::handlers::{FifoChannel, FifoChannelHandler};
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::{Sample, SampleKind};
@@ -28,11 +37,19 @@ use crate::sessions::{
     StateSource,
 };
 
-/// States queued from Zenoh toward the session before Zenoh's receiving thread waits (back
-/// pressure on the client's link, as HTTP/2 flow control gives over gRPC).
+/// States queued from Zenoh toward the session; past it, states are refused (at 1 kHz, a
+/// quarter of a second ahead of the session).
 pub const STATE_QUEUE: usize = 256;
 
-type Fifo = Subscriber<FifoChannelHandler<Sample>>;
+/// Encodings a state is read in without looking at their text.
+fn state_encodings() -> [Encoding; 4] {
+    [
+        Encoding::APPLICATION_PROTOBUF.with_schema(keys::VEHICLE_STATE_SCHEMA),
+        Encoding::ZENOH_BYTES,
+        Encoding::APPLICATION_OCTET_STREAM,
+        Encoding::APPLICATION_PROTOBUF,
+    ]
+}
 
 /// What the server has seen of the client's liveliness token.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -47,21 +64,43 @@ enum ClientToken {
 
 /// The state key and the client's liveliness token.
 pub struct ZenohStates {
-    states: Fifo,
+    /// Kept declared while the session runs; its callback feeds `states`.
+    _subscriber: Subscriber<()>,
+    states: mpsc::Receiver<Sample>,
+    /// States that found the queue full, counted by the callback.
+    overflowed: Arc<AtomicU64>,
+    /// How many of those the session has refused.
+    refused_overflow: u64,
+    state_key: String,
     /// Kept declared while the session runs; its callback moves `client`.
     _client_subscriber: Subscriber<()>,
     client: watch::Receiver<ClientToken>,
     client_key: String,
-    expected: Encoding,
+    known: [Encoding; 4],
+}
+
+fn unreadable(why: &'static str, detail: String) -> Inbound {
+    Inbound::Unreadable {
+        reason: RejectReason::Unreadable { why },
+        detail,
+    }
 }
 
 impl ZenohStates {
     fn read(&self, sample: &Sample) -> Inbound {
+        // The subscriber also hears puts on wildcard keys that include this one
+        // (`motion/v1/session/*/state`): they are no session's states.
+        if sample.key_expr().as_str() != self.state_key {
+            return unreadable(
+                "it was published on another key",
+                format!("key `{}`", sample.key_expr()),
+            );
+        }
         if sample.kind() == SampleKind::Delete {
             return Inbound::Ended;
         }
         let payload = sample.payload().to_bytes();
-        let decoded = if *sample.encoding() == self.expected {
+        let decoded = if self.known.contains(sample.encoding()) {
             decode_state(&payload, None)
         } else {
             decode_state(&payload, Some(&sample.encoding().to_string()))
@@ -82,10 +121,25 @@ impl StateSource for ZenohStates {
                     self.client_key
                 ));
             }
+            // States that found room come first, in order; those that did not, after them.
+            match self.states.try_recv() {
+                Ok(sample) => return self.read(&sample),
+                Err(mpsc::error::TryRecvError::Disconnected) => {
+                    return Inbound::Lost("the Zenoh session closed".into());
+                }
+                Err(mpsc::error::TryRecvError::Empty) => {}
+            }
+            if self.overflowed.load(Ordering::Relaxed) > self.refused_overflow {
+                self.refused_overflow += 1;
+                return unreadable(
+                    "the session's input queue was full (the client sends ahead of the session)",
+                    format!("{STATE_QUEUE} states queued"),
+                );
+            }
             tokio::select! {
-                sample = self.states.recv_async() => return match sample {
-                    Ok(sample) => self.read(&sample),
-                    Err(_) => Inbound::Lost("the Zenoh session closed".into()),
+                sample = self.states.recv() => return match sample {
+                    Some(sample) => self.read(&sample),
+                    None => Inbound::Lost("the Zenoh session closed".into()),
                 },
                 changed = self.client.changed() => {
                     if changed.is_err() {
@@ -99,9 +153,25 @@ impl StateSource for ZenohStates {
     }
 }
 
+/// States from Zenoh's callback into the session's queue, never waiting.
+fn queue_states(
+    zenoh: &zenoh::Session,
+    key: String,
+) -> impl Future<Output = zenoh::Result<(Subscriber<()>, mpsc::Receiver<Sample>, Arc<AtomicU64>)>> {
+    let (tx, rx) = mpsc::channel(STATE_QUEUE);
+    let overflowed = Arc::new(AtomicU64::new(0));
+    let counter = Arc::clone(&overflowed);
+    let declaring = zenoh.declare_subscriber(key).callback(move |sample| {
+        if let Err(mpsc::error::TrySendError::Full(_)) = tx.try_send(sample) {
+            counter.fetch_add(1, Ordering::Relaxed);
+        }
+    });
+    async move { Ok((declaring.await?, rx, overflowed)) }
+}
+
 /// The command key.
 pub struct ZenohCommands {
-    publisher: Arc<Publisher<'static>>,
+    publisher: Publisher<'static>,
     failed: bool,
     /// Where the end status goes, for the `SessionEnded` published once the session is finished.
     status: tokio::sync::oneshot::Sender<Option<ServiceError>>,
@@ -152,9 +222,8 @@ pub async fn attach(
         let what = format!("declaring {what} of session {id} on Zenoh");
         move |e: zenoh::Error| ServiceError::internal(&what, e)
     };
-    let states = zenoh
-        .declare_subscriber(keys::state(id))
-        .with(FifoChannel::new(STATE_QUEUE))
+    let state_key = keys::state(id);
+    let (subscriber, states, overflowed) = queue_states(zenoh, state_key.clone())
         .await
         .map_err(failed("the state subscriber"))?;
     let client_key = keys::live_client(id);
@@ -165,10 +234,14 @@ pub async fn attach(
         .history(true)
         .callback(move |sample| {
             token_seen.send_modify(|t| {
+                // Gone stays gone: a token declared again after the client was lost does not
+                // undo the loss.
                 *t = match (sample.kind(), *t) {
+                    (_, ClientToken::Gone) | (SampleKind::Delete, ClientToken::Present) => {
+                        ClientToken::Gone
+                    }
                     (SampleKind::Put, _) => ClientToken::Present,
-                    (SampleKind::Delete, ClientToken::Present) => ClientToken::Gone,
-                    (SampleKind::Delete, other) => other,
+                    (SampleKind::Delete, ClientToken::Unseen) => ClientToken::Unseen,
                 }
             });
         })
@@ -182,22 +255,33 @@ pub async fn attach(
         .encoding(Encoding::APPLICATION_PROTOBUF.with_schema(keys::PLATFORM_COMMAND_SCHEMA))
         .await
         .map_err(failed("the command publisher"))?;
-    let publisher = Arc::new(publisher);
+    // The end goes out on the same key and priority (so after every command), reliably.
+    let end_publisher = zenoh
+        .declare_publisher(keys::command(id))
+        .express(true)
+        .priority(Priority::RealTime)
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(failed("the end publisher"))?;
     let token = zenoh
         .liveliness()
         .declare_token(keys::live_session(id))
         .await
         .map_err(failed("the session liveliness token"))?;
     let source = ZenohStates {
+        _subscriber: subscriber,
         states,
+        overflowed,
+        refused_overflow: 0,
+        state_key,
         _client_subscriber: client_subscriber,
         client,
         client_key,
-        expected: Encoding::APPLICATION_PROTOBUF.with_schema(keys::VEHICLE_STATE_SCHEMA),
+        known: state_encodings(),
     };
     let (status_tx, status_rx) = tokio::sync::oneshot::channel();
     let sink = ZenohCommands {
-        publisher: Arc::clone(&publisher),
+        publisher,
         failed: false,
         status: status_tx,
     };
@@ -217,8 +301,15 @@ pub async fn attach(
         match registry.ended(&id).await {
             Ok(info) => {
                 let end = ended_message(status, info).encode_to_vec();
-                if let Err(e) = publisher.delete().attachment(end).await {
-                    tracing::warn!(session = %id, "publishing the end: {e}");
+                // A blocking put may wait for a congested subscriber: off the runtime's workers.
+                let sent = tokio::task::spawn_blocking(move || {
+                    end_publisher.delete().attachment(end).wait()
+                })
+                .await;
+                match sent {
+                    Ok(Ok(())) => {}
+                    Ok(Err(e)) => tracing::warn!(session = %id, "publishing the end: {e}"),
+                    Err(e) => tracing::warn!(session = %id, "publishing the end: {e}"),
                 }
             }
             Err(e) => tracing::error!(session = %id, "waiting for the end: {e}"),
