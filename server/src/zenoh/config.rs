@@ -83,6 +83,13 @@ impl ZenohOptions {
             }
         };
         set(&mut config, "scouting/multicast/enabled", "false".into())?;
+        // Commands go out express, one per batch: room for a burst of them per link before
+        // congestion control starts dropping (the most Zenoh allows).
+        set(
+            &mut config,
+            "transport/link/tx/queue/size/real_time",
+            "16".into(),
+        )?;
         if !self.listen.is_empty() {
             set(&mut config, "listen/endpoints", json_list(&self.listen))?;
         }
@@ -114,6 +121,7 @@ mod tests {
         assert_eq!(get(&c, "mode"), "\"peer\"");
         assert_eq!(get(&c, "listen/endpoints"), "[\"tcp/127.0.0.1:7447\"]");
         assert_eq!(get(&c, "scouting/multicast/enabled"), "false");
+        assert_eq!(get(&c, "transport/link/tx/queue/size/real_time"), "16");
     }
 
     #[test]
