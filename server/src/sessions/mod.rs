@@ -11,5 +11,5 @@ mod registry;
 pub mod task;
 
 pub use error::{ErrorKind, ServiceError};
-pub use registry::{IDLE_OPEN_TIMEOUT, MAX_SESSIONS, RECORDINGS_DIR, Registry};
+pub use registry::{IDLE_OPEN_TIMEOUT, Registry};
 pub use task::{CommandSink, FirstState, Inbound, StateSource, end_status};

@@ -28,8 +28,6 @@ use zenoh::handlers::FifoChannel;
 use zenoh::query::Query;
 
 pub use config::{DEFAULT_LISTEN, ZenohConfigError, ZenohOptions};
-pub use payload::decode_state;
-pub use session::STATE_QUEUE;
 
 use crate::sessions::{Registry, ServiceError, open};
 
