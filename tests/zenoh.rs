@@ -776,3 +776,60 @@ async fn a_client_flooding_its_session_is_refused_and_counted_and_never_holds_up
     assert!(answers.try_recv().is_ok(), "the flooder heard its session");
     raw.close().await.expect("closes");
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn recordings_of_live_sessions_replay_bit_for_bit_over_both_transports() {
+    use motion_server::replay::{RecordedSetup, replay_recording};
+    let server = TestServer::start_with_zenoh("zenoh-replay-recording").await;
+    let states: Vec<_> = read_maneuver::read(&maneuver("b747_turn_entries.csv"))
+        .expect("reads")
+        .into_iter()
+        .take(2000)
+        .collect();
+    for transport in ["grpc", "zenoh"] {
+        let mut client = server.connection(transport).await;
+        let opened = client
+            .open(open_request("classical-third-order", "moog-mb-e-6dof-24"))
+            .await
+            .expect("opens");
+        let live = drive_lockstep(&mut client, &opened.session_id, &states).await;
+        assert!(live.end.is_ok(), "{transport}: {:?}", live.end);
+        let info = client.close(&opened.session_id).await.expect("closes");
+        let recording =
+            motion_server::recording::read(&server.data_dir().join(&info.recording_path))
+                .expect("recording");
+        let setup = RecordedSetup::of(&recording).expect("setup");
+        let session = |cueing_toml: &str| {
+            motion_server::session::SessionCore::new(
+                &motion_cueing::CueingConfig::from_toml(cueing_toml).expect("valid"),
+                &motion_cueing::PlatformConfig::from_toml(&setup.platform_toml).expect("valid"),
+                setup.params,
+            )
+            .expect("session")
+        };
+        let replayed =
+            replay_recording(&recording, &mut session(&setup.cueing_toml)).expect("replays");
+        let recorded: Vec<_> = replayed
+            .answers
+            .iter()
+            .chain(&replayed.parking)
+            .cloned()
+            .collect();
+        assert!(
+            recorded == recording.commands,
+            "{transport}: the replay through the recorded configuration is the recording, parking included"
+        );
+        assert!(replayed.answers == live.answers, "{transport}");
+        // Another washout on the same states moves the platform otherwise.
+        let other =
+            motion_cueing::presets::find(motion_cueing::presets::PresetKind::Cueing, "moog-mb-e")
+                .expect("preset")
+                .toml;
+        let compared = replay_recording(&recording, &mut session(other)).expect("replays");
+        assert_eq!(compared.answers.len(), replayed.answers.len());
+        assert!(
+            compared.answers != replayed.answers,
+            "{transport}: an override changes the commands"
+        );
+    }
+}

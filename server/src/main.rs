@@ -4,8 +4,9 @@
 //!   parks every session, finishes the recordings and closes the database.
 //! - `motion-server presets` lists every preset; `motion-server presets show NAME` prints one as
 //!   TOML that can be saved, edited and passed back with `--cueing FILE.toml` / `--platform`.
-//! - `motion-server replay --input FILE.csv --out OUT.csv` runs logged vehicle states through a
-//!   washout and platform offline, writes the commands and the fidelity report.
+//! - `motion-server replay --input FILE.csv|SESSION.mcap --out OUT.csv` runs logged vehicle states
+//!   (or a session's recording, through its own configurations by default) through a washout and
+//!   platform offline, writes the commands and the fidelity report.
 
 use std::fs::File;
 use std::net::SocketAddr;
@@ -99,24 +100,26 @@ struct ServeFile {
 #[derive(clap::Args)]
 struct ReplayArgs {
     /// Vehicle states: CSV with a header, columns t,fx,fy,fz,p,q,r (+ optional
-    /// phi,theta,psi,on_ground,ground_speed,task_error) in any order.
+    /// phi,theta,psi,on_ground,ground_speed,task_error) in any order; or a session's recording
+    /// (`.mcap`), replayed through its own configurations unless --cueing / --platform say others.
     #[arg(long)]
     input: PathBuf,
-    /// Where to write the commands (CSV).
+    /// Where to write the commands that answer the states (CSV).
     #[arg(long)]
     out: PathBuf,
-    /// Washout: a preset name or a TOML file.
-    #[arg(long, default_value = DEFAULT_CUEING)]
-    cueing: String,
-    /// Platform: a preset name or a TOML file.
-    #[arg(long, default_value = DEFAULT_PLATFORM)]
-    platform: String,
+    /// Washout: a preset name or a TOML file [default: moog-mb-e, or the recording's].
+    #[arg(long)]
+    cueing: Option<String>,
+    /// Platform: a preset name or a TOML file [default: stewart-utias, or the recording's].
+    #[arg(long)]
+    platform: Option<String>,
     /// Also write the fidelity report as JSON here.
     #[arg(long)]
     report: Option<PathBuf>,
-    /// Blend from neutral into the washout over this time, s, as a session does (0 = none).
-    #[arg(long, default_value_t = SessionParams::default().engage_time_s)]
-    engage_time: f64,
+    /// Blend from neutral into the washout over this time, s, as a session does (0 = none)
+    /// [default: 2, or the recording's].
+    #[arg(long)]
+    engage_time: Option<f64>,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -229,14 +232,38 @@ async fn shutdown_signal() {
 }
 
 fn run_replay(args: &ReplayArgs) -> anyhow::Result<()> {
-    let cueing = config_source::cueing(&args.cueing)?;
-    let platform = config_source::platform(&args.platform)?;
-    if !(args.engage_time.is_finite() && args.engage_time >= 0.0) {
-        bail!("--engage-time {} must be a time >= 0 s", args.engage_time);
+    if let Some(engage) = args.engage_time
+        && !(engage.is_finite() && engage >= 0.0)
+    {
+        bail!("--engage-time {engage} must be a time >= 0 s");
     }
+    let is_recording = args
+        .input
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
+    let report = if is_recording {
+        replay_mcap(args)?
+    } else {
+        replay_csv_file(args)?
+    };
+    if let Some(path) = &args.report {
+        let json = serde_json::to_string_pretty(&report)?;
+        std::fs::write(path, json + "\n").with_context(|| format!("writing {}", path.display()))?;
+    }
+    eprint!("{}", report_table::render(&report));
+    if report.accepted == 0 {
+        bail!("no state of {} was accepted", args.input.display());
+    }
+    Ok(())
+}
+
+fn replay_csv_file(args: &ReplayArgs) -> anyhow::Result<motion_cueing::FidelityReport> {
+    let cueing = config_source::cueing(args.cueing.as_deref().unwrap_or(DEFAULT_CUEING))?;
+    let platform = config_source::platform(args.platform.as_deref().unwrap_or(DEFAULT_PLATFORM))?;
+    let defaults = SessionParams::replay();
     let params = SessionParams {
-        engage_time_s: args.engage_time,
-        ..SessionParams::replay()
+        engage_time_s: args.engage_time.unwrap_or(defaults.engage_time_s),
+        ..defaults
     };
     let mut session = SessionCore::new(&cueing, &platform, params)?;
     let input =
@@ -258,13 +285,40 @@ fn run_replay(args: &ReplayArgs) -> anyhow::Result<()> {
             refused - REFUSALS_SHOWN
         );
     }
-    if let Some(path) = &args.report {
-        let json = serde_json::to_string_pretty(&report)?;
-        std::fs::write(path, json + "\n").with_context(|| format!("writing {}", path.display()))?;
+    Ok(report)
+}
+
+fn replay_mcap(args: &ReplayArgs) -> anyhow::Result<motion_cueing::FidelityReport> {
+    let shown = args.input.display();
+    let recording = motion_server::recording::read(&args.input)?;
+    let setup = replay::RecordedSetup::of(&recording).with_context(|| format!("{shown}"))?;
+    let cueing = match &args.cueing {
+        Some(spec) => config_source::cueing(spec)?,
+        None => motion_cueing::CueingConfig::from_toml(&setup.cueing_toml)
+            .with_context(|| format!("{shown}: the recorded cueing configuration"))?,
+    };
+    let platform = match &args.platform {
+        Some(spec) => config_source::platform(spec)?,
+        None => motion_cueing::PlatformConfig::from_toml(&setup.platform_toml)
+            .with_context(|| format!("{shown}: the recorded platform configuration"))?,
+    };
+    let params = SessionParams {
+        engage_time_s: args.engage_time.unwrap_or(setup.params.engage_time_s),
+        ..setup.params
+    };
+    let mut session = SessionCore::new(&cueing, &platform, params)?;
+    let replayed = replay::replay_recording(&recording, &mut session)
+        .with_context(|| format!("replaying {shown}"))?;
+    let mut out = std::io::BufWriter::new(
+        File::create(&args.out).with_context(|| format!("creating {}", args.out.display()))?,
+    );
+    motion_proto::csv::write_header(&mut out)?;
+    for c in &replayed.answers {
+        motion_proto::csv::write_row(&mut out, c)?;
     }
-    eprint!("{}", report_table::render(&report));
-    if report.accepted == 0 {
-        bail!("no row of {} was accepted", args.input.display());
+    std::io::Write::flush(&mut out).with_context(|| format!("writing {}", args.out.display()))?;
+    if !recording.complete {
+        eprintln!("{shown}: the recording ends early (its server stopped): replayed what it holds");
     }
-    Ok(())
+    Ok(replayed.report)
 }

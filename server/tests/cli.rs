@@ -218,3 +218,110 @@ fn serve_names_a_bad_zenoh_endpoint_a_taken_port_and_conflicting_flags() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
 }
+
+/// Records a live session of `count` states of `maneuver` on an in-process server and returns
+/// the recording's path and the commands that answered the states.
+fn record_live_session(
+    data: &Path,
+    maneuver_csv: &str,
+    count: usize,
+) -> (PathBuf, Vec<motion_client::v1::PlatformCommand>) {
+    let runtime = tokio::runtime::Runtime::new().expect("runtime");
+    runtime.block_on(async {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("binds");
+        let url = format!("http://{}", listener.local_addr().expect("address"));
+        let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+        let dir = data.to_owned();
+        let server = tokio::spawn(async move {
+            motion_server::server::run(&dir, listener, None, async {
+                let _ = stopped.await;
+            })
+            .await
+            .expect("serves");
+        });
+        let mut client = None;
+        for _ in 0..100 {
+            if let Ok(c) = motion_client::Client::connect(url.clone()).await {
+                client = Some(c);
+                break;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+        }
+        let mut client = motion_client::Connection::Grpc(client.expect("connects"));
+        let opened = client
+            .open(motion_client::v1::OpenSessionRequest {
+                nominal_rate_hz: 200.0,
+                watchdog_timeout_ms: 5_000,
+                ..Default::default()
+            })
+            .await
+            .expect("opens");
+        let states = motion_client::maneuver::read(Path::new(maneuver_csv)).expect("reads");
+        let driven = motion_client::drive::drive(
+            &mut client,
+            &opened.session_id,
+            &states[..count],
+            motion_client::drive::Pacing::Lockstep,
+            |_| {},
+        )
+        .await
+        .expect("drives");
+        let info = client.close(&opened.session_id).await.expect("closes");
+        let _ = stop.send(());
+        server.await.expect("server");
+        (data.join(info.recording_path), driven.answers)
+    })
+}
+
+#[test]
+fn replay_of_a_recording_gives_its_commands_and_takes_overrides() {
+    let dir = TempDir::new("cli-replay-mcap");
+    let (recording, answers) =
+        record_live_session(&dir.0.join("data"), &maneuver("b747_turbulence.csv"), 800);
+    let recording = recording.to_string_lossy().into_owned();
+    let mut live = Vec::new();
+    motion_proto::csv::write_header(&mut live).expect("writes");
+    for c in &answers {
+        motion_proto::csv::write_row(&mut live, c).expect("writes");
+    }
+    let out = dir.path("replayed.csv");
+    let o = motion_server(&["replay", "--input", &recording, "--out", &out]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        std::fs::read(&out).expect("written") == live,
+        "the replay of the recording is the live session's commands"
+    );
+    assert!(
+        stderr(&o).contains("PI1"),
+        "the fidelity report: {}",
+        stderr(&o)
+    );
+    let other = dir.path("other.csv");
+    let o = motion_server(&[
+        "replay",
+        "--input",
+        &recording,
+        "--out",
+        &other,
+        "--cueing",
+        "classical-third-order",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let other = std::fs::read(&other).expect("written");
+    assert_eq!(
+        other.iter().filter(|&&b| b == b'\n').count(),
+        live.iter().filter(|&&b| b == b'\n').count()
+    );
+    assert!(
+        other != live,
+        "another washout moves the platform otherwise"
+    );
+    // Not a recording: named.
+    let fake = dir.path("fake.mcap");
+    std::fs::write(&fake, "t,fx\n0,0\n").expect("writes");
+    let o = motion_server(&["replay", "--input", &fake, "--out", &out]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("fake.mcap"), "{}", stderr(&o));
+}

@@ -1,5 +1,6 @@
-//! Offline replay: vehicle states from a CSV file through a session, commands to CSV, and the
-//! fidelity report — for tuning a washout on logged data.
+//! Offline replay: vehicle states from a CSV file (or a session's recording, [`replay_recording`])
+//! through a session, commands to CSV, and the fidelity report — for tuning a washout on logged
+//! data.
 //!
 //! The states go through exactly what a streamed session does — the wire conversion and
 //! [`SessionCore`] with its engage blend — so a replay and a live session of the same states and
@@ -16,6 +17,10 @@ use motion_proto::csv::{self, CsvError, CsvStates};
 use crate::session::SessionCore;
 use crate::wire::{command_to_wire, sample_from_wire};
 
+mod recording;
+
+pub use recording::{RecordedSetup, Replayed, replay_recording};
+
 /// Why a replay stopped.
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
@@ -25,6 +30,23 @@ pub enum ReplayError {
     /// The output could not be written.
     #[error("writing the output: {0}")]
     Output(std::io::Error),
+    /// The recording's `session` metadata lacks a key or holds a bad value.
+    #[error("recording metadata `{key}`: {detail}")]
+    Metadata {
+        /// The key, e.g. `nominal_rate_hz`.
+        key: &'static str,
+        /// What is wrong.
+        detail: String,
+    },
+    /// The recording answers messages that were not states (unreadable Zenoh payloads), which
+    /// it does not hold: a replay could not be faithful.
+    #[error(
+        "the recording holds {extra} answers to messages that were not vehicle states; a replay would not match it"
+    )]
+    Unfaithful {
+        /// How many.
+        extra: usize,
+    },
 }
 
 /// Replays every row of `input` through `session`, writing one command row per input row to

@@ -1,0 +1,124 @@
+//! Replay of a session's recording: its vehicle states through its own configurations (or
+//! others), parked at the end as the live session parked, so that with the recorded
+//! configurations the commands are bit-identical to the recorded ones.
+//!
+//! The configurations and session parameters come from the recording's `session` metadata,
+//! written when the session opened (DESIGN.md §10).
+
+use std::collections::BTreeMap;
+
+use motion_cueing::FidelityReport;
+use motion_proto::v1 as pb;
+
+use super::ReplayError;
+use crate::recording::Recording;
+use crate::session::{ParkReason, SessionCore, SessionParams};
+use crate::wire::command_to_wire;
+
+/// What a session was opened with, as its recording says.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordedSetup {
+    /// The washout, TOML.
+    pub cueing_toml: String,
+    /// The platform, TOML.
+    pub platform_toml: String,
+    /// Rate, watchdog, engage time, rejections.
+    pub params: SessionParams,
+}
+
+fn field<'a>(
+    session: &'a BTreeMap<String, String>,
+    key: &'static str,
+) -> Result<&'a str, ReplayError> {
+    session
+        .get(key)
+        .map(String::as_str)
+        .ok_or_else(|| ReplayError::Metadata {
+            key,
+            detail: "missing".into(),
+        })
+}
+
+fn number<T: std::str::FromStr>(
+    session: &BTreeMap<String, String>,
+    key: &'static str,
+) -> Result<T, ReplayError>
+where
+    T::Err: std::fmt::Display,
+{
+    let text = field(session, key)?;
+    text.parse().map_err(|e| ReplayError::Metadata {
+        key,
+        detail: format!("`{text}`: {e}"),
+    })
+}
+
+impl RecordedSetup {
+    /// Reads the setup from a recording's `session` metadata.
+    pub fn of(recording: &Recording) -> Result<Self, ReplayError> {
+        let session = recording
+            .metadata
+            .get("session")
+            .ok_or(ReplayError::Metadata {
+                key: "session",
+                detail: "the recording has no session metadata".into(),
+            })?;
+        Ok(Self {
+            cueing_toml: field(session, "cueing_toml")?.to_owned(),
+            platform_toml: field(session, "platform_toml")?.to_owned(),
+            params: SessionParams {
+                nominal_rate_hz: number(session, "nominal_rate_hz")?,
+                watchdog_timeout_s: number(session, "watchdog_timeout_s")?,
+                engage_time_s: number(session, "engage_time_s")?,
+                max_consecutive_rejections: number(session, "max_consecutive_rejections")?,
+            },
+        })
+    }
+}
+
+/// What a replay of a recording gave.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Replayed {
+    /// One command per state taken, in order.
+    pub answers: Vec<pb::PlatformCommand>,
+    /// The parking commands after them, on the session's nominal clock.
+    pub parking: Vec<pb::PlatformCommand>,
+    /// The fidelity report.
+    pub report: FidelityReport,
+}
+
+/// Replays the recorded states through `session` and parks it.
+pub fn replay_recording(
+    recording: &Recording,
+    session: &mut SessionCore,
+) -> Result<Replayed, ReplayError> {
+    let recorded_answers = recording
+        .commands
+        .iter()
+        .filter(|c| c.phase != pb::Phase::Parking as i32 && c.phase != pb::Phase::Parked as i32)
+        .count();
+    if recorded_answers > recording.states.len() {
+        return Err(ReplayError::Unfaithful {
+            extra: recorded_answers - recording.states.len(),
+        });
+    }
+    let mut answers = Vec::with_capacity(recording.states.len());
+    let mut last_seq = 0;
+    for state in &recording.states {
+        let Some(outcome) = session.on_sample(crate::wire::sample_from_wire(state)) else {
+            break;
+        };
+        last_seq = state.seq;
+        answers.push(command_to_wire(state.seq, &outcome.command));
+    }
+    session.start_parking(ParkReason::StreamEnded);
+    let mut parking = Vec::new();
+    while let Some(phased) = session.park_tick() {
+        parking.push(command_to_wire(last_seq, &phased));
+    }
+    Ok(Replayed {
+        answers,
+        parking,
+        report: session.report(),
+    })
+}
