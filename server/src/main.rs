@@ -6,7 +6,9 @@
 //!   TOML that can be saved, edited and passed back with `--cueing FILE.toml` / `--platform`.
 //! - `motion-server replay --input FILE.csv|SESSION.mcap --out OUT.csv` runs logged vehicle states
 //!   (or a session's recording, through its own configurations by default) through a washout and
-//!   platform offline, writes the commands and the fidelity report.
+//!   platform offline, writes the commands and the fidelity report;
+//! - `motion-server compare --input SESSION.mcap --cueing A --cueing B` replays one recording
+//!   through its own washout and others and prints their fidelity side by side.
 
 use std::fs::File;
 use std::net::SocketAddr;
@@ -42,8 +44,26 @@ enum Command {
         #[command(subcommand)]
         action: Option<PresetsAction>,
     },
-    /// Replay vehicle states from a CSV file offline and write the platform commands.
+    /// Replay vehicle states from a CSV file or a recording offline and write the platform commands.
     Replay(ReplayArgs),
+    /// Replay one recording through several washouts and compare their fidelity side by side.
+    Compare(CompareArgs),
+}
+
+#[derive(clap::Args)]
+struct CompareArgs {
+    /// A session's recording (`.mcap`).
+    #[arg(long)]
+    input: PathBuf,
+    /// A washout to compare with the recorded one: a preset name or a TOML file (repeatable).
+    #[arg(long, required = true)]
+    cueing: Vec<String>,
+    /// The platform for every column [default: the recording's].
+    #[arg(long)]
+    platform: Option<String>,
+    /// Also write the reports as JSON here (an object keyed by column).
+    #[arg(long)]
+    json: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -145,6 +165,7 @@ fn main() -> anyhow::Result<()> {
             Ok(())
         }
         Some(Command::Replay(args)) => run_replay(&args),
+        Some(Command::Compare(args)) => run_compare(&args),
     }
 }
 
@@ -286,6 +307,44 @@ fn replay_csv_file(args: &ReplayArgs) -> anyhow::Result<motion_cueing::FidelityR
         );
     }
     Ok(report)
+}
+
+fn run_compare(args: &CompareArgs) -> anyhow::Result<()> {
+    let shown = args.input.display();
+    let recording = motion_server::recording::read(&args.input)?;
+    let setup = replay::RecordedSetup::of(&recording).with_context(|| format!("{shown}"))?;
+    let platform = match &args.platform {
+        Some(spec) => config_source::platform(spec)?,
+        None => motion_cueing::PlatformConfig::from_toml(&setup.platform_toml)
+            .with_context(|| format!("{shown}: the recorded platform configuration"))?,
+    };
+    let recorded = motion_cueing::CueingConfig::from_toml(&setup.cueing_toml)
+        .with_context(|| format!("{shown}: the recorded cueing configuration"))?;
+    let mut columns = vec![("recorded".to_owned(), recorded)];
+    for spec in &args.cueing {
+        columns.push((spec.clone(), config_source::cueing(spec)?));
+    }
+    let mut names = Vec::new();
+    let mut reports = Vec::new();
+    for (name, cueing) in columns {
+        let mut session = SessionCore::new(&cueing, &platform, setup.params)?;
+        let replayed = replay::replay_recording(&recording, &mut session)
+            .with_context(|| format!("replaying {shown} through {name}"))?;
+        names.push(name);
+        reports.push(replayed.report);
+    }
+    if let Some(path) = &args.json {
+        let by_name: serde_json::Map<String, serde_json::Value> = names
+            .iter()
+            .cloned()
+            .zip(reports.iter().map(serde_json::to_value))
+            .map(|(n, r)| r.map(|r| (n, r)))
+            .collect::<Result<_, _>>()?;
+        std::fs::write(path, serde_json::to_string_pretty(&by_name)? + "\n")
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    print!("{}", report_table::compare(&names, &reports));
+    Ok(())
 }
 
 fn replay_mcap(args: &ReplayArgs) -> anyhow::Result<motion_cueing::FidelityReport> {

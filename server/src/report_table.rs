@@ -36,3 +36,68 @@ pub fn render(r: &FidelityReport) -> String {
     s.push('\n');
     s
 }
+
+/// Renders several reports side by side, one column per configuration (`motion-server
+/// compare`): PI1 and PI2, limited samples, RMS error and time above threshold per channel, and
+/// workspace use per DOF.
+pub fn compare(names: &[String], reports: &[FidelityReport]) -> String {
+    let width = names.iter().map(|n| n.len() + 2).max().unwrap_or(0).max(12);
+    let mut s = String::new();
+    let _ = write!(s, "{:<22}", "");
+    for name in names {
+        let _ = write!(s, "{name:>width$}");
+    }
+    s.push('\n');
+    let mut row = |label: &str, values: Vec<String>| {
+        let _ = write!(s, "{label:<22}");
+        for v in values {
+            let _ = write!(s, "{v:>width$}");
+        }
+        s.push('\n');
+    };
+    row(
+        "PI1",
+        reports.iter().map(|r| format!("{:.4}", r.pi1)).collect(),
+    );
+    row(
+        "PI2",
+        reports.iter().map(|r| format!("{:.4}", r.pi2)).collect(),
+    );
+    row(
+        "limited samples",
+        reports.iter().map(|r| r.limited.to_string()).collect(),
+    );
+    let channels = reports.first().map_or(0, |r| r.channels.len());
+    for k in 0..channels {
+        let name = &reports[0].channels[k].channel;
+        row(
+            &format!("rms error {name}"),
+            reports
+                .iter()
+                .map(|r| format!("{:.4}", r.channels[k].rms_error))
+                .collect(),
+        );
+    }
+    for k in 0..channels {
+        let name = &reports[0].channels[k].channel;
+        row(
+            &format!("above threshold {name} s"),
+            reports
+                .iter()
+                .map(|r| format!("{:.2}", r.channels[k].time_above_threshold_s))
+                .collect(),
+        );
+    }
+    let dofs = reports.first().map_or(0, |r| r.workspace.len());
+    for k in 0..dofs {
+        let name = &reports[0].workspace[k].dof;
+        row(
+            &format!("workspace {name} %"),
+            reports
+                .iter()
+                .map(|r| format!("{:.0}", r.workspace[k].percent_of_limit))
+                .collect(),
+        );
+    }
+    s
+}

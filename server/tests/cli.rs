@@ -325,3 +325,72 @@ fn replay_of_a_recording_gives_its_commands_and_takes_overrides() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("fake.mcap"), "{}", stderr(&o));
 }
+
+#[test]
+fn compare_puts_the_recorded_washout_and_others_side_by_side() {
+    let dir = TempDir::new("cli-compare");
+    let (recording, _) = record_live_session(
+        &dir.0.join("data"),
+        &maneuver("b747_turn_entries.csv"),
+        1500,
+    );
+    let recording = recording.to_string_lossy().into_owned();
+    let json = dir.path("compare.json");
+    let o = motion_server(&[
+        "compare",
+        "--input",
+        &recording,
+        "--cueing",
+        "classical-third-order",
+        "--json",
+        &json,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = stdout(&o);
+    let header = table.lines().next().unwrap_or("");
+    assert!(
+        header.contains("recorded") && header.contains("classical-third-order"),
+        "{table}"
+    );
+    // The recorded column is the recording's own replay: its PI1 is what `replay` reports.
+    let report = dir.path("report.json");
+    let o = motion_server(&[
+        "replay",
+        "--input",
+        &recording,
+        "--out",
+        &dir.path("out.csv"),
+        "--report",
+        &report,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let replayed: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).expect("report")).expect("json");
+    let compared: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).expect("json")).expect("json");
+    assert_eq!(compared["recorded"]["pi1"], replayed["pi1"]);
+    assert_ne!(
+        compared["recorded"]["pi1"], compared["classical-third-order"]["pi1"],
+        "another washout scores otherwise"
+    );
+    let pi1: Vec<&str> = table
+        .lines()
+        .find(|l| l.starts_with("PI1"))
+        .map(|l| l.split_whitespace().skip(1).collect())
+        .unwrap_or_default();
+    assert_eq!(pi1.len(), 2, "{table}");
+    for label in [
+        "PI2",
+        "limited samples",
+        "rms error fx",
+        "above threshold p s",
+        "workspace pitch %",
+    ] {
+        assert!(
+            table.lines().any(|l| l.starts_with(label)),
+            "{label}: {table}"
+        );
+    }
+    let o = motion_server(&["compare", "--input", &recording]);
+    assert!(!o.status.success(), "a washout to compare with is required");
+}
