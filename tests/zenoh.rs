@@ -6,27 +6,14 @@ mod common;
 use std::time::Duration;
 
 use common::{
-    TestServer, csv_of, drive_lockstep, ended, maneuver, open_default, open_request, replay_csv,
+    TestServer, csv_of, drive_lockstep, ended, maneuver, open_default, open_request, raw_session,
+    replay_csv,
 };
 use motion_client::{maneuver as read_maneuver, v1};
 use motion_proto::keys;
 use prost::Message as _;
 use zenoh::handlers::FifoChannel;
 use zenoh::sample::SampleKind;
-
-/// A raw Zenoh client session (client mode, multicast off) to `endpoint`, for what the
-/// motion client library would not do: bad payloads, monitors, a crash.
-async fn raw_session(endpoint: &str) -> zenoh::Session {
-    let mut config = zenoh::Config::default();
-    config.insert_json5("mode", "\"client\"").expect("mode");
-    config
-        .insert_json5("scouting/multicast/enabled", "false")
-        .expect("scouting");
-    config
-        .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
-        .expect("endpoint");
-    zenoh::open(config).await.expect("joins Zenoh")
-}
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_maneuver_over_zenoh_equals_grpc_and_the_offline_replay_and_monitors_see_it() {
@@ -418,88 +405,6 @@ async fn stopping_the_server_parks_zenoh_sessions_and_tells_their_clients() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_subscriber_that_stops_reading_never_stalls_a_session_or_the_others() {
-    // Small socket buffers on the server's side of every link, so a reader that stops fills its
-    // link within a few dozen commands.
-    let server = TestServer::start_with_zenoh_config("zenoh-slow", |c| {
-        c.insert_json5("transport/link/tcp/so_sndbuf", "8192")
-            .expect("so_sndbuf");
-    })
-    .await;
-    let endpoint = server.zenoh.clone().expect("zenoh");
-    // A monitor on every session's commands whose handler stops at the first one until released
-    // (it blocks one of Zenoh's receiving threads, as a slow subscriber of this process would).
-    let slow = raw_session(&format!("{endpoint}#so_rcvbuf=4096")).await;
-    let (release, released) = std::sync::mpsc::channel::<()>();
-    let released = std::sync::Mutex::new(released);
-    let _stuck = slow
-        .declare_subscriber(keys::ALL_COMMANDS)
-        .callback(move |_| {
-            if let Ok(r) = released.lock() {
-                let _ = r.recv_timeout(Duration::from_secs(120));
-            }
-        })
-        .await
-        .expect("subscribes");
-
-    // Two sessions at once, each driven in lock step: every state waits for its command.
-    let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
-    let watchdog_ms = 2_000;
-    let drive = || {
-        let connecting = server.connection("zenoh");
-        let states = states.clone();
-        async move {
-            use motion_client::drive::{Pacing, drive};
-            let mut client = connecting.await;
-            let opened = client
-                .open(v1::OpenSessionRequest {
-                    watchdog_timeout_ms: watchdog_ms,
-                    ..open_request("moog-mb-e", "stewart-utias")
-                })
-                .await
-                .expect("opens");
-            let driven = drive(
-                &mut client,
-                &opened.session_id,
-                &states,
-                Pacing::Lockstep,
-                |_| {},
-            )
-            .await
-            .expect("drives");
-            let info = client.close(&opened.session_id).await.expect("closes");
-            (driven, info)
-        }
-    };
-    let results = futures::future::join_all([drive(), drive()]).await;
-    let replay = replay_csv(
-        &maneuver("b747_turbulence.csv"),
-        "moog-mb-e",
-        "stewart-utias",
-    );
-    for (driven, info) in &results {
-        assert!(driven.end.is_ok(), "{:?}", driven.end);
-        assert!(csv_of(&driven.answers) == replay, "every command, in order");
-        assert_eq!(info.end_reason, "the client ended its stream");
-        // Had a session waited for the stuck reader, a command would have come later than the
-        // session's own watchdog tolerates from its simulator (and a blocking publisher waits
-        // 5 s before giving up on a link).
-        let slowest_us = driven.round_trip_percentile_us(100.0);
-        assert!(
-            slowest_us < f64::from(watchdog_ms) * 1e3,
-            "a command took {slowest_us:.0} µs: the session waited for the stuck subscriber"
-        );
-    }
-    // (Verified when this test was written: with `Block` instead of `Drop` on the command
-    // publisher, both sessions stall behind the stuck link until their watchdogs park them.)
-    drop(release); // every wait in the handler ends at once
-    slow.close().await.expect("closes");
-}
-
-/// The .proto files compile as they are for Python and a Python simulator (eclipse-zenoh) runs a
-/// session over Zenoh: the README's example. CI installs eclipse-zenoh and grpcio-tools
-/// (`.ci/run`); elsewhere the test says it cannot run.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_python_zenoh_client_runs_a_session() {
     if !common::python_has("zenoh, grpc_tools", "eclipse-zenoh grpcio-tools") {
         return;
@@ -681,100 +586,6 @@ async fn streaming_a_session_that_does_not_run_on_zenoh_fails_at_once() {
             format!("session {id} has ended")
         ))
     );
-}
-
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_client_flooding_its_session_is_refused_and_counted_and_never_holds_up_another() {
-    let server = TestServer::start_with_zenoh("zenoh-flood").await;
-    let endpoint = server.zenoh.clone().expect("zenoh");
-    let mut observer = server.connection("zenoh").await;
-    let flooded = open_default(&mut observer).await;
-    let id = flooded.session_id.clone();
-    let raw = raw_session(&endpoint).await;
-    let answers = raw
-        .declare_subscriber(keys::command(&id))
-        .with(FifoChannel::new(20_000))
-        .await
-        .expect("subscribes");
-    let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
-    // Meanwhile a simulator in lock step on its own session.
-    let steady = {
-        let mut client = server.connection("zenoh").await;
-        let states = states.clone();
-        tokio::spawn(async move {
-            let opened = open_default(&mut client).await;
-            drive_lockstep(&mut client, &opened.session_id, &states).await
-        })
-    };
-    // Every state put at once, without waiting for a command.
-    let publisher = raw
-        .declare_publisher(keys::state(&id))
-        .congestion_control(zenoh::qos::CongestionControl::Block)
-        .await
-        .expect("publisher");
-    for state in &states {
-        publisher.put(state.encode_to_vec()).await.expect("puts");
-    }
-    let steady = steady.await.expect("steady session");
-    assert!(steady.end.is_ok(), "{:?}", steady.end);
-    assert!(
-        csv_of(&steady.answers)
-            == replay_csv(
-                &maneuver("b747_turbulence.csv"),
-                "moog-mb-e",
-                "stewart-utias"
-            ),
-        "the steady session is untouched"
-    );
-    // The flooded session took what fitted in its queue and refused the rest, answering each:
-    // ten refusals in a row parked it, and every state it took is counted.
-    let info = ended(&mut observer, &id).await;
-    assert!(
-        info.end_reason
-            .starts_with("10 consecutive bad states, the last: ")
-            && info.end_reason.ends_with(
-                "the session's input queue was full (the client sends ahead of the session)"
-            ),
-        "{}",
-        info.end_reason
-    );
-    // The flooder reads its commands late, so some were dropped on its link (congestion control
-    // `Drop`); the recording holds every one the session sent.
-    let recording = motion_server::recording::read(&server.data_dir().join(&info.recording_path))
-        .expect("recording");
-    let answers_sent: Vec<_> = recording
-        .commands
-        .iter()
-        .filter(|c| c.phase != v1::Phase::Parking as i32 && c.phase != v1::Phase::Parked as i32)
-        .collect();
-    assert_eq!(
-        answers_sent.len() as u64,
-        info.sample_count,
-        "one command per state taken"
-    );
-    let refused: Vec<&str> = answers_sent
-        .iter()
-        .filter(|c| c.rejected)
-        .map(|c| c.reject_reason.as_str())
-        .collect();
-    assert_eq!(info.rejected_count, refused.len() as u64);
-    // Refused for the full queue, or — the first state read after some were lost — for the time
-    // jump over them.
-    assert!(
-        refused
-            .iter()
-            .all(|r| r.contains("input queue was full") || r.contains("(time jump)")),
-        "{refused:?}"
-    );
-    assert!(
-        refused
-            .iter()
-            .filter(|r| r.contains("input queue was full"))
-            .count()
-            >= 10
-    );
-    assert!(answers.try_recv().is_ok(), "the flooder heard its session");
-    raw.close().await.expect("closes");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

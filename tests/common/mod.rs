@@ -329,3 +329,17 @@ pub fn python_has(modules: &str, packages: &str) -> bool {
     eprintln!("skipped: python3 with {packages} is not installed (pip install {packages})");
     false
 }
+
+/// A raw Zenoh client session (client mode, multicast off) to `endpoint`, for what the
+/// motion client library would not do: bad payloads, monitors, a crash.
+pub async fn raw_session(endpoint: &str) -> zenoh::Session {
+    let mut config = zenoh::Config::default();
+    config.insert_json5("mode", "\"client\"").expect("mode");
+    config
+        .insert_json5("scouting/multicast/enabled", "false")
+        .expect("scouting");
+    config
+        .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+        .expect("endpoint");
+    zenoh::open(config).await.expect("joins Zenoh")
+}
