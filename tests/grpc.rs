@@ -538,22 +538,7 @@ async fn a_python_grpc_client_runs_a_session() {
         return;
     }
     let server = TestServer::start("grpc-python-client").await;
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let out = common::TempDir::new("python-protos");
-    let output = tokio::process::Command::new("python3")
-        .arg(root.join("tests/python/stream_session.py"))
-        .arg(server.addr.to_string())
-        .arg(root.join("proto"))
-        .arg(&out.0)
-        .output()
-        .await
-        .expect("runs python3");
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let result: serde_json::Value = serde_json::from_slice(&output.stdout).expect("JSON");
+    let result = common::python_client("stream_session.py", server.addr.to_string()).await;
     assert_eq!(result["answers"], 200);
     assert_eq!(result["seqs_match"], true);
     assert!(

@@ -410,22 +410,8 @@ async fn a_python_zenoh_client_runs_a_session() {
         return;
     }
     let server = TestServer::start_with_zenoh("zenoh-python").await;
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let out = common::TempDir::new("python-zenoh-protos");
-    let output = tokio::process::Command::new("python3")
-        .arg(root.join("tests/python/zenoh_session.py"))
-        .arg(server.zenoh.as_deref().expect("zenoh"))
-        .arg(root.join("proto"))
-        .arg(&out.0)
-        .output()
-        .await
-        .expect("runs python3");
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let result: serde_json::Value = serde_json::from_slice(&output.stdout).expect("JSON");
+    let result =
+        common::python_client("zenoh_session.py", server.zenoh.as_deref().expect("zenoh")).await;
     assert_eq!(result["answers"], 200);
     assert_eq!(result["seqs_match"], true);
     assert!(

@@ -149,12 +149,13 @@ async fn a_client_flooding_its_session_is_refused_and_counted_and_never_holds_up
     // The flooded session took what fitted in its queue and refused the rest, answering each:
     // ten refusals in a row parked it, and every state it took is counted.
     let info = ended(&mut observer, &id).await;
+    // (The last of the ten may be the time jump over states that were lost.)
     assert!(
         info.end_reason
             .starts_with("10 consecutive bad states, the last: ")
-            && info.end_reason.ends_with(
+            && (info.end_reason.ends_with(
                 "the session's input queue was full (the client sends ahead of the session)"
-            ),
+            ) || info.end_reason.ends_with("(time jump)")),
         "{}",
         info.end_reason
     );
@@ -188,6 +189,10 @@ async fn a_client_flooding_its_session_is_refused_and_counted_and_never_holds_up
     );
     // Ten in a row parked it (some of them may be the time jumps).
     assert!(refused.len() >= 10, "{refused:?}");
+    assert!(
+        refused.iter().any(|r| r.contains("input queue was full")),
+        "{refused:?}"
+    );
     assert!(answers.try_recv().is_ok(), "the flooder heard its session");
     raw.close().await.expect("closes");
 }

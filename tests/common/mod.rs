@@ -343,3 +343,24 @@ pub async fn raw_session(endpoint: &str) -> zenoh::Session {
         .expect("endpoint");
     zenoh::open(config).await.expect("joins Zenoh")
 }
+
+/// Runs the Python client `tests/python/SCRIPT` against `server` (it compiles the protos into a
+/// temporary directory first) and returns the JSON it prints.
+pub async fn python_client(script: &str, server: impl AsRef<std::ffi::OsStr>) -> serde_json::Value {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let out = TempDir::new(&format!("python-{script}"));
+    let output = tokio::process::Command::new("python3")
+        .arg(root.join("tests/python").join(script))
+        .arg(server)
+        .arg(root.join("proto"))
+        .arg(&out.0)
+        .output()
+        .await
+        .expect("runs python3");
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    serde_json::from_slice(&output.stdout).expect("JSON")
+}
