@@ -37,6 +37,10 @@ pub const COMMAND_QUEUE: usize = 1024;
 const OPEN_TIMEOUT: Duration = Duration::from_secs(10);
 const CLOSE_TIMEOUT: Duration = Duration::from_secs(60);
 
+/// How long `stream` waits to see the session's liveliness token before it says the session does
+/// not run on Zenoh.
+const RUNNING_WAIT: Duration = Duration::from_secs(2);
+
 /// After the session's liveliness token goes, how long to wait for the end it should have sent.
 const END_GRACE: Duration = Duration::from_secs(1);
 
@@ -186,21 +190,21 @@ impl ZenohClient {
         .await
     }
 
-    /// Fails unless the session runs on Zenoh (its server holds its liveliness token): a session
-    /// that has ended, or was opened over gRPC, would never answer.
-    async fn running(&self, session_id: &str) -> Result<(), ClientError> {
-        let key = keys::live_session(session_id);
-        let tokens = self
-            .session
-            .liveliness()
-            .get(&key)
-            .timeout(OPEN_TIMEOUT)
-            .await
-            .map_err(zenoh_error(format!("querying {key}")))?;
-        while let Ok(reply) = tokens.recv_async().await {
-            if reply.result().is_ok() {
-                return Ok(());
+    /// Fails unless the session runs on Zenoh: its server's liveliness token shows up on
+    /// `session_live` within [`RUNNING_WAIT`] (a session that has ended, or was opened over gRPC,
+    /// would never answer; a token of a server one hop away may take a moment to be known).
+    async fn running(&self, session_id: &str, session_live: &Fifo) -> Result<(), ClientError> {
+        let seen = tokio::time::timeout(RUNNING_WAIT, async {
+            while let Ok(sample) = session_live.recv_async().await {
+                if sample.kind() == SampleKind::Put {
+                    return true;
+                }
             }
+            false
+        })
+        .await;
+        if seen == Ok(true) {
+            return Ok(());
         }
         // Not running here: say why, as the server knows it.
         let info = self.get(session_id).await?;
@@ -221,13 +225,6 @@ impl ZenohClient {
         session_id: &str,
     ) -> Result<(StateSender, CommandStream), ClientError> {
         let session_id = checked(session_id)?;
-        self.running(session_id).await?;
-        let commands = self
-            .session
-            .declare_subscriber(keys::command(session_id))
-            .with(FifoChannel::new(COMMAND_QUEUE))
-            .await
-            .map_err(zenoh_error("subscribing to the commands"))?;
         let session_live = self
             .session
             .liveliness()
@@ -236,6 +233,13 @@ impl ZenohClient {
             .with(FifoChannel::new(4))
             .await
             .map_err(zenoh_error("subscribing to the session's liveliness"))?;
+        self.running(session_id, &session_live).await?;
+        let commands = self
+            .session
+            .declare_subscriber(keys::command(session_id))
+            .with(FifoChannel::new(COMMAND_QUEUE))
+            .await
+            .map_err(zenoh_error("subscribing to the commands"))?;
         let token = self
             .session
             .liveliness()
