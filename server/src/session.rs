@@ -208,7 +208,7 @@ impl SessionCore {
     /// caller stops feeding states then.
     pub fn on_sample(
         &mut self,
-        sample: Result<VehicleSample, (f64, RejectReason)>,
+        sample: Result<VehicleSample, RejectReason>,
     ) -> Option<StateOutcome> {
         if self.park_reason.is_some() {
             return None;
@@ -238,7 +238,7 @@ impl SessionCore {
                 }
                 c
             }
-            Err((time_s, reason)) => self.engine.refuse(time_s, reason),
+            Err(reason) => self.engine.refuse(reason),
         };
         let mut park = None;
         match &command.rejection {
@@ -322,6 +322,18 @@ impl SessionCore {
     /// The platform's per-DOF limits.
     pub fn limits(&self) -> motion_cueing::platform::Limits {
         self.engine.platform().limits
+    }
+
+    /// The platform model.
+    pub fn platform(&self) -> &motion_cueing::platform::Platform {
+        self.engine.platform()
+    }
+
+    /// An upper bound on how long parking takes from wherever the platform is, at the nominal
+    /// rate's ticks, s.
+    pub fn parking_bound_s(&self) -> f64 {
+        self.engine
+            .parking_bound_s(1.0 / self.params.nominal_rate_hz)
     }
 
     /// The names of the platform's joints, in command order: the CSV columns of a replay.

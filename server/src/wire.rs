@@ -7,11 +7,11 @@ use crate::session::{Phase, PhasedCommand};
 
 /// A wire state as an engine sample, or — when a required field is absent — the state's time and
 /// the reason to refuse it.
-pub fn sample_from_wire(state: &pb::VehicleState) -> Result<VehicleSample, (f64, RejectReason)> {
+pub fn sample_from_wire(state: &pb::VehicleState) -> Result<VehicleSample, RejectReason> {
     let vector = |v: &Option<pb::Vector3>, field: &'static str| {
         v.as_ref()
             .map(|v| [v.x, v.y, v.z].into())
-            .ok_or((state.time_s, RejectReason::Missing { field }))
+            .ok_or(RejectReason::Missing { field })
     };
     Ok(VehicleSample {
         time_s: state.time_s,
@@ -106,8 +106,7 @@ mod tests {
             angular_velocity: Some(pb::Vector3::default()),
             ..Default::default()
         };
-        let (time_s, reason) = sample_from_wire(&state).expect_err("missing");
-        assert_eq!(time_s, 1.5);
+        let reason = sample_from_wire(&state).expect_err("missing");
         assert_eq!(reason.to_string(), "specific_force is missing");
     }
 

@@ -13,7 +13,9 @@ use crate::dof::{Dof, Dof6};
 mod centrifuge;
 mod coordinated;
 mod spherical;
-pub use centrifuge::{CentrifugeConfig, CentrifugeGeometry};
+pub use centrifuge::{
+    ANGULAR_JOINTS, CentrifugeConfig, CentrifugeGeometry, ENDLESS_DEG, JointRateLimits,
+};
 pub use coordinated::{
     CoordinatedConfig, ForceConditioning, InertialWashout, NormalChannel, RateConditioning,
     ShapingNetwork,
@@ -408,12 +410,13 @@ impl PlatformConfig {
         }
     }
 
-    /// Per-DOF limits.
-    pub fn limits(&self) -> &LimitsConfig {
+    /// Per-DOF limits of the pose: a hexapod's and a gimbal platform's `[limits]`, and for a
+    /// centrifuge the bounds its joints' limits imply ([`CentrifugeConfig::limits`]).
+    pub fn limits(&self) -> LimitsConfig {
         match self {
-            PlatformConfig::Hexapod(h) => &h.limits,
-            PlatformConfig::Gimbal(g) => &g.limits,
-            PlatformConfig::Centrifuge(c) => &c.limits,
+            PlatformConfig::Hexapod(h) => h.limits.clone(),
+            PlatformConfig::Gimbal(g) => g.limits.clone(),
+            PlatformConfig::Centrifuge(c) => c.limits(),
         }
     }
 
@@ -492,23 +495,18 @@ pub struct GimbalGeometry {
     pub gimbal_limits_deg: [f64; 3],
 }
 
-/// The keys every platform kind has: `[limits]`, `[motion]` and `pilot_head_m`. (The kinds repeat
-/// them as fields because `deny_unknown_fields`, which names a mistyped key, cannot be combined
-/// with a flattened shared struct.)
-fn validate_common(
-    limits: &LimitsConfig,
-    yaw_below_90: bool,
-    motion: &MotionConfig,
-    pilot_head_m: &[f64; 3],
-) -> Result<(), ConfigError> {
-    limits.validate(yaw_below_90)?;
+/// The keys every platform kind has: `[motion]` and `pilot_head_m`. (The kinds repeat them as
+/// fields because `deny_unknown_fields`, which names a mistyped key, cannot be combined with a
+/// flattened shared struct.)
+fn validate_motion(motion: &MotionConfig, pilot_head_m: &[f64; 3]) -> Result<(), ConfigError> {
     motion.validate()?;
     check_all("pilot_head_m", pilot_head_m, |_| true, "must be finite")
 }
 
 impl GimbalConfig {
     fn validate(&self) -> Result<(), ConfigError> {
-        validate_common(&self.limits, true, &self.motion, &self.pilot_head_m)?;
+        self.limits.validate()?;
+        validate_motion(&self.motion, &self.pilot_head_m)?;
         let travel = &self.gimbal.gimbal_limits_deg;
         check_all(
             "gimbal.gimbal_limits_deg",
@@ -685,9 +683,8 @@ impl LimitsConfig {
         )
     }
 
-    /// Every row > 0; roll and pitch < 90° (the Z-Y-X pose is singular at pitch ±90°), and yaw
-    /// too when `yaw_below_90` (a platform whose yaw turns without end passes `false`).
-    fn validate(&self, yaw_below_90: bool) -> Result<(), ConfigError> {
+    /// Every row > 0; rotations < 90° (the Z-Y-X pose is singular at pitch ±90°).
+    fn validate(&self) -> Result<(), ConfigError> {
         check_all(
             "limits.position",
             &self.position,
@@ -706,8 +703,7 @@ impl LimitsConfig {
             |v| v > 0.0,
             "must be > 0",
         )?;
-        let rotations = if yaw_below_90 { 3..6 } else { 3..5 };
-        for rot in rotations {
+        for rot in 3..6 {
             check(
                 "limits.position",
                 Some(rot),
@@ -736,7 +732,8 @@ pub struct HexapodGeometry {
 
 impl HexapodConfig {
     fn validate(&self) -> Result<(), ConfigError> {
-        validate_common(&self.limits, true, &self.motion, &self.pilot_head_m)?;
+        self.limits.validate()?;
+        validate_motion(&self.motion, &self.pilot_head_m)?;
         let g = &self.hexapod;
         for (i, joint) in g
             .base_joints_m

@@ -6,6 +6,9 @@
 /// One value per degree of freedom, indexed by [`Dof`] (`x, y, z, roll, pitch, yaw`).
 pub type Dof6 = [f64; 6];
 
+/// The DOF names in index order, as [`Dof::name`] gives them.
+pub const DOF_NAMES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+
 /// A platform degree of freedom.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Dof {

@@ -1,15 +1,23 @@
 //! The fidelity report (DESIGN.md §7): how well the simulated cues match the vehicle's.
 //!
 //! Per channel (fx, fy, fz in m/s²; p, q, r in rad/s) over the accepted samples: RMS and maximum
-//! absolute error of simulated against vehicle cue, and the time the error stays above the
+//! absolute error of simulated against vehicle cue at the same instant (a sample's simulated cues
+//! are known once the next command is, see [`crate::cues`]), and the time the error stays above the
 //! perception threshold of Machado & Góes Table 1 (an error below it passes unnoticed). The
 //! performance indicators of Pouliot, Nahon & Gosselin sec. 4.1: PI1 is the mean absolute cue
 //! error and PI2 the mean absolute error of the cues' rate of change (first backward difference),
 //! each channel normalised by the platform's limit — acceleration limit for forces, angular
 //! velocity limit for rates — and the six channels averaged with equal weight. Also: use of each
-//! DOF as a percentage of its position limit, counts of limited and refused samples (by DOF and
-//! by reason), and the task error's mean and standard deviation where the simulator sends one
+//! DOF as a percentage of its position limit; per coordinate the envelope limits (the pose's DOF
+//! on a hexapod, the joints on a serial platform) the fraction of samples it limited and the peak
+//! use of its position, velocity and acceleration limits, over every command the envelope made
+//! (refused samples coasting and parking included); counts of limited and refused samples (by
+//! reason), and the task error's mean and standard deviation where the simulator sends one
 //! (Schmidt & Conrad 1970, sec. 5.3).
+//!
+//! A sample is *limited* when the envelope shaped its command: a limit bound the step, or the
+//! command was still closing the gap the limits had opened to the washout's output. The limited
+//! fraction is how much of a run the washout's own output did not reach the platform as it was.
 //!
 //! Beside each channel's raw error the report gives the *perceived* error: the cue error through
 //! the vestibular models of Machado & Góes eqs. 1–2 ([`crate::vestibular`]), its RMS, maximum
@@ -21,6 +29,7 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
+use crate::cues::Cues;
 use crate::dof::{Dof, Dof6};
 use crate::envelope::LimitFlags;
 use crate::input::RejectReason;
@@ -70,7 +79,13 @@ pub struct FidelityAccumulator {
     /// 1 / the platform limit that normalises each channel.
     inverse_normalisation: [f64; 6],
     position_limits: Dof6,
+    /// The limited coordinates' names.
+    coordinates: &'static [&'static str; 6],
+    /// Per coordinate, the peak `[position, velocity, acceleration]` use of its limits.
+    peak_use: [[f64; 3]; 6],
     accepted: u64,
+    /// Accepted samples compared with their simulated cues.
+    compared: u64,
     rejected_by_kind: [u64; REJECT_KINDS.len()],
     limited: u64,
     limited_by_flag: [u64; 7],
@@ -81,8 +96,10 @@ pub struct FidelityAccumulator {
     sum_normalised_error: [f64; 6],
     sum_normalised_rate_error: [f64; 6],
     rate_samples: u64,
-    /// Time, vehicle and simulated cues of the previous accepted sample.
+    /// Time, vehicle and simulated cues of the previous compared sample.
     previous: Option<(f64, [f64; 6], [f64; 6])>,
+    /// The last accepted sample, waiting for its simulated cues: time, step, vehicle cues.
+    pending: Option<(f64, Option<f64>, [f64; 6])>,
     max_abs_pose: Dof6,
     task_error: Welford,
     vestibular: VestibularModel,
@@ -111,7 +128,7 @@ fn channels(force: &Vector3<f64>, rate: &Vector3<f64>) -> [f64; 6] {
     [force.x, force.y, force.z, rate.x, rate.y, rate.z]
 }
 
-/// One accepted step as the report sees it.
+/// One accepted sample as the report sees it.
 #[derive(Debug, Clone, Copy)]
 pub struct Observation<'a> {
     /// The sample's time, s.
@@ -123,10 +140,6 @@ pub struct Observation<'a> {
     pub vehicle_force: &'a Vector3<f64>,
     /// Vehicle angular velocity, rad/s.
     pub vehicle_rate: &'a Vector3<f64>,
-    /// Simulated specific force, m/s².
-    pub simulated_force: &'a Vector3<f64>,
-    /// Simulated angular velocity, rad/s.
-    pub simulated_rate: &'a Vector3<f64>,
     /// Commanded pose.
     pub pose: &'a Dof6,
     /// What the envelope limited.
@@ -136,14 +149,18 @@ pub struct Observation<'a> {
 }
 
 impl FidelityAccumulator {
-    /// Empty, normalised by `limits` (Pouliot sec. 4.1).
-    pub fn new(limits: &Limits) -> Self {
+    /// Empty, normalised by `limits` (Pouliot sec. 4.1), with the limited coordinates named
+    /// `coordinates`.
+    pub fn new(limits: &Limits, coordinates: &'static [&'static str; 6]) -> Self {
         let a = limits.acceleration;
         let v = limits.velocity;
         Self {
             inverse_normalisation: [a[0], a[1], a[2], v[3], v[4], v[5]].map(f64::recip),
             position_limits: limits.position,
+            coordinates,
+            peak_use: [[0.0; 3]; 6],
             accepted: 0,
+            compared: 0,
             rejected_by_kind: [0; REJECT_KINDS.len()],
             limited: 0,
             limited_by_flag: [0; 7],
@@ -155,6 +172,7 @@ impl FidelityAccumulator {
             sum_normalised_rate_error: [0.0; 6],
             rate_samples: 0,
             previous: None,
+            pending: None,
             max_abs_pose: [0.0; 6],
             task_error: Welford::default(),
             vestibular: VestibularModel::new(),
@@ -164,58 +182,27 @@ impl FidelityAccumulator {
         }
     }
 
+    /// Notes one envelope step's use of the limits (per coordinate `[position, velocity,
+    /// acceleration]` as fractions of each limit).
+    pub fn note_limits(&mut self, use_of_limits: &[[f64; 3]; 6]) {
+        for (peak, used) in self.peak_use.iter_mut().zip(use_of_limits) {
+            for (p, u) in peak.iter_mut().zip(used) {
+                *p = p.max(*u);
+            }
+        }
+    }
+
     /// Counts a refused sample.
     pub fn reject(&mut self, reason: &RejectReason) {
         self.rejected_by_kind[reject_kind(reason)] += 1;
     }
 
-    /// Adds an accepted step.
+    /// Adds an accepted sample and what its command did; its cues are compared once known
+    /// ([`FidelityAccumulator::observe_cues`]).
     pub fn observe(&mut self, o: &Observation<'_>) {
         self.accepted += 1;
-        let vehicle = channels(o.vehicle_force, o.vehicle_rate);
-        let simulated = channels(o.simulated_force, o.simulated_rate);
-        let dt = o.dt_s.unwrap_or(0.0);
-        self.duration_s += dt;
-        for k in 0..6 {
-            let error = (simulated[k] - vehicle[k]).abs();
-            self.sum_squared_error[k] += error * error;
-            self.max_abs_error[k] = self.max_abs_error[k].max(error);
-            if error > PERCEPTION_THRESHOLDS[k] {
-                self.time_above_threshold_s[k] += dt;
-            }
-            self.sum_normalised_error[k] += error * self.inverse_normalisation[k];
-        }
-        // The first sample only starts the clock: the models are at rest and perceive nothing.
-        if let Some(dt) = o.dt_s {
-            let errors: [f64; 6] = std::array::from_fn(|k| simulated[k] - vehicle[k]);
-            let perceived = self.vestibular.step(&errors, dt);
-            for k in 0..6 {
-                let error = perceived[k].abs();
-                self.perceived_sum_squared_error[k] += error * error;
-                self.perceived_max_abs_error[k] = self.perceived_max_abs_error[k].max(error);
-                if error > PERCEPTION_THRESHOLDS[k] {
-                    self.perceived_time_above_threshold_s[k] += dt;
-                }
-            }
-        }
-        // Backward differences span the accepted samples, even across refused ones (not across a
-        // simulator reset, where time went back).
-        if let Some((prev_time, prev_vehicle, prev_simulated)) = self.previous
-            && o.time_s > prev_time
-        {
-            let dt = o.time_s - prev_time;
-            self.rate_samples += 1;
-            let inverse_dt = dt.recip();
-            for k in 0..6 {
-                // |Δsimulated/Δt − Δvehicle/Δt|, first backward differences (Pouliot eqs. 10–11).
-                let rate_error = ((simulated[k] - prev_simulated[k])
-                    - (vehicle[k] - prev_vehicle[k]))
-                    * inverse_dt;
-                self.sum_normalised_rate_error[k] +=
-                    rate_error.abs() * self.inverse_normalisation[k];
-            }
-        }
-        self.previous = Some((o.time_s, vehicle, simulated));
+        self.duration_s += o.dt_s.unwrap_or(0.0);
+        self.pending = Some((o.time_s, o.dt_s, channels(o.vehicle_force, o.vehicle_rate)));
         if !o.flags.is_empty() {
             self.limited += 1;
             for (bit, count) in self.limited_by_flag.iter_mut().enumerate() {
@@ -232,9 +219,63 @@ impl FidelityAccumulator {
         }
     }
 
+    /// Compares simulated cues with the accepted sample of their instant, if there is one.
+    pub fn observe_cues(&mut self, cues: &Cues) {
+        let Some((time_s, dt_s, vehicle)) = self.pending else {
+            return;
+        };
+        if cues.time_s != time_s {
+            return;
+        }
+        self.pending = None;
+        self.compared += 1;
+        let simulated = channels(&cues.specific_force, &cues.angular_velocity);
+        let dt = dt_s.unwrap_or(0.0);
+        for k in 0..6 {
+            let error = (simulated[k] - vehicle[k]).abs();
+            self.sum_squared_error[k] += error * error;
+            self.max_abs_error[k] = self.max_abs_error[k].max(error);
+            if error > PERCEPTION_THRESHOLDS[k] {
+                self.time_above_threshold_s[k] += dt;
+            }
+            self.sum_normalised_error[k] += error * self.inverse_normalisation[k];
+        }
+        // The first sample only starts the clock: the models are at rest and perceive nothing.
+        if let Some(dt) = dt_s {
+            let errors: [f64; 6] = std::array::from_fn(|k| simulated[k] - vehicle[k]);
+            let perceived = self.vestibular.step(&errors, dt);
+            for k in 0..6 {
+                let error = perceived[k].abs();
+                self.perceived_sum_squared_error[k] += error * error;
+                self.perceived_max_abs_error[k] = self.perceived_max_abs_error[k].max(error);
+                if error > PERCEPTION_THRESHOLDS[k] {
+                    self.perceived_time_above_threshold_s[k] += dt;
+                }
+            }
+        }
+        // Backward differences span the compared samples, even across refused ones (not across a
+        // simulator reset, where time went back).
+        if let Some((prev_time, prev_vehicle, prev_simulated)) = self.previous
+            && time_s > prev_time
+        {
+            let inverse_dt = (time_s - prev_time).recip();
+            self.rate_samples += 1;
+            for k in 0..6 {
+                // |Δsimulated/Δt − Δvehicle/Δt|, first backward differences (Pouliot eqs. 10–11).
+                let rate_error = ((simulated[k] - prev_simulated[k])
+                    - (vehicle[k] - prev_vehicle[k]))
+                    * inverse_dt;
+                self.sum_normalised_rate_error[k] +=
+                    rate_error.abs() * self.inverse_normalisation[k];
+            }
+        }
+        self.previous = Some((time_s, vehicle, simulated));
+    }
+
     /// The report so far.
     pub fn report(&self) -> FidelityReport {
-        let n = self.accepted.max(1) as f64;
+        let n = self.compared.max(1) as f64;
+        let accepted = self.accepted.max(1) as f64;
         let channels = (0..6)
             .map(|k| ChannelReport {
                 channel: CHANNELS[k].to_owned(),
@@ -257,7 +298,16 @@ impl FidelityAccumulator {
                 max_abs: self.max_abs_pose[d.index()],
                 percent_of_limit: 100.0 * self.max_abs_pose[d.index()]
                     / self.position_limits[d.index()],
-                limited_samples: self.limited_by_flag[d.index()],
+            })
+            .collect();
+        let limits = (0..6)
+            .map(|i| LimitUse {
+                coordinate: self.coordinates[i].to_owned(),
+                limited_samples: self.limited_by_flag[i],
+                limited_fraction: self.limited_by_flag[i] as f64 / accepted,
+                peak_position_percent: 100.0 * self.peak_use[i][0],
+                peak_velocity_percent: 100.0 * self.peak_use[i][1],
+                peak_acceleration_percent: 100.0 * self.peak_use[i][2],
             })
             .collect();
         let task_error = (self.task_error.count > 0).then(|| TaskErrorStats {
@@ -282,12 +332,14 @@ impl FidelityAccumulator {
                 })
                 .collect(),
             limited: self.limited,
+            limited_fraction: self.limited as f64 / accepted,
             limited_by_actuator_stroke: self.limited_by_flag[6],
             duration_s: self.duration_s,
             pi1,
             pi2,
             channels,
             workspace,
+            limits,
             task_error,
         }
     }
@@ -304,8 +356,11 @@ pub struct FidelityReport {
     pub rejected: u64,
     /// Refusals by reason.
     pub rejected_by_reason: Vec<ReasonCount>,
-    /// Accepted samples on which the envelope limited anything.
+    /// Accepted samples on which the envelope limited anything (module docs).
     pub limited: u64,
+    /// `limited` as a fraction of the accepted samples.
+    #[serde(default)]
+    pub limited_fraction: f64,
     /// Samples on which the actuators' stroke limited the step.
     pub limited_by_actuator_stroke: u64,
     /// Time covered by the accepted samples, s.
@@ -319,6 +374,9 @@ pub struct FidelityReport {
     pub channels: Vec<ChannelReport>,
     /// Per-DOF use of the workspace.
     pub workspace: Vec<DofUse>,
+    /// Per limited coordinate: how often the envelope limited it, and its peak use of each limit.
+    #[serde(default)]
+    pub limits: Vec<LimitUse>,
     /// Task error statistics, where the simulator sent task errors.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub task_error: Option<TaskErrorStats>,
@@ -368,8 +426,24 @@ pub struct DofUse {
     pub max_abs: f64,
     /// `max_abs` as % of the position limit.
     pub percent_of_limit: f64,
-    /// Samples on which the envelope limited this DOF.
+}
+
+/// How one limited coordinate (a hexapod's pose DOF, a serial platform's joint) used its limits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LimitUse {
+    /// The coordinate: `x` … `yaw`, or the joint's name.
+    pub coordinate: String,
+    /// Accepted samples on which the envelope limited it.
     pub limited_samples: u64,
+    /// `limited_samples` as a fraction of the accepted samples.
+    pub limited_fraction: f64,
+    /// Largest excursion from neutral, % of the travel toward that end (0 for a joint that turns
+    /// without end).
+    pub peak_position_percent: f64,
+    /// Largest speed, % of its limit.
+    pub peak_velocity_percent: f64,
+    /// Largest acceleration (second divided difference), % of its limit.
+    pub peak_acceleration_percent: f64,
 }
 
 /// Task-error statistics (Schmidt & Conrad 1970, sec. 5.3: mean and variance of tracking error).
@@ -390,11 +464,14 @@ mod tests {
     #[test]
     fn every_refusal_kind_is_counted_under_its_name() {
         let ones: Dof6 = [1.0; 6];
-        let mut acc = FidelityAccumulator::new(&Limits {
-            position: ones,
-            velocity: ones,
-            acceleration: ones,
-        });
+        let mut acc = FidelityAccumulator::new(
+            &Limits {
+                position: ones,
+                velocity: ones,
+                acceleration: ones,
+            },
+            &crate::dof::DOF_NAMES,
+        );
         let reasons = [
             RejectReason::NotFinite {
                 field: "time_s",
@@ -461,27 +538,34 @@ mod tests {
     #[test]
     fn perceived_errors_follow_the_vestibular_models() {
         let ones: Dof6 = [1.0; 6];
-        let mut acc = FidelityAccumulator::new(&Limits {
-            position: ones,
-            velocity: ones,
-            acceleration: ones,
-        });
+        let mut acc = FidelityAccumulator::new(
+            &Limits {
+                position: ones,
+                velocity: ones,
+                acceleration: ones,
+            },
+            &crate::dof::DOF_NAMES,
+        );
         let dt = 0.001;
         let vehicle_force = Vector3::new(0.0, 0.0, -9.8);
         let simulated_force = Vector3::new(0.2, 0.0, -9.8);
         let vehicle_rate = Vector3::zeros();
         let simulated_rate = Vector3::new(0.0, 0.0, 5f64.to_radians());
         for k in 0..60_000u32 {
+            let time_s = f64::from(k) * dt;
             acc.observe(&Observation {
-                time_s: f64::from(k) * dt,
+                time_s,
                 dt_s: (k > 0).then_some(dt),
                 vehicle_force: &vehicle_force,
                 vehicle_rate: &vehicle_rate,
-                simulated_force: &simulated_force,
-                simulated_rate: &simulated_rate,
                 pose: &[0.0; 6],
                 flags: LimitFlags::default(),
                 task_error: None,
+            });
+            acc.observe_cues(&Cues {
+                time_s,
+                specific_force: simulated_force,
+                angular_velocity: simulated_rate,
             });
         }
         let report = acc.report();

@@ -84,6 +84,37 @@ impl Attitude {
     }
 }
 
+/// The Z-Y-X angles `[roll, pitch, yaw]` of a rotation matrix `R_IS` (pitch in [−90°, 90°],
+/// roll and yaw in (−π, π]); at pitch ±90° (gimbal lock) any split of roll and yaw is right.
+pub fn euler_from_matrix(r: &Matrix3<f64>) -> [f64; 3] {
+    [
+        r[(2, 1)].atan2(r[(2, 2)]),
+        (-r[(2, 0)]).clamp(-1.0, 1.0).asin(),
+        r[(1, 0)].atan2(r[(0, 0)]),
+    ]
+}
+
+/// `angle` moved by whole turns to within half a turn of `reference`: an angle that turns
+/// without end, kept continuous from one step to the next. An angle already that close comes back
+/// unchanged, bit for bit.
+pub fn nearest_turn(angle_rad: f64, reference_rad: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if (angle_rad - reference_rad).abs() <= PI {
+        return angle_rad;
+    }
+    reference_rad + (angle_rad - reference_rad + PI).rem_euclid(TAU) - PI
+}
+
+/// `angle` in (−π, π]; unchanged, bit for bit, when it already is.
+pub fn wrapped(angle_rad: f64) -> f64 {
+    use std::f64::consts::{PI, TAU};
+    if angle_rad > -PI && angle_rad <= PI {
+        return angle_rad;
+    }
+    let turned = (angle_rad + PI).rem_euclid(TAU) - PI;
+    if turned == -PI { PI } else { turned }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -119,6 +150,27 @@ mod tests {
             * (-gravity_in_fixed());
         assert!((f.x - STANDARD_GRAVITY * theta.sin()).abs() < 1e-12);
         assert!((f.y + STANDARD_GRAVITY * phi.sin() * theta.cos()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn euler_angles_rebuild_the_matrix_and_turns_stay_continuous() {
+        for e in [[0.3, -0.2, 1.1], [-2.9, 1.2, -3.0], [3.1, -0.01, 2.5]] {
+            let back = euler_from_matrix(Attitude::new(&e).fixed_from_platform());
+            for (b, a) in back.iter().zip(&e) {
+                assert!((b - a).abs() < 1e-12, "{back:?} vs {e:?}");
+            }
+        }
+        let pi = std::f64::consts::PI;
+        assert!((nearest_turn(-3.1, 3.0) - (2.0 * pi - 3.1)).abs() < 1e-15);
+        assert!((nearest_turn(0.5, 13.0) - (0.5 + 4.0 * pi)).abs() < 1e-12);
+        assert_eq!(wrapped(pi), pi, "π stays π, (−π, π]");
+        assert_eq!(wrapped(-pi), pi);
+        assert_eq!(
+            wrapped(-1.3089969389957472),
+            -1.3089969389957472,
+            "in range: untouched"
+        );
+        assert!((wrapped(7.0) - (7.0 - 2.0 * pi)).abs() < 1e-15);
     }
 
     #[test]

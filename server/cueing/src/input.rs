@@ -131,6 +131,17 @@ impl Validator {
         }
     }
 
+    /// The time reference: the last received sample's time that moved it (see the module docs),
+    /// `None` before any.
+    pub fn reference_time_s(&self) -> Option<f64> {
+        self.previous_time_s
+    }
+
+    /// The largest accepted step, s.
+    pub fn max_dt_s(&self) -> f64 {
+        self.bounds.max_dt_s
+    }
+
     /// Checks a sample. `Ok(None)` for the first sample (nothing to step from), `Ok(Some(dt))`
     /// for a valid sample with the step in s since the previous received one.
     pub fn check(&mut self, s: &VehicleSample) -> Result<Option<f64>, RejectReason> {

@@ -13,6 +13,7 @@
 //! [`vestibular`] models for perceived cues). [`engine`]
 //! strings them together; [`config`] and [`presets`] describe them in TOML.
 
+pub mod audit;
 pub mod condition;
 pub mod config;
 pub mod cues;

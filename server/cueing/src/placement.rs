@@ -8,8 +8,8 @@
 //!   vector in aircraft and simulator (the paper found any other choice gives spurious
 //!   translational cues). The vehicle's specific force at WF follows from the one at the head,
 //!   `f_WF = f_head − ω̇ × R_o − ω × (ω × R_o)` (ω̇ the backward difference of the vehicle's body
-//!   rates), and the washout's output is the motion of WF, which puts the reference point at
-//!   `p = d + (I − Q)·w` with velocity `ṗ = ḋ − ω_I × (Q·w)`.
+//!   rates), and the washout's output is the pose of WF, which puts the reference point at
+//!   `p = d + (I − Q)·w`.
 //! - **Reduced DOF** (sec. 3.3). An SPH moves only the three rotations, an HPR heave, roll and
 //!   pitch: the inactive DOF of WF's motion are set to 0 ("the linear displacements are
 //!   systematically set to zero and WF will then not be allowed to move").
@@ -21,8 +21,8 @@
 //!   eq. 4) and becomes the angular acceleration `α = R_o × a⊥ / |R_o|²` (eq. 5, for which
 //!   `α × R_o = a⊥` at the head). The paper integrates α twice; this module uses the closed form
 //!   of that double integral, the rotation `ρ = R_o × x⊥ / |R_o|²` from the translational channel's
-//!   position `x` (platform axes), added to the washout's angles (small-angle), with its rate the
-//!   change over the step. It has no integrator to drift: the emulated rotation is back to 0
+//!   position `x` (platform axes), added to the washout's angles (small-angle). It has no
+//!   integrator to drift: the emulated rotation is back to 0
 //!   whenever the translational channel is, and bounded by its travel over `|R_o|`.
 //!
 //! With all DOF active, the washout at the reference point, the pilot's head there too and no
@@ -33,29 +33,21 @@
 use nalgebra::Vector3;
 
 use crate::config::{MotionConfig, WashoutLocation};
+use crate::dof::Dof6;
 use crate::frames::Attitude;
 use crate::input::VehicleSample;
-use crate::washout::DesiredMotion;
 
-/// The HF emulator: the lever arm and the rotation it commanded last step.
+/// The HF emulator: the lever arm and the translations it emulates.
 #[derive(Debug, Clone, PartialEq)]
 struct HfEmulator {
     lever_arm_m: Vector3<f64>,
     /// Translations it emulates (the inactive ones).
     emulated: [bool; 3],
-    /// `ρ` of the previous step, rad.
-    previous_rad: Vector3<f64>,
 }
 
 impl HfEmulator {
-    /// The emulated rotation for the washout's translational position at WF (fixed frame), and
-    /// its rate over the step.
-    fn step(
-        &mut self,
-        position_in_fixed: &Vector3<f64>,
-        attitude: &Attitude,
-        dt_s: f64,
-    ) -> (Vector3<f64>, Vector3<f64>) {
+    /// The emulated rotation for the washout's translational position at WF (fixed frame).
+    fn rotation(&self, position_in_fixed: &Vector3<f64>, attitude: &Attitude) -> Vector3<f64> {
         let mut x = *position_in_fixed;
         for (i, emulated) in self.emulated.iter().enumerate() {
             if !emulated {
@@ -66,10 +58,7 @@ impl HfEmulator {
         let arm = &self.lever_arm_m;
         let arm_squared = arm.norm_squared();
         let perpendicular = x - arm * (x.dot(arm) / arm_squared);
-        let rotation = arm.cross(&perpendicular) / arm_squared;
-        let rate = (rotation - self.previous_rad) / dt_s;
-        self.previous_rad = rotation;
-        (rotation, rate)
+        arm.cross(&perpendicular) / arm_squared
     }
 }
 
@@ -101,7 +90,6 @@ impl Placement {
         let hf_emulator = config.hf_emulator.as_ref().map(|hf| HfEmulator {
             lever_arm_m: Vector3::from(hf.lever_arm_m),
             emulated: std::array::from_fn(|i| !config.active_dofs[i]),
-            previous_rad: Vector3::zeros(),
         });
         let head_from_washout_point_m = head - washout_point_m;
         let identity = washout_point_m == Vector3::zeros()
@@ -143,46 +131,31 @@ impl Placement {
         }
     }
 
-    /// The motion of the motion reference point from the washout's motion of WF: inactive DOF
+    /// The pose of the motion reference point from the washout's pose of WF: inactive DOF
     /// zeroed, the HF emulator's rotation added, and WF's offset carried.
-    pub fn reference_motion(
-        &mut self,
-        at_washout_point: &DesiredMotion,
-        dt_s: f64,
-    ) -> DesiredMotion {
+    pub fn reference_pose(&self, at_washout_point: &Dof6) -> Dof6 {
         if self.identity {
             return *at_washout_point;
         }
         let mut m = *at_washout_point;
-        if let Some(hf) = &mut self.hf_emulator {
-            let position = Vector3::new(m.position[0], m.position[1], m.position[2]);
-            let attitude = Attitude::new(&[m.position[3], m.position[4], m.position[5]]);
-            let (rotation, rate) = hf.step(&position, &attitude, dt_s);
+        if let Some(hf) = &self.hf_emulator {
+            let position = Vector3::new(m[0], m[1], m[2]);
+            let attitude = Attitude::new(&[m[3], m[4], m[5]]);
+            let rotation = hf.rotation(&position, &attitude);
             for i in 0..3 {
-                m.position[3 + i] += rotation[i];
-                m.velocity[3 + i] += rate[i];
+                m[3 + i] += rotation[i];
             }
         }
         for (i, active) in self.active_dofs.iter().enumerate() {
             if !active {
-                m.position[i] = 0.0;
-                m.velocity[i] = 0.0;
+                m[i] = 0.0;
             }
         }
         if self.washout_point_m != Vector3::zeros() {
-            let attitude = Attitude::new(&[m.position[3], m.position[4], m.position[5]]);
-            let q = attitude.fixed_from_platform();
-            let arm_in_fixed = q * self.washout_point_m;
-            let rate_in_fixed = q * attitude.body_rates_from_euler_rates(&[
-                m.velocity[3],
-                m.velocity[4],
-                m.velocity[5],
-            ]);
-            let offset = self.washout_point_m - arm_in_fixed;
-            let offset_rate = -rate_in_fixed.cross(&arm_in_fixed);
+            let q = *Attitude::new(&[m[3], m[4], m[5]]).fixed_from_platform();
+            let offset = self.washout_point_m - q * self.washout_point_m;
             for i in 0..3 {
-                m.position[i] += offset[i];
-                m.velocity[i] += offset_rate[i];
+                m[i] += offset[i];
             }
         }
         m
@@ -207,39 +180,25 @@ mod tests {
     #[test]
     fn the_default_is_the_washout_untouched() {
         let mut p = Placement::new(&MotionConfig::default(), [0.0; 3]);
-        let m = DesiredMotion {
-            position: [0.1, -0.2, 0.3, 0.01, 0.02, 0.03],
-            velocity: [1.0, 2.0, 3.0, 0.1, 0.2, 0.3],
-        };
-        assert_eq!(p.reference_motion(&m, 0.01), m);
+        let m = [0.1, -0.2, 0.3, 0.01, 0.02, 0.03];
+        assert_eq!(p.reference_pose(&m), m);
         let mut s = VehicleSample::at_rest(0.0);
         s.angular_velocity = Vector3::new(0.3, 0.2, 0.1);
         assert_eq!(p.vehicle_at_washout_point(&s, None), s);
     }
 
     /// Washout at the pilot's head: a pitch of the washout point with no translation rotates
-    /// the cab about the head, so the head stays where it was, and the reference point's velocity
-    /// is the rotation's `−ω × (Q·w)`.
+    /// the cab about the head, so the head stays where it was.
     #[test]
     fn at_the_pilot_head_the_cab_rotates_about_the_head() {
         let head = [-0.02, -0.465, -1.783];
-        let mut p = Placement::new(&motion([true; 6], WashoutLocation::PilotHead), head);
-        let (theta, rate) = (0.2, 0.1);
-        let m = DesiredMotion {
-            position: [0.0, 0.0, 0.0, 0.0, theta, 0.0],
-            velocity: [0.0, 0.0, 0.0, 0.0, rate, 0.0],
-        };
-        let r = p.reference_motion(&m, 0.01);
+        let p = Placement::new(&motion([true; 6], WashoutLocation::PilotHead), head);
+        let theta = 0.2;
+        let r = p.reference_pose(&[0.0, 0.0, 0.0, 0.0, theta, 0.0]);
         let attitude = Attitude::new(&[0.0, theta, 0.0]);
         let head = Vector3::from(head);
-        let head_now = Vector3::new(r.position[0], r.position[1], r.position[2])
-            + attitude.fixed_from_platform() * head;
+        let head_now = Vector3::new(r[0], r[1], r[2]) + attitude.fixed_from_platform() * head;
         assert!((head_now - head).norm() < 1e-15, "head moved to {head_now}");
-        let expected =
-            -Vector3::new(0.0, rate, 0.0).cross(&(attitude.fixed_from_platform() * head));
-        for i in 0..3 {
-            assert!((r.velocity[i] - expected[i]).abs() < 1e-15);
-        }
     }
 
     /// The specific force at the washout point: in a steady yaw at 0.5 rad/s, a head 1.783 m above
@@ -260,20 +219,15 @@ mod tests {
     /// An SPH keeps the washout point still: only rotations pass.
     #[test]
     fn an_sph_zeroes_the_translations() {
-        let mut p = Placement::new(
+        let p = Placement::new(
             &motion(
                 [false, false, false, true, true, true],
                 WashoutLocation::ReferencePoint,
             ),
             [0.0; 3],
         );
-        let m = DesiredMotion {
-            position: [0.1, -0.2, 0.3, 0.01, 0.02, 0.03],
-            velocity: [1.0, 2.0, 3.0, 0.1, 0.2, 0.3],
-        };
-        let r = p.reference_motion(&m, 0.01);
-        assert_eq!(r.position, [0.0, 0.0, 0.0, 0.01, 0.02, 0.03]);
-        assert_eq!(r.velocity, [0.0, 0.0, 0.0, 0.1, 0.2, 0.3]);
+        let r = p.reference_pose(&[0.1, -0.2, 0.3, 0.01, 0.02, 0.03]);
+        assert_eq!(r, [0.0, 0.0, 0.0, 0.01, 0.02, 0.03]);
     }
 
     /// Eqs. 4–5 in closed form: a sway `y` the SPH cannot make, with the lever arm
@@ -292,29 +246,14 @@ mod tests {
         config.hf_emulator = Some(HfEmulatorConfig {
             lever_arm_m: [1.25, 0.0, 0.0],
         });
-        let mut p = Placement::new(&config, head);
-        let m = DesiredMotion {
-            position: [0.05, 0.01, 0.0, 0.0, 0.0, 0.0],
-            velocity: [0.0; 6],
-        };
-        let r = p.reference_motion(&m, 0.01);
-        assert!(
-            (r.position[5] - 0.01 / 1.25).abs() < 1e-15,
-            "yaw {}",
-            r.position[5]
-        );
-        assert!(
-            r.position[3].abs() < 1e-15 && r.position[4].abs() < 1e-15,
-            "surge dropped"
-        );
-        assert!(
-            (r.velocity[5] - 0.01 / 1.25 / 0.01).abs() < 1e-12,
-            "rate over the step"
-        );
-        let q = *Attitude::new(&[0.0, 0.0, r.position[5]]).fixed_from_platform();
+        let p = Placement::new(&config, head);
+        let r = p.reference_pose(&[0.05, 0.01, 0.0, 0.0, 0.0, 0.0]);
+        assert!((r[5] - 0.01 / 1.25).abs() < 1e-15, "yaw {}", r[5]);
+        assert!(r[3].abs() < 1e-15 && r[4].abs() < 1e-15, "surge dropped");
+        let q = *Attitude::new(&[0.0, 0.0, r[5]]).fixed_from_platform();
         let head = Vector3::from(head);
         let centre = head - Vector3::new(1.25, 0.0, 0.0);
-        let head_now = Vector3::new(r.position[0], r.position[1], r.position[2]) + q * head;
+        let head_now = Vector3::new(r[0], r[1], r[2]) + q * head;
         let expected = centre + q * Vector3::new(1.25, 0.0, 0.0);
         assert!(
             (head_now - expected).norm() < 1e-12,
@@ -324,11 +263,7 @@ mod tests {
             (head_now.y - head.y - 0.01).abs() < 1e-4,
             "head moved sideways by y"
         );
-        let back = p.reference_motion(&DesiredMotion::default(), 0.01);
-        assert!(
-            back.position[3..].iter().all(|a| a.abs() < 1e-15),
-            "{:?}",
-            back.position
-        );
+        let back = p.reference_pose(&[0.0; 6]);
+        assert!(back[3..].iter().all(|a| a.abs() < 1e-15), "{back:?}");
     }
 }

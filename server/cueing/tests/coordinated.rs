@@ -10,15 +10,17 @@ mod common;
 
 use common::preset_with;
 use motion_cueing::config::CoordinatedConfig;
+use motion_cueing::dof::Dof6;
 use motion_cueing::frames::{Attitude, STANDARD_GRAVITY, gravity_in_fixed};
 use motion_cueing::nalgebra::{Complex, Vector3};
 use motion_cueing::presets::PresetKind;
+use motion_cueing::washout::Washout;
 use motion_cueing::washout::coordinated::{Coordinated, MAX_TILT_RAD};
-use motion_cueing::washout::{DesiredMotion, Washout};
 use motion_cueing::{CueingConfig, VehicleSample};
 
-/// 1 kHz: the felt force uses the step's mean acceleration, half a step behind the input, so the
-/// step must be short next to the 2 Hz test signal (0.6% at 1 kHz).
+/// 1 kHz: the felt force uses the second difference of the drive positions, an average
+/// acceleration over two steps, so the step must be short next to the 2 Hz test signal (0.6% at
+/// 1 kHz).
 const DT: f64 = 0.001;
 
 /// The preset with the force soft limit widened to [`FORCE_LIMIT`] on x and y (expected values
@@ -50,20 +52,28 @@ fn conditioned(x: f64) -> f64 {
     FORCE_LIMIT * (FORCE_SCALE * x / FORCE_LIMIT).tanh()
 }
 
-/// One run: `input(t)` → (time, desired motion) per step.
+/// One run: `input(t)` → (time, desired pose) per step, from neutral at t = 0.
 fn run(
     config: &CoordinatedConfig,
     duration_s: f64,
     input: impl Fn(f64) -> VehicleSample,
-) -> Vec<(f64, DesiredMotion)> {
+) -> Vec<(f64, Dof6)> {
     let mut washout = Coordinated::new(config);
     let steps = (duration_s / DT).round() as u32;
-    (1..=steps)
-        .map(|k| {
+    std::iter::once((0.0, [0.0; 6]))
+        .chain((1..=steps).map(|k| {
             let t = f64::from(k) * DT;
             (t, washout.step(&input(t), DT))
-        })
+        }))
         .collect()
+}
+
+/// The velocity of DOF `i` over the last step of a run.
+fn last_velocity(run: &[(f64, Dof6)], i: usize) -> f64 {
+    let [.., (_, before), (_, last)] = run else {
+        panic!("a run of two steps at least");
+    };
+    (last[i] - before[i]) / DT
 }
 
 fn with_force(t: f64, fx: f64, fy: f64) -> VehicleSample {
@@ -72,16 +82,18 @@ fn with_force(t: f64, fx: f64, fy: f64) -> VehicleSample {
     s
 }
 
-/// The specific force felt in the cab along the washout's own trajectory, with each step's
-/// acceleration the velocity difference over the step.
-fn felt_forces(run: &[(f64, DesiredMotion)]) -> Vec<Vector3<f64>> {
-    let mut previous = [0.0; 3];
-    run.iter()
-        .map(|(_, m)| {
-            let accel = Vector3::from_fn(|i, _| (m.velocity[i] - previous[i]) / DT);
-            previous = [m.velocity[0], m.velocity[1], m.velocity[2]];
-            let attitude = Attitude::new(&[m.position[3], m.position[4], m.position[5]]);
-            attitude.fixed_from_platform().transpose() * (accel - gravity_in_fixed())
+/// The specific force felt in the cab along the washout's own trajectory, at each point but the
+/// first and last: the drives' acceleration the second difference of their positions there.
+fn felt_forces(run: &[(f64, Dof6)]) -> Vec<(f64, Vector3<f64>)> {
+    run.windows(3)
+        .map(|w| {
+            let ((_, before), (t, m), (_, after)) = (w[0], w[1], w[2]);
+            let accel = Vector3::from_fn(|i, _| (after[i] - 2.0 * m[i] + before[i]) / (DT * DT));
+            let attitude = Attitude::new(&[m[3], m[4], m[5]]);
+            (
+                t,
+                attitude.fixed_from_platform().transpose() * (accel - gravity_in_fixed()),
+            )
         })
         .collect()
 }
@@ -104,26 +116,22 @@ fn a_longitudinal_step_follows_the_linearised_loop_and_ends_tilted_at_the_null_p
     for (t, m) in &motion {
         let expected = f * t * t * (-t).exp() / 2.0;
         assert!(
-            (m.position[0] - expected).abs() <= 0.01 * peak,
+            (m[0] - expected).abs() <= 0.01 * peak,
             "t = {t}: x = {}, expected {expected}",
-            m.position[0]
+            m[0]
         );
     }
     let (_, end) = motion.last().expect("steps");
-    assert!(
-        end.position[0].abs() < 1e-4,
-        "null position: {}",
-        end.position[0]
-    );
-    assert!(end.velocity[0].abs() < 1e-4);
+    assert!(end[0].abs() < 1e-4, "null position: {}", end[0]);
+    assert!(last_velocity(&motion, 0).abs() < 1e-4);
     // Steady tilt: g along f* = (f, 0, −g), so tan θ = f/g.
     let theta = (f / STANDARD_GRAVITY).atan();
     assert!(
-        (end.position[4] - theta).abs() < 1e-4 * theta,
+        (end[4] - theta).abs() < 1e-4 * theta,
         "pitch {} vs {theta}",
-        end.position[4]
+        end[4]
     );
-    assert!(end.velocity[4].abs() < 1e-6);
+    assert!(last_velocity(&motion, 4).abs() < 1e-6);
 }
 
 /// Property c with the preset's own inertial washout and a sustained lateral force of 0.1 g:
@@ -139,26 +147,15 @@ fn a_sustained_lateral_force_is_held_by_tilt_with_the_cab_back_at_null() {
         with_force(t, 0.0, fy)
     });
     let (_, end) = motion.last().expect("steps");
-    for i in 0..3 {
-        assert!(
-            end.position[i].abs() < 1e-3,
-            "drive {i} at {}",
-            end.position[i]
-        );
-        assert!(
-            end.velocity[i].abs() < 1e-3,
-            "drive {i} moving {}",
-            end.velocity[i]
-        );
+    for (i, position) in end[..3].iter().enumerate() {
+        assert!(position.abs() < 1e-3, "drive {i} at {position}");
+        let v = last_velocity(&motion, i);
+        assert!(v.abs() < 1e-3, "drive {i} moving {v}");
     }
     let phi = -(f / STANDARD_GRAVITY).atan();
-    assert!(
-        (end.position[3] - phi).abs() < 1e-4 * phi.abs(),
-        "roll {}",
-        end.position[3]
-    );
+    assert!((end[3] - phi).abs() < 1e-4 * phi.abs(), "roll {}", end[3]);
     let felt = felt_forces(&motion);
-    let felt_y = felt.last().expect("steps").y;
+    let felt_y = felt.last().expect("steps").1.y;
     let expected = STANDARD_GRAVITY * (f / STANDARD_GRAVITY).atan().sin();
     assert!(
         (felt_y - expected).abs() < 1e-4 * expected,
@@ -182,12 +179,10 @@ fn small_amplitude_forces_are_presented_at_every_frequency() {
         let motion = run(&config("omega = [0.2, 0.2, 0.2]"), duration, |t| {
             with_force(t, 0.5 * (omega * t).sin(), 0.0)
         });
-        let felt = felt_forces(&motion);
-        let tail: Vec<f64> = motion
+        let tail: Vec<f64> = felt_forces(&motion)
             .iter()
-            .zip(&felt)
-            .filter(|((t, _), _)| *t > duration - 10.0)
-            .map(|((t, _), f)| f.x - amplitude * (omega * t).sin())
+            .filter(|(t, _)| *t > duration - 10.0)
+            .map(|(t, f)| f.x - amplitude * (omega * t).sin())
             .collect();
         let rms = (tail.iter().map(|e| e * e).sum::<f64>() / tail.len() as f64).sqrt();
 
@@ -216,25 +211,17 @@ fn a_roll_rate_pulse_is_washed_out_and_its_false_force_removed() {
         s.angular_velocity.x = if t <= 2.0 { 0.2 } else { 0.0 };
         s
     });
-    let (_, first) = motion[0];
+    let first_rate = last_velocity(&motion[..2], 3);
     assert!(
-        (first.velocity[3] - scaled).abs() < 0.02 * scaled,
-        "initial roll rate {} vs {scaled}",
-        first.velocity[3]
+        (first_rate - scaled).abs() < 0.02 * scaled,
+        "initial roll rate {first_rate} vs {scaled}"
     );
-    let peak = motion
-        .iter()
-        .map(|(_, m)| m.position[3].abs())
-        .fold(0.0, f64::max);
+    let peak = motion.iter().map(|(_, m)| m[3].abs()).fold(0.0, f64::max);
     assert!(peak > 0.1 * scaled * 2.0, "the cab did roll: {peak}");
     let (_, end) = motion.last().expect("steps");
-    assert!(
-        end.position[3].abs() < 0.1f64.to_radians(),
-        "roll {}",
-        end.position[3]
-    );
+    assert!(end[3].abs() < 0.1f64.to_radians(), "roll {}", end[3]);
     let felt = felt_forces(&motion);
-    assert!(felt.last().expect("steps").y.abs() < 0.01);
+    assert!(felt.last().expect("steps").1.y.abs() < 0.01);
 }
 
 /// Property e: the third channel washes out the yaw angle about the g vector. With roll and pitch
@@ -258,14 +245,14 @@ fn yaw_is_washed_out_about_the_g_vector_during_a_steady_turn() {
         .fold(0.0, f64::max);
     for (t, m) in &motion {
         assert!(
-            (m.position[5] - expected(*t)).abs() <= 0.005 * peak,
+            (m[5] - expected(*t)).abs() <= 0.005 * peak,
             "t = {t}: ψ = {}, expected {}",
-            m.position[5],
+            m[5],
             expected(*t)
         );
-        assert!(m.position[3].abs() < 1e-12 && m.position[4].abs() < 1e-12);
+        assert!(m[3].abs() < 1e-12 && m[4].abs() < 1e-12);
     }
-    assert!(motion.last().expect("steps").1.position[5].abs() < 0.01 * peak);
+    assert!(motion.last().expect("steps").1[5].abs() < 0.01 * peak);
 }
 
 /// The same sustained lateral force through the whole engine on the platform the washout was
@@ -331,7 +318,7 @@ fn the_loop_washes_out_even_from_the_tilt_clamp() {
         motion
             .iter()
             .filter(move |(t, _)| (from..to).contains(t))
-            .map(|(_, m)| m.position[3])
+            .map(|(_, m)| m[3])
     };
     let peak = roll(0.0, 20.0).fold(0.0, f64::max);
     assert!(

@@ -172,7 +172,7 @@ pub(super) async fn run(
                     }
                     Inbound::Unreadable { reason, detail } => {
                         tracing::debug!(session = %slot.id, "unreadable message: {detail}");
-                        (None, Err((f64::NAN, reason)))
+                        (None, Err(reason))
                     }
                 };
                 let Some(outcome) = core.on_sample(sample) else { break };

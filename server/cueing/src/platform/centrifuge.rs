@@ -19,23 +19,17 @@
 //! bound): a pose is feasible when `radius_min ≤ R ≤ radius_max`, `|H| ≤ heave_travel` and
 //! `|ψ_cab| ≤ cab_yaw_limit`.
 //!
-//! For the envelope's braking bound (see [`crate::envelope`]), each limited joint against its own
-//! travel: when the DOFs move by at most Δ from a pose at radius R₀, the horizontal position
-//! moves by at most `h = |Δx| + |Δy|`, R (1-Lipschitz in it) by at most h and H by `|Δz|`;
-//! once R₀ − h is checked to be above `radius_min`, the arm turns by at most `h/(R₀ − h)` and the cab's
-//! orientation by at most `Σ|Δrot|` (`|ω| ≤ |φ̇| + |θ̇| + |ψ̇|`), so the cab's orientation
-//! relative to the arm turns by at most their sum, and so does the cab-yaw gimbal: `ψ_cab` is the
-//! angle between the arm's x axis and the cab's y axis less 90°, and an angle between two unit
-//! vectors changes by no more than the rotation that moves one of them. Each bound is additive
-//! along a braking path, as the envelope's induction needs: `h` is a sum of per-DOF travels (a
-//! Euclidean norm would not be), and `h/(R₀ − h)` shrinks at least as fast as `h` does.
+//! The envelope limits the six joints themselves (see [`crate::envelope`]), each inside its own
+//! travel, speed and acceleration (`[joint_limits]`): it brakes the arm's angle and radius, the
+//! heave drive and the gimbals as they are driven, so an orbit holds its G-load until the radial
+//! drive's real stop. The pose is where the joints put the cab ([`Centrifuge::pose_from_joints`]).
 
 use nalgebra::Matrix3;
 
-use crate::config::CentrifugeGeometry;
+use crate::config::{CentrifugeGeometry, JointRateLimits};
 use crate::dof::Dof6;
-use crate::frames::Attitude;
-use crate::platform::JointPositions;
+use crate::frames::{Attitude, euler_from_matrix, nearest_turn};
+use crate::platform::{CoordinateLimits, JointPositions};
 
 /// Joint names in order, outer to inner, with their unit.
 pub const JOINT_NAMES: [&str; 6] = [
@@ -56,18 +50,62 @@ pub struct Centrifuge {
     radius_max_m: f64,
     heave_travel_m: f64,
     cab_yaw_limit_rad: f64,
+    /// Per joint: largest speed and acceleration (rad, m).
+    joint_velocity: [f64; 6],
+    joint_acceleration: [f64; 6],
 }
 
 impl Centrifuge {
-    /// From a validated geometry.
-    pub fn new(geometry: &CentrifugeGeometry) -> Self {
+    /// From a validated geometry and joint limits.
+    pub fn new(geometry: &CentrifugeGeometry, joint_limits: &JointRateLimits) -> Self {
+        let (joint_velocity, joint_acceleration) = joint_limits.si();
         Self {
             neutral_radius_m: geometry.neutral_radius_m,
             radius_min_m: geometry.radius_min_m,
             radius_max_m: geometry.radius_max_m,
             heave_travel_m: geometry.heave_travel_m,
             cab_yaw_limit_rad: geometry.cab_yaw_limit_deg.to_radians(),
+            joint_velocity,
+            joint_acceleration,
         }
+    }
+
+    /// Each joint's limits: the arm and the roll and pitch gimbals turn without end, the radial
+    /// drive stops at `radius_min`/`radius_max` (neutral at the neutral radius), heave at
+    /// `±heave_travel`, the cab-yaw gimbal at `±cab_yaw_limit`.
+    pub fn coordinate_limits(&self) -> [CoordinateLimits; 6] {
+        let endless = (f64::NEG_INFINITY, f64::INFINITY, 0.0);
+        let travel = [
+            endless,
+            (self.radius_min_m, self.radius_max_m, self.neutral_radius_m),
+            (-self.heave_travel_m, self.heave_travel_m, 0.0),
+            endless,
+            (-self.cab_yaw_limit_rad, self.cab_yaw_limit_rad, 0.0),
+            endless,
+        ];
+        std::array::from_fn(|j| CoordinateLimits {
+            lo: travel[j].0,
+            hi: travel[j].1,
+            neutral: travel[j].2,
+            velocity: self.joint_velocity[j],
+            acceleration: self.joint_acceleration[j],
+        })
+    }
+
+    /// The pose the joints put the cab in, its angles moved by whole turns to be continuous
+    /// with `previous` (the arm and the endless gimbals turn without end).
+    pub fn pose_from_joints(&self, joints: &JointPositions, previous: &Dof6) -> Dof6 {
+        let [central, radius, heave, roll, yaw, pitch] = *joints;
+        let orientation =
+            euler_from_matrix(&(z_rotation(central) * cab_from_gimbals(roll, yaw, pitch)));
+        [
+            -radius * central.sin(),
+            radius * central.cos() - self.neutral_radius_m,
+            heave,
+            nearest_turn(orientation[0], previous[3]),
+            nearest_turn(orientation[1], previous[4]),
+            nearest_turn(orientation[2], previous[5]),
+        ]
     }
 
     /// The joints for a pose whose orientation is at hand as `attitude`.
@@ -101,19 +139,6 @@ impl Centrifuge {
         let [radial, heave, cab_yaw] = self.slacks(joints);
         radial.min(heave).min(cab_yaw * self.radius_min_m)
     }
-
-    /// True when moving the DOFs by at most `travel` each (m, rad) from the pose with `joints`
-    /// keeps every limited joint inside its travel (the module docs' bounds).
-    pub fn can_brake(&self, joints: &JointPositions, travel: &Dof6) -> bool {
-        let [radial, heave, cab_yaw] = self.slacks(joints);
-        let horizontal = travel[0] + travel[1];
-        if radial < horizontal || heave < travel[2] {
-            return false;
-        }
-        let radius_on_the_way = joints[1] - horizontal;
-        let rotation = travel[3] + travel[4] + travel[5];
-        cab_yaw >= horizontal / radius_on_the_way + rotation
-    }
 }
 
 /// `Rz(ψ)`: the arm frame's axes in I.
@@ -136,22 +161,19 @@ mod tests {
     use super::*;
 
     fn desdemona() -> Centrifuge {
-        Centrifuge::new(&CentrifugeGeometry {
-            neutral_radius_m: 3.0,
-            radius_min_m: 1.0,
-            radius_max_m: 4.0,
-            heave_travel_m: 1.0,
-            cab_yaw_limit_deg: 75.0,
-        })
-    }
-
-    /// Z-Y-X Euler angles of a rotation matrix (the pose's orientation).
-    fn euler(r: &Matrix3<f64>) -> [f64; 3] {
-        [
-            r[(2, 1)].atan2(r[(2, 2)]),
-            (-r[(2, 0)]).asin(),
-            r[(1, 0)].atan2(r[(0, 0)]),
-        ]
+        Centrifuge::new(
+            &CentrifugeGeometry {
+                neutral_radius_m: 3.0,
+                radius_min_m: 1.0,
+                radius_max_m: 4.0,
+                heave_travel_m: 1.0,
+                cab_yaw_limit_deg: 75.0,
+            },
+            &JointRateLimits {
+                velocity: [155.0, 3.0, 2.0, 90.0, 160.0, 90.0],
+                acceleration: [60.0, 10.0, 10.0, 180.0, 180.0, 180.0],
+            },
+        )
     }
 
     /// Joints → pose → joints is the identity (to 1e-12) away from the gimbal lock, for the arm
@@ -166,18 +188,8 @@ mod tests {
             [1.0, 2.0, 0.1, 0.2, -1.4, 0.4],
         ];
         for joints in cases {
-            let [central, radius, heave, roll, yaw, pitch] = joints;
-            let position = [-radius * central.sin(), radius * central.cos() - 3.0, heave];
-            let orientation = euler(&(z_rotation(central) * cab_from_gimbals(roll, yaw, pitch)));
-            let pose = [
-                position[0],
-                position[1],
-                position[2],
-                orientation[0],
-                orientation[1],
-                orientation[2],
-            ];
-            let back = c.joints_at(&pose, &Attitude::new(&orientation));
+            let pose = c.pose_from_joints(&joints, &[0.0; 6]);
+            let back = c.joints_at(&pose, &Attitude::new(&[pose[3], pose[4], pose[5]]));
             for (i, (b, j)) in back.iter().zip(&joints).enumerate() {
                 assert!(
                     (b - j).abs() < 1e-12,
@@ -208,35 +220,5 @@ mod tests {
         let quarter = c.joints_at(&[-3.0, -3.0, 0.0, 0.0, 0.0, 0.0], &Attitude::neutral());
         assert!((quarter[0] - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
         assert!((quarter[1] - 3.0).abs() < 1e-15);
-    }
-
-    /// The braking bound holds: from random feasible poses, whenever `can_brake` admits a
-    /// travel, every pose within it is feasible.
-    #[test]
-    fn can_brake_admits_only_travel_that_stays_feasible() {
-        let c = desdemona();
-        let mut next = crate::platform::test_uniform(11);
-        let mut admitted = 0;
-        for _ in 0..20_000 {
-            let from: Dof6 = std::array::from_fn(|i| next() * if i < 3 { 8.0 } else { 1.0 });
-            let a = c.joints_at(&from, &Attitude::new(&[from[3], from[4], from[5]]));
-            if c.joint_slack_m(&a) < 0.0 {
-                continue;
-            }
-            let travel: Dof6 = std::array::from_fn(|_| (next() + 0.5) * 0.05);
-            if !c.can_brake(&a, &travel) {
-                continue;
-            }
-            admitted += 1;
-            for _ in 0..8 {
-                let to: Dof6 = std::array::from_fn(|i| from[i] + 2.0 * next() * travel[i]);
-                let b = c.joints_at(&to, &Attitude::new(&[to[3], to[4], to[5]]));
-                assert!(
-                    c.joint_slack_m(&b) >= -1e-12,
-                    "{from:?} + {travel:?} → {b:?}"
-                );
-            }
-        }
-        assert!(admitted > 1000, "the bound admits travel: {admitted}");
     }
 }

@@ -9,18 +9,18 @@
 //! `φ̇ = p − tan ψ·(cos φ·q − sin φ·r)`, `θ̇ = (cos φ·q − sin φ·r)/cos ψ`,
 //! `ψ̇ = sin φ·q + cos φ·r` (singular at ψ_g = ±90°, the gimbal lock).
 //!
-//! A pose is feasible when each gimbal is inside its travel. For the envelope's braking bound
-//! (see [`crate::envelope`]): a rotation by at most δ in total moves the body-rate integral by at
-//! most δ, and with |ψ_g| ≤ ψ_max eq. 2.6 bounds each gimbal's change by
-//! `L·δ`, `L = max(1 + √2·tan ψ_max, √2/cos ψ_max)` (`|q| + |r| ≤ √2·|ω|`). The drives' travel is
-//! the pose's own x, y, z limits, which the per-DOF envelope already keeps.
+//! The envelope limits the six joints themselves (see [`crate::envelope`]), each inside its own
+//! travel, speed and acceleration: the drives take the `x, y, z` rows of `[limits]`, each gimbal
+//! the row of the rotation it is named for (roll, pitch, yaw; Table A.1 gives the gimbals'
+//! rates) and the tighter of that row's position and its `gimbal_limits_deg` as travel. The pose
+//! is where the joints put the cab.
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
 use crate::config::GimbalGeometry;
 use crate::dof::Dof6;
-use crate::frames::Attitude;
-use crate::platform::JointPositions;
+use crate::frames::{Attitude, euler_from_matrix, nearest_turn};
+use crate::platform::{CoordinateLimits, JointPositions, Limits};
 
 /// Joint names in order: the three drives (m), then the gimbals outer to inner (rad).
 pub const JOINT_NAMES: [&str; 6] = [
@@ -32,25 +32,57 @@ pub const JOINT_NAMES: [&str; 6] = [
     "roll_gimbal_rad",
 ];
 
+/// The pose row (`[x, y, z, roll, pitch, yaw]` index) whose limits each joint takes.
+const LIMITS_ROW: [usize; 6] = [0, 1, 2, 4, 5, 3];
+
 /// Gimbal travel of one cab.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Gimbal {
     /// `[pitch, yaw, roll]` gimbal travel, rad.
     limits_rad: [f64; 3],
-    /// `L` of the module docs.
-    travel_factor: f64,
 }
 
 impl Gimbal {
     /// From a validated geometry.
     pub fn new(geometry: &GimbalGeometry) -> Self {
-        let limits_rad = geometry.gimbal_limits_deg.map(f64::to_radians);
-        let yaw_max = limits_rad[1];
         Self {
-            limits_rad,
-            travel_factor: (1.0 + std::f64::consts::SQRT_2 * yaw_max.tan())
-                .max(std::f64::consts::SQRT_2 / yaw_max.cos()),
+            limits_rad: geometry.gimbal_limits_deg.map(f64::to_radians),
         }
+    }
+
+    /// Each joint's limits (module docs).
+    pub fn coordinate_limits(&self, limits: &Limits) -> [CoordinateLimits; 6] {
+        std::array::from_fn(|j| {
+            let row = LIMITS_ROW[j];
+            let travel = if j < 3 {
+                limits.position[row]
+            } else {
+                limits.position[row].min(self.limits_rad[j - 3])
+            };
+            CoordinateLimits {
+                lo: -travel,
+                hi: travel,
+                neutral: 0.0,
+                velocity: limits.velocity[row],
+                acceleration: limits.acceleration[row],
+            }
+        })
+    }
+
+    /// The pose the joints put the cab in, its angles moved by whole turns to be continuous
+    /// with `previous`.
+    pub fn pose_from_joints(joints: &JointPositions, previous: &Dof6) -> Dof6 {
+        let [pitch, yaw, roll] = [joints[3], joints[4], joints[5]];
+        let r = axis_rotation(1, pitch) * axis_rotation(2, yaw) * axis_rotation(0, roll);
+        let [phi, theta, psi] = euler_from_matrix(&r);
+        [
+            joints[0],
+            joints[1],
+            joints[2],
+            nearest_turn(phi, previous[3]),
+            nearest_turn(theta, previous[4]),
+            nearest_turn(psi, previous[5]),
+        ]
     }
 
     /// The drives and gimbal angles for a pose whose orientation is at hand as `attitude`.
@@ -67,12 +99,6 @@ impl Gimbal {
         })
     }
 
-    /// An upper bound on how far any gimbal turns while the DOFs move by at most `travel` each
-    /// (m, rad), rad.
-    pub fn joint_travel_bound_rad(&self, travel: &Dof6) -> f64 {
-        self.travel_factor * travel[3..].iter().sum::<f64>()
-    }
-
     /// Gimbal rates `[θ̇_g, ψ̇_g, φ̇_g]` from the cab's body rates at gimbal angles `joints`
     /// (eq. 2.6), rad/s.
     pub fn gimbal_rates(joints: &JointPositions, body_rad_s: &Vector3<f64>) -> [f64; 3] {
@@ -84,8 +110,18 @@ impl Gimbal {
     }
 }
 
+/// A rotation about axis 0 (x), 1 (y) or 2 (z).
+fn axis_rotation(axis: usize, angle: f64) -> Matrix3<f64> {
+    let (s, c) = angle.sin_cos();
+    match axis {
+        0 => Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c),
+        1 => Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
+        _ => Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0),
+    }
+}
+
 /// `[θ_g, ψ_g, φ_g]` of `R_IS = Ry(θ_g)·Rz(ψ_g)·Rx(φ_g)`.
-fn gimbal_angles(r: &nalgebra::Matrix3<f64>) -> [f64; 3] {
+fn gimbal_angles(r: &Matrix3<f64>) -> [f64; 3] {
     let yaw = r[(1, 0)].clamp(-1.0, 1.0).asin();
     let roll = (-r[(1, 2)]).atan2(r[(1, 1)]);
     let pitch = (-r[(2, 0)]).atan2(r[(0, 0)]);
@@ -95,15 +131,6 @@ fn gimbal_angles(r: &nalgebra::Matrix3<f64>) -> [f64; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn axis(axis: usize, angle: f64) -> nalgebra::Matrix3<f64> {
-        let (s, c) = angle.sin_cos();
-        match axis {
-            0 => nalgebra::Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c),
-            1 => nalgebra::Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
-            _ => nalgebra::Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0),
-        }
-    }
 
     /// Any Z-Y-X pose's orientation, re-expressed in the pitch–yaw–roll gimbal order, rebuilds
     /// the same rotation (to 1e-14).
@@ -118,7 +145,9 @@ mod tests {
             let attitude = Attitude::new(&euler);
             let joints =
                 Gimbal::joints_at(&[1.0, 2.0, 3.0, euler[0], euler[1], euler[2]], &attitude);
-            let rebuilt = axis(1, joints[3]) * axis(2, joints[4]) * axis(0, joints[5]);
+            let rebuilt = axis_rotation(1, joints[3])
+                * axis_rotation(2, joints[4])
+                * axis_rotation(0, joints[5]);
             assert!(
                 (rebuilt - attitude.fixed_from_platform()).abs().max() < 1e-14,
                 "{euler:?}"
@@ -153,30 +182,21 @@ mod tests {
         }
     }
 
-    /// The travel bound holds: random small rotations never turn a gimbal by more than `L·Σδ`.
+    /// Joints → pose → joints is the identity (to 1e-12) inside the gimbals' travel, and the
+    /// pose's angles stay continuous with the previous pose.
     #[test]
-    fn the_travel_bound_covers_the_gimbals() {
-        let g = Gimbal::new(&GimbalGeometry {
-            gimbal_limits_deg: [45.0, 45.0, 45.0],
-        });
+    fn the_joints_rebuild_their_pose() {
         let mut next = crate::platform::test_uniform(7);
         for _ in 0..2000 {
-            let from = [0.0, 0.0, 0.0, next() * 0.8, next() * 0.8, next() * 0.8];
-            let delta = [0.0, 0.0, 0.0, next() * 0.02, next() * 0.02, next() * 0.02];
-            let to: Dof6 = std::array::from_fn(|i| from[i] + delta[i]);
-            let a = Gimbal::joints_at(&from, &Attitude::new(&[from[3], from[4], from[5]]));
-            let b = Gimbal::joints_at(&to, &Attitude::new(&[to[3], to[4], to[5]]));
-            if a[4].abs() > 45f64.to_radians() || b[4].abs() > 45f64.to_radians() {
-                continue;
-            }
-            let bound = g.joint_travel_bound_rad(&delta.map(f64::abs));
-            for i in 3..6 {
-                assert!(
-                    (b[i] - a[i]).abs() <= bound + 1e-12,
-                    "gimbal {i}: {} > {bound}",
-                    (b[i] - a[i]).abs()
-                );
+            let joints: JointPositions =
+                std::array::from_fn(|i| next() * if i < 3 { 4.0 } else { 1.5 });
+            let pose = Gimbal::pose_from_joints(&joints, &[0.0; 6]);
+            let back = Gimbal::joints_at(&pose, &Attitude::new(&[pose[3], pose[4], pose[5]]));
+            for (b, j) in back.iter().zip(&joints) {
+                assert!((b - j).abs() < 1e-12, "{joints:?} → {pose:?} → {back:?}");
             }
         }
+        let turned = Gimbal::pose_from_joints(&[0.0; 6], &[0.0, 0.0, 0.0, 0.0, 0.0, 6.2]);
+        assert!((turned[5] - std::f64::consts::TAU).abs() < 1e-12);
     }
 }

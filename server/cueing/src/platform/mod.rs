@@ -6,7 +6,7 @@ pub mod stewart;
 
 use crate::config::PlatformConfig;
 use crate::dof::Dof6;
-use crate::frames::Attitude;
+use crate::frames::{Attitude, nearest_turn, wrapped};
 use centrifuge::Centrifuge;
 use gimbal::Gimbal;
 use stewart::Hexapod;
@@ -28,6 +28,30 @@ pub struct Limits {
     pub velocity: Dof6,
     /// Largest acceleration.
     pub acceleration: Dof6,
+}
+
+/// The limits of one coordinate the envelope limits — a pose DOF of a hexapod, a joint of a
+/// gimbal or centrifuge platform — in SI (m, rad): travel `[lo, hi]` (infinite for a joint that
+/// turns without end) around `neutral`, and the largest speed and acceleration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoordinateLimits {
+    /// Lower end of the travel.
+    pub lo: f64,
+    /// Upper end of the travel.
+    pub hi: f64,
+    /// The coordinate at the neutral pose.
+    pub neutral: f64,
+    /// Largest speed.
+    pub velocity: f64,
+    /// Largest acceleration.
+    pub acceleration: f64,
+}
+
+impl CoordinateLimits {
+    /// True for a joint that turns without end (no travel limit).
+    pub fn is_endless(&self) -> bool {
+        self.lo == f64::NEG_INFINITY && self.hi == f64::INFINITY
+    }
 }
 
 /// The kinematics of a platform.
@@ -75,17 +99,83 @@ impl Kinematics {
         }
     }
 
-    /// True when every joint is farther from the ends of its travel than moving the DOFs by at
-    /// most `travel` (m, rad) each from the pose with `joints` could take it: the envelope's
-    /// braking bound in joint space (see [`crate::envelope`]). A hexapod's legs and a gimbal cab's
-    /// gimbals share one Lipschitz bound; a centrifuge's drives and cab-yaw gimbal each have their
-    /// own.
-    pub fn can_brake(&self, joints: &JointPositions, travel: &Dof6) -> bool {
+    /// True when the envelope limits the joints themselves (serial platforms: gimbal,
+    /// centrifuge), false when it limits the pose and checks the legs (hexapod).
+    pub fn limits_joints(&self) -> bool {
+        !matches!(self, Kinematics::Hexapod(_))
+    }
+
+    /// Which joints are angles (rad), which the envelope keeps continuous across whole turns.
+    pub fn angular_joints(&self) -> [bool; 6] {
         match self {
-            Kinematics::Hexapod(h) => h.stroke_slack_m(joints) >= h.joint_travel_bound_m(travel),
-            Kinematics::Gimbal(g) => g.joint_slack_rad(joints) >= g.joint_travel_bound_rad(travel),
-            Kinematics::Centrifuge(c) => c.can_brake(joints, travel),
+            Kinematics::Hexapod(_) => [false; 6],
+            Kinematics::Gimbal(_) => [false, false, false, true, true, true],
+            Kinematics::Centrifuge(_) => crate::config::ANGULAR_JOINTS,
         }
+    }
+
+    /// The limits of the coordinates the envelope limits: the pose's per-DOF `limits` on a
+    /// hexapod, each joint's own on a serial platform.
+    pub fn coordinate_limits(&self, limits: &Limits) -> [CoordinateLimits; 6] {
+        match self {
+            Kinematics::Hexapod(_) => std::array::from_fn(|i| CoordinateLimits {
+                lo: -limits.position[i],
+                hi: limits.position[i],
+                neutral: 0.0,
+                velocity: limits.velocity[i],
+                acceleration: limits.acceleration[i],
+            }),
+            Kinematics::Gimbal(g) => g.coordinate_limits(limits),
+            Kinematics::Centrifuge(c) => c.coordinate_limits(),
+        }
+    }
+
+    /// The limited coordinates of a pose (the pose itself on a hexapod, its joints on a serial
+    /// platform), angles moved by whole turns to be continuous with `previous`.
+    pub fn coordinates_of(&self, pose: &Dof6, previous: &Dof6) -> Dof6 {
+        if !self.limits_joints() {
+            return *pose;
+        }
+        let joints = self.joints(pose);
+        let angular = self.angular_joints();
+        std::array::from_fn(|j| {
+            if angular[j] {
+                nearest_turn(joints[j], previous[j])
+            } else {
+                joints[j]
+            }
+        })
+    }
+
+    /// The pose the limited coordinates stand for, angles continuous with `previous`.
+    pub fn pose_of(&self, coordinates: &Dof6, previous: &Dof6) -> Dof6 {
+        match self {
+            Kinematics::Hexapod(_) => *coordinates,
+            Kinematics::Gimbal(_) => Gimbal::pose_from_joints(coordinates, previous),
+            Kinematics::Centrifuge(c) => c.pose_from_joints(coordinates, previous),
+        }
+    }
+
+    /// The joint positions sent with a command whose limited coordinates are `coordinates` and
+    /// pose `pose`: a hexapod's leg lengths, a serial platform's joints with their angles in
+    /// (−π, π].
+    pub fn joints_of(
+        &self,
+        coordinates: &Dof6,
+        pose: &Dof6,
+        attitude: &Attitude,
+    ) -> JointPositions {
+        if !self.limits_joints() {
+            return self.joints_at(pose, attitude);
+        }
+        let angular = self.angular_joints();
+        std::array::from_fn(|j| {
+            if angular[j] {
+                wrapped(coordinates[j])
+            } else {
+                coordinates[j]
+            }
+        })
     }
 
     /// The joints' names, in order, with their unit: the CSV columns of a replay.
@@ -94,6 +184,16 @@ impl Kinematics {
             Kinematics::Hexapod(_) => &LEG_NAMES,
             Kinematics::Gimbal(_) => &gimbal::JOINT_NAMES,
             Kinematics::Centrifuge(_) => &centrifuge::JOINT_NAMES,
+        }
+    }
+
+    /// The names of the coordinates the envelope limits: the pose's DOF on a hexapod, the
+    /// joints on a serial platform.
+    pub fn coordinate_names(&self) -> &'static [&'static str; 6] {
+        if self.limits_joints() {
+            self.joint_names()
+        } else {
+            &crate::dof::DOF_NAMES
         }
     }
 
@@ -107,8 +207,11 @@ impl Kinematics {
 /// A platform model built from a validated [`PlatformConfig`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Platform {
-    /// Per-DOF limits.
+    /// Per-DOF limits of the pose (on a centrifuge, the bounds its joints' limits imply).
     pub limits: Limits,
+    /// The limits of what the envelope limits: the pose's DOF on a hexapod, the joints on a
+    /// serial platform ([`Kinematics::coordinate_limits`]).
+    pub coordinates: [CoordinateLimits; 6],
     /// Kinematics.
     pub kinematics: Kinematics,
     /// Pilot head relative to the motion reference point, platform axes, m.
@@ -124,14 +227,18 @@ impl Platform {
         let kinematics = match config {
             PlatformConfig::Hexapod(h) => Kinematics::Hexapod(Hexapod::new(&h.hexapod)),
             PlatformConfig::Gimbal(g) => Kinematics::Gimbal(Gimbal::new(&g.gimbal)),
-            PlatformConfig::Centrifuge(c) => Kinematics::Centrifuge(Centrifuge::new(&c.centrifuge)),
+            PlatformConfig::Centrifuge(c) => {
+                Kinematics::Centrifuge(Centrifuge::new(&c.centrifuge, &c.joint_limits))
+            }
+        };
+        let limits = Limits {
+            position,
+            velocity,
+            acceleration,
         };
         Self {
-            limits: Limits {
-                position,
-                velocity,
-                acceleration,
-            },
+            coordinates: kinematics.coordinate_limits(&limits),
+            limits,
             kinematics,
             pilot_head_m: config.pilot_head_m(),
             lead_compensation: config

@@ -4,7 +4,19 @@
 //! frame, relative to the motion reference point). For a pose `p` (position of the reference
 //! point in I) and orientation `R_IS`, the leg vector is `l_i = R_IS·A_i + p − B_i` and the leg
 //! length is `|l_i|`. A pose is feasible when every length is inside `[leg_min, leg_max]`.
-
+//!
+//! The envelope's braking bound in leg space ([`Hexapod::can_brake`]): while the DOFs brake,
+//! each moves monotonically, DOF `i` by at most `|Δ_i|` in the sign of `Δ_i`, so every pose on the
+//! way lies in the box `q + [0, Δ]`. Over that box a leg's length is at most
+//! `l + Σ_i (∂l/∂q_i·Δ_i)⁺ + ½·(D²/l_min + r·T²)`, and at least `l − Σ_i (−∂l/∂q_i·Δ_i)⁺ − ½·(…)`:
+//! the first-order change in the direction the DOFs move, and a bound on the second-order rest,
+//! with `D = Σ|Δ_xyz| + r·Σ|Δ_rot|` (how far a platform joint can move: a rotation by δ moves a
+//! joint at radius `r` by at most `r·δ`), `T = Σ|Δ_rot|`, and `r` the largest joint radius: the
+//! length's Hessian in the leg vector is at most `1/l`, and the second derivatives of `R·A_i` in
+//! the Euler angles at most `|A_i| ≤ r`. The bound is direction-aware — a leg at the end of its
+//! stroke may always move back — and additive along a braking path (the rest term of the whole
+//! box covers a step's rest, the change of the gradient over the step and the rest of the box
+//! left), which is the induction the envelope's braking rests on.
 use nalgebra::Vector3;
 
 use crate::config::HexapodGeometry;
@@ -62,12 +74,52 @@ impl Hexapod {
         })
     }
 
-    /// An upper bound on how far any leg's length changes while the DOFs move by at most
-    /// `travel` each (m, rad): a leg's length is 1-Lipschitz in its platform joint's position,
-    /// which moves by at most `Σ travel_xyz + r·Σ travel_rot` for joints within radius `r` of the
-    /// motion reference point (a rotation by δ moves them by at most `r·δ`).
-    pub fn joint_travel_bound_m(&self, travel: &Dof6) -> f64 {
-        travel[..3].iter().sum::<f64>() + self.joint_radius_m * travel[3..].iter().sum::<f64>()
+    /// True when every leg stays inside its stroke while the DOFs move from `pose` (whose
+    /// orientation is `attitude`) monotonically by at most `travel` (m, rad; its sign the
+    /// direction): the box bound of the module docs.
+    pub fn can_brake(&self, pose: &Dof6, attitude: &Attitude, travel: &Dof6) -> bool {
+        let r = self.joint_radius_m;
+        let rotation_travel: f64 = travel[3..].iter().map(|t| t.abs()).sum();
+        let joint_travel = travel[..3].iter().map(|t| t.abs()).sum::<f64>() + r * rotation_travel;
+        let rest = 0.5
+            * (joint_travel * joint_travel / self.leg_min_m
+                + r * rotation_travel * rotation_travel);
+        let position = Vector3::new(pose[0], pose[1], pose[2]);
+        let [(sf, cf), (st, ct), (sp, cp)] = [pose[3], pose[4], pose[5]].map(f64::sin_cos);
+        let rx = |v: Vector3<f64>| Vector3::new(v.x, cf * v.y - sf * v.z, sf * v.y + cf * v.z);
+        let ry = |v: Vector3<f64>| Vector3::new(ct * v.x + st * v.z, v.y, -st * v.x + ct * v.z);
+        let rz = |v: Vector3<f64>| Vector3::new(cp * v.x - sp * v.y, sp * v.x + cp * v.y, v.z);
+        let rotation = attitude.fixed_from_platform();
+        (0..6).all(|i| {
+            let a = self.platform_in_platform[i];
+            let leg = rotation * a + position - self.base_in_fixed[i];
+            let length = leg.norm();
+            let along = leg / length;
+            // ∂(R·a)/∂φ = Rz·Ry·(x̂ × Rx·a), ∂/∂θ = Rz·(ŷ × Ry·Rx·a), ∂/∂ψ = ẑ × R·a.
+            let a_x = rx(a);
+            let a_yx = ry(a_x);
+            let d_roll = rz(ry(Vector3::x().cross(&a_x)));
+            let d_pitch = rz(Vector3::y().cross(&a_yx));
+            let d_yaw = Vector3::z().cross(&rz(a_yx));
+            let gradient = [
+                along.x,
+                along.y,
+                along.z,
+                along.dot(&d_roll),
+                along.dot(&d_pitch),
+                along.dot(&d_yaw),
+            ];
+            let (mut longer, mut shorter) = (0.0, 0.0);
+            for (g, t) in gradient.iter().zip(travel) {
+                let change = g * t;
+                if change > 0.0 {
+                    longer += change;
+                } else {
+                    shorter -= change;
+                }
+            }
+            length + longer + rest <= self.leg_max_m && length - shorter - rest >= self.leg_min_m
+        })
     }
 }
 
@@ -136,38 +188,99 @@ mod tests {
         );
     }
 
+    /// The box bound holds: from random feasible poses, whenever `can_brake` admits a signed
+    /// travel, every pose in the box it spans (corners and random points) keeps the legs in
+    /// their stroke; and a leg at the end of its stroke may move back.
     #[test]
-    fn the_travel_bound_covers_every_leg_change() {
-        // Deterministic pseudo-random poses and displacements on the UTIAS geometry: no leg may
-        // change by more than the bound (the Lipschitz argument of `joint_travel_bound_m`).
+    fn can_brake_admits_only_boxes_inside_the_stroke() {
         let text = crate::presets::find(crate::presets::PresetKind::Platform, "stewart-utias")
             .expect("preset")
             .toml;
         let crate::config::PlatformConfig::Hexapod(config) =
             crate::config::PlatformConfig::from_toml(text).expect("valid")
         else {
-            panic!("stewart-utias is a hexapod");
+            panic!("a hexapod");
         };
         let hex = Hexapod::new(&config.hexapod);
-        let mut seed = 0x2545_f491_u64;
-        let mut next = || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed % 2_000_001) as f64 / 1_000_000.0 - 1.0
-        };
-        for _ in 0..2000 {
-            let pose: Dof6 = std::array::from_fn(|i| next() * if i < 3 { 0.5 } else { 0.3 });
-            let delta: Dof6 = std::array::from_fn(|_| next() * 0.05);
-            let moved: Dof6 = std::array::from_fn(|i| pose[i] + delta[i]);
-            let bound = hex.joint_travel_bound_m(&delta.map(f64::abs));
-            let (before, after) = (hex.leg_lengths(&pose), hex.leg_lengths(&moved));
-            for (b, a) in before.iter().zip(&after) {
+        let mut next = crate::platform::test_uniform(3);
+        let attitude_of = |q: &Dof6| Attitude::new(&[q[3], q[4], q[5]]);
+        let (mut admitted, mut near_the_end) = (0, 0);
+        for k in 0..20_000 {
+            let mut from: Dof6 = std::array::from_fn(|i| next() * if i < 3 { 1.2 } else { 0.7 });
+            if k % 2 == 0 {
+                // Half the poses just inside the stroke: the boundary along a random direction
+                // (bisection on the scale), then up to 2 % back toward neutral.
+                let (mut low, mut high) = (0.0, 1.0);
+                let inside = |scale: f64| {
+                    hex.stroke_slack_m(&hex.leg_lengths(&from.map(|p| p * scale))) >= 0.0
+                };
+                if inside(high) {
+                    continue;
+                }
+                for _ in 0..50 {
+                    let mid = 0.5 * (low + high);
+                    if inside(mid) {
+                        low = mid;
+                    } else {
+                        high = mid;
+                    }
+                }
+                let scale = low * (1.0 - 0.02 * (next() + 0.5));
+                from = from.map(|p| p * scale);
+            }
+            let legs = hex.leg_lengths(&from);
+            if hex.stroke_slack_m(&legs) < 0.0 {
+                continue;
+            }
+            let reach = if k % 2 == 0 { 0.02 } else { 0.3 };
+            let travel: Dof6 =
+                std::array::from_fn(|i| next() * if i < 3 { reach } else { reach / 1.5 });
+            if !hex.can_brake(&from, &attitude_of(&from), &travel) {
+                continue;
+            }
+            admitted += 1;
+            near_the_end += usize::from(hex.stroke_slack_m(&legs) < 0.01);
+            for k in 0..80 {
+                let to: Dof6 = std::array::from_fn(|i| {
+                    let share = if k < 64 {
+                        f64::from((k >> i) & 1)
+                    } else {
+                        next() + 0.5
+                    };
+                    from[i] + share * travel[i]
+                });
+                let slack = hex.stroke_slack_m(&hex.leg_lengths(&to));
                 assert!(
-                    (a - b).abs() <= bound,
-                    "{pose:?} + {delta:?}: {b} → {a}, bound {bound}"
+                    slack >= -1e-12,
+                    "{from:?} + {travel:?}: {to:?} slack {slack}"
                 );
             }
         }
+        assert!(
+            admitted > 500 && near_the_end > 20,
+            "{admitted} admitted, {near_the_end} near the end"
+        );
+        // Heave down to where the legs are at their shortest: from there no travel onward is
+        // admitted, and from a tenth of a millimetre back, a millimetre farther back is.
+        let mut pose = [0.0; 6];
+        let (mut low, mut high) = (0.0, 1.0);
+        for _ in 0..60 {
+            let mid = 0.5 * (low + high);
+            pose[2] = mid;
+            if hex.stroke_slack_m(&hex.leg_lengths(&pose)) >= 0.0 {
+                low = mid;
+            } else {
+                high = mid;
+            }
+        }
+        pose[2] = low;
+        assert!(!hex.can_brake(&pose, &attitude_of(&pose), &[0.0, 0.0, 1e-3, 0.0, 0.0, 0.0]));
+        assert!(hex.can_brake(&pose, &attitude_of(&pose), &[0.0; 6]));
+        pose[2] = low - 1e-4;
+        assert!(hex.can_brake(
+            &pose,
+            &attitude_of(&pose),
+            &[0.0, 0.0, -1e-3, 0.0, 0.0, 0.0]
+        ));
     }
 }

@@ -24,10 +24,11 @@ use nalgebra::Vector3;
 
 use crate::condition::{SoftLimit, condition_specific_force};
 use crate::config::ClassicalConfig;
+use crate::dof::Dof6;
 use crate::filter::{FirstOrder, SecondOrder};
 use crate::frames::{Attitude, STANDARD_GRAVITY, gravity_in_fixed};
 use crate::input::VehicleSample;
-use crate::washout::{DesiredMotion, Washout};
+use crate::washout::Washout;
 
 /// Classical washout state.
 #[derive(Debug, Clone, PartialEq)]
@@ -78,51 +79,45 @@ impl Classical {
 }
 
 impl Tilt {
-    /// Advances the tilt with body-axis `f_x`, `f_y`; returns the tilt rates `[roll, pitch]`.
-    fn step(&mut self, f_x: f64, f_y: f64, dt_s: f64) -> [f64; 2] {
+    /// Advances the tilt with body-axis `f_x`, `f_y`.
+    fn step(&mut self, f_x: f64, f_y: f64, dt_s: f64) {
         let fx_low = self.low_pass[0].step(f_x, dt_s).low_pass;
         let fy_low = self.low_pass[1].step(f_y, dt_s).low_pass;
         let max_change = self.rate_limit_rad_s * dt_s;
         let move_toward = |angle: &mut f64, target: f64| {
-            let change = (target - *angle).clamp(-max_change, max_change);
-            *angle += change;
-            change / dt_s
+            *angle += (target - *angle).clamp(-max_change, max_change);
         };
         let [roll, pitch] = &mut self.angles_rad;
-        let pitch_rate = move_toward(pitch, (fx_low / STANDARD_GRAVITY).clamp(-1.0, 1.0).asin());
+        move_toward(pitch, (fx_low / STANDARD_GRAVITY).clamp(-1.0, 1.0).asin());
         // Roll from the pitch the cab actually has, so f_y = −g·sinφ·cosθ holds during a pitch
         // build-up too.
         let roll_target = -(fy_low / (STANDARD_GRAVITY * pitch.cos()))
             .clamp(-1.0, 1.0)
             .asin();
-        let roll_rate = move_toward(roll, roll_target);
-        [roll_rate, pitch_rate]
+        move_toward(roll, roll_target);
     }
 }
 
 impl Washout for Classical {
-    fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> DesiredMotion {
-        let mut out = DesiredMotion::default();
+    fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> Dof6 {
+        let mut pose = [0.0; 6];
         let force = condition_specific_force(&self.force_limit, &sample.specific_force);
         let body_rates = self.rate_limit.apply(&sample.angular_velocity);
 
         // Rotational channel, at the previous orientation.
         let euler_rates = self.attitude.euler_rates_from_body_rates(&body_rates);
         for (i, filter) in self.rotational.iter_mut().enumerate() {
-            let o = filter.step(euler_rates[i], dt_s);
-            out.position[3 + i] = o.high_pass_integral;
-            out.velocity[3 + i] = o.high_pass;
+            pose[3 + i] = filter.step(euler_rates[i], dt_s).high_pass_integral;
         }
 
         // Tilt coordination adds to roll and pitch.
         if let Some(tilt) = &mut self.tilt {
-            let rates = tilt.step(force.x, force.y, dt_s);
-            for (i, (angle, rate)) in tilt.angles_rad.iter().zip(rates).enumerate() {
-                out.position[3 + i] += angle;
-                out.velocity[3 + i] += rate;
+            tilt.step(force.x, force.y, dt_s);
+            for (i, angle) in tilt.angles_rad.iter().enumerate() {
+                pose[3 + i] += angle;
             }
         }
-        self.attitude = Attitude::new(&[out.position[3], out.position[4], out.position[5]]);
+        self.attitude = Attitude::new(&[pose[3], pose[4], pose[5]]);
 
         // Translational channel, in the fixed frame at this step's orientation.
         let accel_in_fixed: Vector3<f64> =
@@ -132,10 +127,10 @@ impl Washout for Classical {
                 Some(b) => b.step_high_pass(accel_in_fixed[i], dt_s),
                 None => accel_in_fixed[i],
             };
-            let o = self.translational[i].step(u, dt_s);
-            out.position[i] = o.high_pass_double_integral;
-            out.velocity[i] = o.high_pass_integral;
+            pose[i] = self.translational[i]
+                .step(u, dt_s)
+                .high_pass_double_integral;
         }
-        out
+        pose
     }
 }

@@ -46,10 +46,11 @@ use nalgebra::Vector3;
 
 use crate::condition::{SoftLimit, condition_specific_force};
 use crate::config::{CoordinatedConfig, ShapingNetwork};
+use crate::dof::Dof6;
 use crate::filter::SecondOrder;
 use crate::frames::{Attitude, STANDARD_GRAVITY};
 use crate::input::VehicleSample;
-use crate::washout::{DesiredMotion, Washout};
+use crate::washout::Washout;
 
 /// The largest roll and pitch the washout's own attitude may take, rad (60°).
 pub const MAX_TILT_RAD: f64 = std::f64::consts::FRAC_PI_3;
@@ -116,7 +117,7 @@ impl Coordinated {
 }
 
 impl Washout for Coordinated {
-    fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> DesiredMotion {
+    fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> Dof6 {
         let force = condition_specific_force(&self.force_limit, &sample.specific_force);
         let body_rates = self.rate_limit.apply(&sample.angular_velocity);
         // Eq. 4.15, and the normal-force variation (z down: more than 1 g is negative).
@@ -127,17 +128,15 @@ impl Washout for Coordinated {
         let rates =
             body_rates + self.attitude.fixed_from_platform().transpose() * self.washout_in_fixed;
         let euler_rates = self.attitude.euler_rates_from_body_rates(&rates);
-        let mut out = DesiredMotion::default();
+        let mut pose = [0.0; 6];
         for (i, (angle, rate)) in self.euler_rad.iter_mut().zip(euler_rates).enumerate() {
             let next = *angle + rate * dt_s;
-            let next = if i < 2 {
+            *angle = if i < 2 {
                 next.clamp(-MAX_TILT_RAD, MAX_TILT_RAD)
             } else {
                 next
             };
-            out.velocity[3 + i] = (next - *angle) / dt_s;
-            *angle = next;
-            out.position[3 + i] = next;
+            pose[3 + i] = *angle;
         }
         self.attitude = Attitude::new(&self.euler_rad);
 
@@ -152,14 +151,14 @@ impl Washout for Coordinated {
         let accel_in_fixed =
             Vector3::new(cross.x, cross.y, 0.0) + fixed_from_platform.column(2) * normal;
         for (i, drive) in self.drives.iter_mut().enumerate() {
-            let o = drive.step(accel_in_fixed[i], dt_s);
-            out.position[i] = o.high_pass_double_integral;
-            out.velocity[i] = o.high_pass_integral;
+            pose[i] = drive
+                .step(accel_in_fixed[i], dt_s)
+                .high_pass_double_integral;
         }
         let pitch_washout = self.tilt_feedback[0].step(cross.x, dt_s);
         let roll_washout = self.tilt_feedback[1].step(cross.y, dt_s);
         let yaw_washout = self.yaw_feedback.step(self.euler_rad[2], dt_s);
         self.washout_in_fixed = Vector3::new(-roll_washout, pitch_washout, -yaw_washout);
-        out
+        pose
     }
 }

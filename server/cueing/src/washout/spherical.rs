@@ -42,9 +42,8 @@
 //! only"): aircraft angular rates are not cued, and their error shows in the fidelity report.
 //!
 //! Output: the cab's position relative to neutral in I, `(−R·sin ψ_centr, R·cos ψ_centr − R_n,
-//! H)`, and the Z-Y-X angles of `Rz(ψ_centr)·R₃₆` with yaw unwrapped (it turns without end);
-//! velocities are backward differences of the pose, so position steps and velocities agree as
-//! the envelope checks. The washout's own radius may leave the drive's travel (the envelope
+//! H)`, and the Z-Y-X angles of `Rz(ψ_centr)·R₃₆` with yaw unwrapped (it turns without end).
+//! The washout's own radius may leave the drive's travel (the envelope
 //! keeps the command inside); divisions by it use at least [`MIN_POLAR_RADIUS_M`], so every
 //! output stays finite whatever arrives.
 
@@ -54,10 +53,10 @@ use crate::condition::{SoftLimit, condition_specific_force};
 use crate::config::SphericalConfig;
 use crate::dof::Dof6;
 use crate::filter::{FirstOrder, SecondOrder};
-use crate::frames::STANDARD_GRAVITY;
+use crate::frames::{STANDARD_GRAVITY, euler_from_matrix, nearest_turn};
 use crate::input::VehicleSample;
 use crate::platform::centrifuge::{Centrifuge, cab_from_gimbals, z_rotation};
-use crate::washout::{DesiredMotion, Washout};
+use crate::washout::Washout;
 
 /// The largest cab roll and pitch the washout commands, each, rad (40°): the pose's Z-Y-X pitch
 /// then stays below 80°, clear of its singularity, at any cab yaw.
@@ -102,7 +101,7 @@ pub struct Spherical {
     gimbals_rad: [f64; 3],
     /// `[roll, pitch]` tilt rates of the last step, rad/s.
     tilt_rates_rad_s: [f64; 2],
-    /// The pose of the last step.
+    /// The pose of the last step (its yaw is the next one's reference).
     previous: Dof6,
 }
 
@@ -251,13 +250,8 @@ impl Spherical {
         let (s, c) = self.central_yaw_rad.sin_cos();
         let r = self.radius_m;
         let orientation = z_rotation(self.central_yaw_rad) * self.cab_in_arm();
-        let roll = orientation[(2, 1)].atan2(orientation[(2, 2)]);
-        let pitch = (-orientation[(2, 0)]).clamp(-1.0, 1.0).asin();
-        let yaw = orientation[(1, 0)].atan2(orientation[(0, 0)]);
-        let previous_yaw = self.previous[5];
-        let turn = std::f64::consts::TAU;
-        let yaw = previous_yaw + (yaw - previous_yaw + std::f64::consts::PI).rem_euclid(turn)
-            - std::f64::consts::PI;
+        let [roll, pitch, yaw] = euler_from_matrix(&orientation);
+        let yaw = nearest_turn(yaw, self.previous[5]);
         [
             -r * s,
             r * c - self.neutral_radius_m,
@@ -270,7 +264,7 @@ impl Spherical {
 }
 
 impl Washout for Spherical {
-    fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> DesiredMotion {
+    fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> Dof6 {
         let force = condition_specific_force(&self.force_limit, &sample.specific_force);
 
         // B: the onset channel, against the DFS block's G-load of the last step.
@@ -316,11 +310,7 @@ impl Washout for Spherical {
         self.tilt_toward(&desired, dt_s);
 
         let pose = self.pose();
-        let velocity = std::array::from_fn(|i| (pose[i] - self.previous[i]) / dt_s);
         self.previous = pose;
-        DesiredMotion {
-            position: pose,
-            velocity,
-        }
+        pose
     }
 }
