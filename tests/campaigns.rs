@@ -118,10 +118,11 @@ async fn a_campaign_of_two_conditions_three_pilots_and_two_tasks_flown_rated_and
     let maneuvers: Vec<Vec<v1::VehicleState>> = tasks
         .iter()
         .map(|(_, file)| {
+            // 6 s: past the 2 s engage ramp, so the washout's cues are what is compared.
             read_maneuver::read(&maneuver(file))
                 .expect("reads")
                 .into_iter()
-                .take(300)
+                .take(1200)
                 .collect()
         })
         .collect();

@@ -3,7 +3,8 @@
 mod common;
 
 use common::{
-    TestServer, csv_of, ended, maneuver, open_default, open_request, replay_csv, stream_all,
+    TestServer, csv_of, drive_lockstep, ended, maneuver, open_default, open_request, replay_csv,
+    stream_all,
 };
 use motion_client::{maneuver as read_maneuver, v1};
 
@@ -124,38 +125,6 @@ async fn two_sessions_with_different_configs_do_not_interfere() {
     }
 }
 
-/// Polls GetSession until the session has ended (bounded).
-fn inside_stewart_limits(c: &v1::PlatformCommand) {
-    let pose = c.pose.expect("pose");
-    let v = c.velocity.expect("velocity");
-    let limits = [
-        0.65,
-        0.59,
-        0.52,
-        20.8_f64.to_radians(),
-        21.3_f64.to_radians(),
-        20.0_f64.to_radians(),
-    ];
-    let values = [pose.x, pose.y, pose.z, pose.roll, pose.pitch, pose.yaw];
-    assert!(
-        values.iter().zip(limits).all(|(p, l)| p.abs() <= l),
-        "{pose:?}"
-    );
-    let speeds = [v.x, v.y, v.z, v.roll, v.pitch, v.yaw];
-    let speed_limits = [
-        0.8,
-        0.8,
-        0.8,
-        34.4_f64.to_radians(),
-        34.4_f64.to_radians(),
-        34.4_f64.to_radians(),
-    ];
-    assert!(
-        speeds.iter().zip(speed_limits).all(|(s, l)| s.abs() <= l),
-        "{v:?}"
-    );
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
     let server = TestServer::start("grpc-watchdog").await;
@@ -166,13 +135,16 @@ async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
     let opened = client.open(request).await.expect("opens");
     let states = read_maneuver::read(&maneuver("b737_takeoff.csv")).expect("reads");
     let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
-    // 4 s of the take-off (the platform is tilted), then silence with the stream still open.
-    for s in states.iter().take(800) {
+    // 12 s of the take-off (the platform is tilted by the sustained thrust), then silence with the
+    // stream still open.
+    let mut answers = Vec::new();
+    for s in states.iter().take(2400) {
         tx.send(*s).await.expect("sends");
         let c = commands.message().await.expect("answer").expect("answer");
         assert_eq!(c.seq, s.seq);
+        answers.push(c);
     }
-    let last_time = states[799].time_s;
+    let last_time = states[2399].time_s;
     let mut parking = Vec::new();
     let end = loop {
         match commands.message().await {
@@ -187,8 +159,8 @@ async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
         status.message(),
         "parked: watchdog: no valid state for 500 ms"
     );
-    // Parking commands: at the nominal rate (10 ms of simulated time apart), inside the envelope,
-    // ending at neutral.
+    // Parking commands: at the nominal rate (10 ms of simulated time apart), ending at neutral,
+    // and the whole stream inside the envelope, judged from outside.
     assert!(
         parking.len() > 10,
         "parked over several ticks: {}",
@@ -201,8 +173,9 @@ async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
             "tick {k}: {} vs {expected}",
             c.time_s
         );
-        inside_stewart_limits(c);
     }
+    answers.extend(parking.iter().cloned());
+    common::audit("stewart-utias", &answers);
     let last = parking.last().expect("parked");
     assert_eq!(
         (last.phase, last.pose),
@@ -215,7 +188,7 @@ async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
         .expect("recording");
     assert_eq!(
         recording.commands.len(),
-        800 + parking.len(),
+        2400 + parking.len(),
         "parking is recorded"
     );
 }
@@ -341,7 +314,9 @@ async fn bad_input_gets_the_documented_answers() {
         "metadata `motion-session-id` is required"
     );
 
-    // Bad states are held, flagged and counted; the session goes on.
+    // Bad states are flagged and counted, never fed to the washout; the session goes on. One
+    // with a usable time is answered at its time, the platform coasting on; one with a stale
+    // time repeats the command in force.
     let opened = open_default(&mut client).await;
     let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
     let second = client
@@ -375,19 +350,27 @@ async fn bad_input_gets_the_documented_answers() {
         ),
         (send(0.020, 0.5), None),
     ];
-    let mut held = None;
+    let mut previous: Option<v1::PlatformCommand> = None;
     for (state, refusal) in script {
         tx.send(state).await.expect("sends");
         let c = commands.message().await.expect("answer").expect("answer");
         assert_eq!(c.seq, state.seq);
         assert_eq!(c.rejected, refusal.is_some());
-        match refusal {
-            Some(reason) => {
-                assert_eq!(c.reject_reason, reason);
-                assert_eq!(c.pose, held, "holds the last safe pose");
+        if let Some(reason) = refusal {
+            assert_eq!(c.reject_reason, reason);
+            let before = previous.as_ref().expect("an answer before");
+            if reason.starts_with("time_s") {
+                assert_eq!(
+                    (c.time_s, c.pose),
+                    (before.time_s, before.pose),
+                    "a stale state repeats the command in force"
+                );
+            } else {
+                assert_eq!(c.time_s, state.time_s, "answered at its time");
+                assert_ne!(c.pose, before.pose, "the platform coasts on");
             }
-            None => held = c.pose,
         }
+        previous = Some(c);
     }
     drop(tx);
     while let Ok(Some(_)) = commands.message().await {}
@@ -659,5 +642,49 @@ async fn the_client_drives_a_maneuver_in_every_pacing_over_both_transports_and_e
             csv_of(&driven.answers) == head(count),
             "{pacing}: live ≠ replay"
         );
+    }
+}
+
+/// A whole session over gRPC — engage from neutral, 15 s of turbulence with a bad state every
+/// 101st, parking after the stream ends — judged from outside by [`motion_cueing::audit`] (the
+/// divided differences of what is sent against the platform's limits, joints against the pose)
+/// on a hexapod, the gimbal platform and the centrifuge, each ending parked at neutral.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_whole_session_from_engage_to_parked_passes_the_outside_check() {
+    let server = TestServer::start("grpc-audit").await;
+    let mut client = server.connection("grpc").await;
+    let states: Vec<_> = read_maneuver::read(&maneuver("b747_turbulence.csv"))
+        .expect("reads")
+        .into_iter()
+        .take(3000)
+        .enumerate()
+        .map(|(k, mut s)| {
+            if k % 101 == 100 {
+                s.specific_force.as_mut().expect("force").x = f64::NAN;
+            }
+            s
+        })
+        .collect();
+    for (cueing, platform) in [
+        ("moog-mb-e", "stewart-utias"),
+        ("coordinated-ames", "ames-aamg"),
+        ("spherical-desdemona-g-load", "desdemona"),
+    ] {
+        let opened = client
+            .open(open_request(cueing, platform))
+            .await
+            .expect("opens");
+        let streamed = drive_lockstep(&mut client, &opened.session_id, &states).await;
+        assert!(streamed.end.is_ok(), "{platform}: {:?}", streamed.end);
+        assert_eq!(
+            streamed.answers.iter().filter(|c| c.rejected).count(),
+            states.len() / 101,
+            "{platform}: every bad state refused"
+        );
+        let last = streamed.parking.last().expect("parked after the stream");
+        assert_eq!(last.phase, v1::Phase::Parked as i32, "{platform}");
+        let mut all = streamed.answers;
+        all.extend(streamed.parking);
+        common::audit(platform, &all);
     }
 }

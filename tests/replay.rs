@@ -103,7 +103,7 @@ fn every_maneuver_stays_inside_every_platform() {
 }
 
 #[test]
-fn a_refused_row_is_held_counted_and_reported_but_not_fatal() {
+fn a_refused_row_coasts_is_counted_and_reported_but_not_fatal() {
     let text = "t,fx,fy,fz,p,q,r\n\
                 0.000,0.0,0,-9.80665,0,0,0\n\
                 0.005,2.0,0,-9.80665,0,0,0\n\
@@ -126,9 +126,30 @@ fn a_refused_row_is_held_counted_and_reported_but_not_fatal() {
         .collect();
     assert_eq!(rows.len(), 6);
     assert_eq!(rows[2][20], "1", "NaN row flagged");
-    assert_eq!(rows[2][1..7], rows[1][1..7], "held the previous pose");
+    // The NaN row coasts: the pose carries on along the last motion (to rounding, the step
+    // before it extrapolated), never fed to the washout.
+    let pose = |r: usize| {
+        rows[r][1..7]
+            .iter()
+            .map(|v| v.parse::<f64>().expect("number"))
+            .collect::<Vec<_>>()
+    };
+    for (i, ((p2, p1), p0)) in pose(2).iter().zip(pose(1)).zip(pose(0)).enumerate() {
+        let extrapolated = 2.0 * p1 - p0;
+        assert!(
+            (p2 - extrapolated).abs() <= 1e-12 * (1.0 + extrapolated.abs()),
+            "DOF {i}"
+        );
+    }
+    assert_ne!(pose(2), pose(1), "coasts, does not stop dead");
     assert_eq!(rows[3][20], "0");
-    assert_ne!(rows[3][1..7], rows[1][1..7], "moves on after the refusal");
+    assert_ne!(rows[3][1..7], rows[2][1..7], "moves on after the refusal");
+    assert_eq!(rows[4][20], "1", "repeated time flagged");
+    assert_eq!(
+        rows[4][..7],
+        rows[3][..7],
+        "the repeated time repeats the command in force"
+    );
     assert_eq!(e.report().rejected, 2);
     assert_eq!(e.counts(), (6, 2));
 }

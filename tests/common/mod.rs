@@ -464,3 +464,34 @@ pub async fn python_client(script: &str, server: impl AsRef<std::ffi::OsStr>) ->
     );
     serde_json::from_slice(&output.stdout).expect("JSON")
 }
+
+/// Judges a stream of commands received for `platform` (a preset) from outside with
+/// [`motion_cueing::audit`]: divided differences of what is sent against the platform's limits,
+/// joints against the pose, breaks. Panics naming the first command that breaks a limit.
+pub fn audit(platform: &str, commands: &[v1::PlatformCommand]) {
+    let config = motion_server::config_source::platform(platform).expect("platform preset");
+    let platform = motion_cueing::platform::Platform::new(&config);
+    let mut audit = motion_cueing::audit::Audit::new(&platform, 0.1);
+    let dof6 = |d: &Option<v1::Dof6>| d.map(|d| [d.x, d.y, d.z, d.roll, d.pitch, d.yaw]);
+    for c in commands {
+        let pose = dof6(&c.pose).expect("a pose");
+        let servo = dof6(&c.servo_pose);
+        let joints: [f64; 6] = if c.actuator_lengths_m.is_empty() {
+            c.joint_positions.as_slice().try_into().expect("six joints")
+        } else {
+            c.actuator_lengths_m
+                .as_slice()
+                .try_into()
+                .expect("six legs")
+        };
+        let sent = motion_cueing::audit::Sent {
+            time_s: c.time_s,
+            pose: &pose,
+            joints: &joints,
+            servo_pose: servo.as_ref(),
+        };
+        if let Err(v) = audit.check(&sent) {
+            panic!("{v}");
+        }
+    }
+}

@@ -16,7 +16,7 @@
 use nalgebra::Vector3;
 
 use crate::dof::Dof6;
-use crate::frames::{Attitude, gravity_in_fixed, specific_force_at_rest};
+use crate::frames::{Attitude, STANDARD_GRAVITY, gravity_in_fixed};
 
 /// The cues felt at the pilot head at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -30,11 +30,12 @@ pub struct Cues {
 }
 
 impl Cues {
-    /// At rest at neutral at `time_s`: 1 g up, no rotation.
+    /// At rest at neutral at `time_s`: 1 g up, no rotation (positive zeros, as the wire carries
+    /// them: protobuf does not keep the sign of a zero).
     pub fn at_rest(time_s: f64) -> Self {
         Self {
             time_s,
-            specific_force: specific_force_at_rest(),
+            specific_force: Vector3::new(0.0, 0.0, -STANDARD_GRAVITY),
             angular_velocity: Vector3::zeros(),
         }
     }
@@ -108,7 +109,6 @@ impl CueModel {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::frames::STANDARD_GRAVITY;
 
     #[test]
     fn neutral_at_rest_feels_one_g_up() {
