@@ -18,7 +18,7 @@ pub use centrifuge::{
 };
 pub use coordinated::{
     CoordinatedConfig, ForceConditioning, InertialWashout, NormalChannel, RateConditioning,
-    ShapingNetwork,
+    ShapingNetwork, TiltLimits,
 };
 pub use spherical::{CabYawWashout, Coordination, SphericalConfig, SphericalTranslational};
 

@@ -24,8 +24,9 @@ use motion_cueing::{CueingConfig, VehicleSample};
 const DT: f64 = 0.001;
 
 /// The preset with the force soft limit widened to [`FORCE_LIMIT`] on x and y (expected values
-/// go through [`conditioned`]; over these inputs tanh bends them by under 0.3%), and the inertial
-/// washout `ω` replaced by `washout_omega`.
+/// go through [`conditioned`]; over these inputs tanh bends them by under 0.3%), the inertial
+/// washout `ω` replaced by `washout_omega`, and the paper's loop as it analyses it: no
+/// `[tilt_limits]` (this project's addition, tested on its own below).
 fn config(washout_omega: &str) -> CoordinatedConfig {
     let text = preset_with(
         PresetKind::Cueing,
@@ -33,6 +34,7 @@ fn config(washout_omega: &str) -> CoordinatedConfig {
         &[
             ("limit = [2.0, 2.0, 3.0]", "limit = [10.0, 10.0, 1e6]"),
             ("omega = [0.2, 0.2, 0.2]", washout_omega),
+            (TILT_LIMITS, ""),
         ],
     );
     match CueingConfig::from_toml(&text).expect("valid") {
@@ -40,6 +42,9 @@ fn config(washout_omega: &str) -> CoordinatedConfig {
         other => panic!("coordinated-ames is {other:?}"),
     }
 }
+
+/// The preset's `[tilt_limits]` table, removed where the paper's loop is analysed as published.
+const TILT_LIMITS: &str = "[tilt_limits]\nrate_deg_s = 30.0\nacceleration_deg_s2 = 200.0\n";
 
 /// The preset's force scale on x and y.
 const FORCE_SCALE: f64 = 0.5;
@@ -261,11 +266,8 @@ fn yaw_is_washed_out_about_the_g_vector_during_a_steady_turn() {
 /// carries the roll (pitch and yaw stay 0, so the gimbal roll is the Euler roll).
 #[test]
 fn on_the_ames_generator_the_force_is_held_by_the_roll_gimbal_at_the_null_position() {
-    let mut engine = common::engine(
+    let mut engine = ames_engine(
         motion_cueing::presets::find(PresetKind::Cueing, "coordinated-ames")
-            .expect("preset")
-            .toml,
-        motion_cueing::presets::find(PresetKind::Platform, "ames-aamg")
             .expect("preset")
             .toml,
     );
@@ -304,7 +306,10 @@ fn the_loop_washes_out_even_from_the_tilt_clamp() {
     let text = preset_with(
         PresetKind::Cueing,
         "coordinated-ames",
-        &[("limit = [1.0, 1.0, 1.0]", "limit = [10.0, 10.0, 10.0]")],
+        &[
+            ("limit = [1.0, 1.0, 1.0]", "limit = [10.0, 10.0, 10.0]"),
+            (TILT_LIMITS, ""),
+        ],
     );
     let CueingConfig::Coordinated(cfg) = CueingConfig::from_toml(&text).expect("valid") else {
         panic!("coordinated-ames is coordinated");
@@ -340,4 +345,123 @@ fn the_loop_washes_out_even_from_the_tilt_clamp() {
         end.abs() < 1f64.to_radians(),
         "roll {end} 50 s after release"
     );
+}
+
+/// The whole engine on the Ames generator with the cueing TOML `cueing`.
+fn ames_engine(cueing: &str) -> motion_cueing::Engine {
+    common::engine(
+        cueing,
+        motion_cueing::presets::find(PresetKind::Platform, "ames-aamg")
+            .expect("preset")
+            .toml,
+    )
+}
+
+/// `[tilt_limits]`: on a 0.2 g lateral force step the K1 term asks a step in roll rate, which
+/// the Ames generator's gimbals (6 rad/s²) cannot follow. Without the limits the envelope limits
+/// the roll for some twenty rows; with the preset's, the washout's own tilt stays inside the
+/// limits and the drives present what it has not reached yet, so no row is limited and the cab
+/// feels what the washout asks: the felt lateral force equals the force of the washout's own
+/// trajectory (its poses' second differences, at the same attitude) to 1e-9, while the tilt
+/// stays under 30 °/s and its second difference under 200 °/s².
+#[test]
+fn tilt_limits_keep_a_force_step_inside_the_platform_so_the_envelope_passes_it_through() {
+    let limited = |cueing: &str| {
+        let mut engine = ames_engine(cueing);
+        (0..=2000u32)
+            .filter(|&k| {
+                let t = f64::from(k) * 0.005;
+                let fy = if t >= 1.0 {
+                    -0.2 * STANDARD_GRAVITY
+                } else {
+                    0.0
+                };
+                !engine.step(&with_force(t, 0.0, fy)).flags.is_empty()
+            })
+            .count()
+    };
+    let preset = motion_cueing::presets::find(PresetKind::Cueing, "coordinated-ames")
+        .expect("preset")
+        .toml;
+    let without = preset_with(PresetKind::Cueing, "coordinated-ames", &[(TILT_LIMITS, "")]);
+    assert!(
+        limited(&without) > 10,
+        "without the limits the envelope acts"
+    );
+    assert_eq!(
+        limited(preset),
+        0,
+        "with them it passes the washout through"
+    );
+
+    let CueingConfig::Coordinated(cfg) = CueingConfig::from_toml(preset).expect("valid") else {
+        panic!("coordinated-ames is coordinated");
+    };
+    let mut washout = Coordinated::new(&cfg);
+    let mut engine = ames_engine(preset);
+    let dt = 0.005;
+    let mut poses = vec![[0.0; 6]];
+    let mut felt = Vec::new();
+    for k in 1..=2000u32 {
+        let t = f64::from(k) * dt;
+        let fy = if t >= 1.0 {
+            -0.2 * STANDARD_GRAVITY
+        } else {
+            0.0
+        };
+        poses.push(washout.step(&with_force(t, 0.0, fy), dt));
+        felt.push(engine.step(&with_force(t, 0.0, fy)).cues);
+    }
+    for (k, w) in poses.windows(3).enumerate() {
+        let accel = Vector3::from_fn(|i, _| (w[2][i] - 2.0 * w[1][i] + w[0][i]) / (dt * dt));
+        let attitude = Attitude::new(&[w[1][3], w[1][4], w[1][5]]);
+        let expected = attitude.fixed_from_platform().transpose() * (accel - gravity_in_fixed());
+        // The engine's cue at its command k + 2 is the one at the washout's pose k + 1.
+        let cue = &felt[k + 1];
+        assert!((cue.specific_force.y - expected.y).abs() < 1e-9, "step {k}");
+        let rate = (w[2][3] - w[1][3]) / dt;
+        let acceleration = (w[2][3] - 2.0 * w[1][3] + w[0][3]) / (dt * dt);
+        assert!(
+            rate.abs() <= 30f64.to_radians() * (1.0 + 1e-9),
+            "roll rate {rate}"
+        );
+        assert!(
+            acceleration.abs() <= 200f64.to_radians() * (1.0 + 1e-6),
+            "roll acceleration {acceleration}"
+        );
+    }
+}
+
+/// On every bundled maneuver the preset on the platform it was designed for is limited on under
+/// 1% of the rows (the fidelity report's limited fraction; 23–52% before the envelope judged
+/// positions and the tilt was limited in the washout): the envelope is a last resort, not the
+/// usual path.
+#[test]
+fn on_the_bundled_maneuvers_the_envelope_is_a_last_resort() {
+    let preset = motion_cueing::presets::find(PresetKind::Cueing, "coordinated-ames")
+        .expect("preset")
+        .toml;
+    for name in [
+        "b737_ground_rollout",
+        "b737_landing",
+        "b737_takeoff",
+        "b747_throttle_impulse",
+        "b747_turbulence",
+        "b747_turn_entries",
+    ] {
+        let path = format!(
+            "{}/../../client/maneuvers/{name}.csv",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        let mut engine = ames_engine(preset);
+        for s in common::maneuver_samples(&std::fs::read_to_string(path).expect("maneuver")) {
+            engine.step(&s);
+        }
+        let fraction = engine.report().limited_fraction;
+        assert!(
+            fraction < 0.01,
+            "{name}: limited on {:.1}% of the rows",
+            100.0 * fraction
+        );
+    }
 }

@@ -29,6 +29,22 @@ pub struct CoordinatedConfig {
     pub rotational: RateConditioning,
     /// Inertial washout around the drives' double integration (`K_ṙ`, `K_r` of Fig. 4.9).
     pub inertial_washout: InertialWashout,
+    /// Rate and acceleration limits on the cab's roll and pitch (this project's: the paper's
+    /// loop has none); absent, the loop's rotation is unlimited and the envelope alone limits it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tilt_limits: Option<TiltLimits>,
+}
+
+/// `[tilt_limits]`: the roll and pitch the loop commands move at most this fast and accelerate at
+/// most this hard, so the envelope need not: what the tilt has not reached yet stays in the cross
+/// product, which the drives present (the residual of sec. 4.5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TiltLimits {
+    /// Largest roll and pitch rate, deg/s.
+    pub rate_deg_s: f64,
+    /// Largest roll and pitch acceleration, deg/s².
+    pub acceleration_deg_s2: f64,
 }
 
 /// `[force]`: scale and soft limit of the deviation from 1 g, per axis `[x, y, z]`.
@@ -133,6 +149,22 @@ impl CoordinatedConfig {
         let r = &self.rotational;
         check_all("rotational.scale", &r.scale, |v| v >= 0.0, "must be >= 0")?;
         check_all("rotational.limit", &r.limit, |v| v > 0.0, "must be > 0")?;
+        if let Some(t) = &self.tilt_limits {
+            check(
+                "tilt_limits.rate_deg_s",
+                None,
+                t.rate_deg_s,
+                t.rate_deg_s > 0.0,
+                "must be > 0",
+            )?;
+            check(
+                "tilt_limits.acceleration_deg_s2",
+                None,
+                t.acceleration_deg_s2,
+                t.acceleration_deg_s2 > 0.0,
+                "must be > 0",
+            )?;
+        }
         let w = &self.inertial_washout;
         check_all(
             "inertial_washout.omega",

@@ -33,7 +33,11 @@
 //! Each step rotates the cab first, with the washout rates the networks gave last step (the
 //! feedback, one step late as any explicit discretisation), then forms the cross product at the
 //! new attitude, which both the drives and the networks integrate, so the force is presented at
-//! the attitude actually commanded. The loop is designed for the modest tilts of forces under
+//! the attitude actually commanded. With `[tilt_limits]` the roll and pitch rates are first held
+//! to a rate and an acceleration limit: the K1 term makes a force step a step in tilt rate, which
+//! no platform follows, so the limited tilt lags the loop's and the part of the force it does not
+//! present yet stays in the cross product, which the drives present instead (this project's
+//! addition; it keeps the envelope a last resort rather than the usual path). The loop is designed for the modest tilts of forces under
 //! about 0.2 g (the configuration refuses force limits whose sustained tilt would pass
 //! [`MAX_TILT_RAD`]); whatever arrives, its roll and pitch are kept within ±[`MAX_TILT_RAD`] so
 //! the Euler-rate transform stays regular and every output finite (the envelope limits the
@@ -93,6 +97,9 @@ pub struct Coordinated {
     drives: [SecondOrder; 3],
     /// `[roll, pitch, yaw]`, rad.
     euler_rad: [f64; 3],
+    /// `[roll, pitch]` rates of the last step, rad/s, and their limits (rad/s, rad/s²).
+    tilt_rates_rad_s: [f64; 2],
+    tilt_limits: Option<(f64, f64)>,
     attitude: Attitude,
     /// The networks' washout rates about the fixed frame's axes, applied next step, rad/s.
     washout_in_fixed: Vector3<f64>,
@@ -110,6 +117,13 @@ impl Coordinated {
             yaw_feedback: Shaping::new(&config.yaw_feedback),
             drives: std::array::from_fn(|i| SecondOrder::new(w.omega[i], w.zeta[i])),
             euler_rad: [0.0; 3],
+            tilt_rates_rad_s: [0.0; 2],
+            tilt_limits: config.tilt_limits.as_ref().map(|t| {
+                (
+                    t.rate_deg_s.to_radians(),
+                    t.acceleration_deg_s2.to_radians(),
+                )
+            }),
             attitude: Attitude::neutral(),
             washout_in_fixed: Vector3::zeros(),
         }
@@ -130,13 +144,26 @@ impl Washout for Coordinated {
         let euler_rates = self.attitude.euler_rates_from_body_rates(&rates);
         let mut pose = [0.0; 6];
         for (i, (angle, rate)) in self.euler_rad.iter_mut().zip(euler_rates).enumerate() {
-            let next = *angle + rate * dt_s;
-            *angle = if i < 2 {
-                next.clamp(-MAX_TILT_RAD, MAX_TILT_RAD)
-            } else {
-                next
+            if i == 2 {
+                *angle += rate * dt_s;
+                pose[5] = *angle;
+                continue;
+            }
+            let rate = match self.tilt_limits {
+                // max/min rather than clamp, whose bounds must not be NaN.
+                Some((limit, acceleration)) => {
+                    let previous = self.tilt_rates_rad_s[i];
+                    rate.max(previous - acceleration * dt_s)
+                        .min(previous + acceleration * dt_s)
+                        .max(-limit)
+                        .min(limit)
+                }
+                None => rate,
             };
-            pose[3 + i] = *angle;
+            let next = (*angle + rate * dt_s).clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
+            self.tilt_rates_rad_s[i] = (next - *angle) / dt_s;
+            *angle = next;
+            pose[3 + i] = next;
         }
         self.attitude = Attitude::new(&self.euler_rad);
 
