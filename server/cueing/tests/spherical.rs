@@ -8,9 +8,9 @@
 //! low-pass, the feedback gain and the tilt-acceleration limit are the presets' choices (see
 //! `presets/cueing/spherical-desdemona.toml`). The figures give lengths to 0.1 m and rates to the
 //! degree per second, but the unknown parameters, chosen here, shape the responses far more than
-//! that reading: hence 10% on the lengths and on the peak yaw rate. The responses to a lateral step added at 3 s (Fig. 6: 5.3 m and
-//! 6 m) are not reproduced by these presets (about 3.7 m outward and 8.6 m inward): the paper's
-//! radial spring is not given, and with it the curvature that sets those lengths.
+//! that reading: hence 10% on the lengths and on the peak yaw rate of Fig. 5, and 20% on Fig. 6's
+//! lengths, which the cross-coupling of the unknown radial spring and cab-yaw spring shapes
+//! more (the preset: 4.5 m outward and 6.8 m inward against the paper's 5.3 m and 6 m).
 
 mod common;
 
@@ -59,14 +59,15 @@ fn peak_yaw_rate_deg_s(commands: &[Command]) -> f64 {
         .to_degrees()
 }
 
-/// The `spherical-desdemona` preset with the initial high-pass at `omega` rad/s on every axis.
+/// The `spherical-desdemona` preset with the initial high-pass on f_x at `omega` rad/s (f_y and
+/// f_z at the paper's 2 rad/s).
 fn tilt_preset(omega: &str) -> String {
     preset_with(
         PresetKind::Cueing,
         "spherical-desdemona",
         &[(
-            "initial_hp_omega = [1.0, 1.0, 1.0]",
-            &format!("initial_hp_omega = [{omega}, {omega}, {omega}]"),
+            "initial_hp_omega = [1.0, 2.0, 2.0]",
+            &format!("initial_hp_omega = [{omega}, 2.0, 2.0]"),
         )],
     )
 }
@@ -144,6 +145,49 @@ fn a_longitudinal_step_has_no_acceleration_reversal_and_ends_tangential_on_the_b
     }
     let peak = peak_yaw_rate_deg_s(&run(&tilt_preset("1.0"), 10.0, longitudinal_step));
     assert!((peak - 17.0).abs() <= 1.7, "peak yaw rate {peak} deg/s");
+}
+
+/// Fig. 6 (eq. 10): the longitudinal step of Fig. 5 with the 1 rad/s high-pass, and a 0.3 g
+/// lateral step from 3 s — to the right, away from the centre (the paper's "negative", top:
+/// 5.3 m), and to the left, toward it (bottom: 6 m, "the sudden decrease in the radius at the
+/// start of the lateral onset cue"): the paths over the figure's 10 s within 20% of the paper's,
+/// the inward one longer, the radius first down in the inward case and up in the outward one,
+/// no command limited. The f_y high-pass is the paper's 2 rad/s: the paper varies only f_x's
+/// (with f_y at 1 rad/s too the paths are 3.7 m and 8.6 m).
+#[test]
+fn a_lateral_step_added_travels_the_lengths_of_fig_6() {
+    let preset = tilt_preset("1.0");
+    let mut lengths = Vec::new();
+    for (lateral, paper_m) in [(0.3 * G, 5.3), (-0.3 * G, 6.0)] {
+        let commands = run(&preset, 10.0, |t| {
+            (longitudinal_step(t).0, if t >= 3.0 { lateral } else { 0.0 })
+        });
+        let length = trajectory_length_m(&commands);
+        assert!(
+            (length - paper_m).abs() <= 0.2 * paper_m,
+            "f_y {lateral}: {length:.2} m, the paper {paper_m} m"
+        );
+        assert!(commands.iter().all(|c| c.flags.is_empty()), "limited");
+        let radius_at = |t: f64| {
+            commands
+                .iter()
+                .find(|c| (c.time_s - t).abs() < DT / 2.0)
+                .expect("sampled")
+                .joints[1]
+        };
+        let change = radius_at(3.5) - radius_at(3.0);
+        assert!(
+            change * lateral > 0.0,
+            "f_y {lateral}: the radius moved by {change} at the onset"
+        );
+        lengths.push(length);
+    }
+    assert!(
+        lengths[1] > lengths[0],
+        "inward {} vs outward {}",
+        lengths[1],
+        lengths[0]
+    );
 }
 
 /// Fig. 7 and sec. IV.D: with `k_centr = 1` a block of 0.5 g toward the centre (left, from 1 s)
