@@ -6,8 +6,9 @@
 //! samples' `time_s`, s) along every x axis:
 //!
 //! - specific force x, y, z (m/s²) and angular rate p, q, r (deg/s): the vehicle's and the
-//!   simulated cue, two lines each; parking commands answer no state, so the vehicle line breaks
-//!   there;
+//!   simulated cue, two lines each, each at its own instant (a command's simulated cues are those
+//!   of the previous command's time); parking commands answer no state, so the vehicle line
+//!   breaks there;
 //! - the platform position x, y, z (m) and attitude roll, pitch, yaw (deg), each between dashed
 //!   ±limit lines ([`PlotLimits`], from the platform configuration);
 //! - the leg lengths (m) between dashed stroke lines, when the commands carry them.
@@ -269,6 +270,15 @@ struct Figure<'a> {
 /// The samples as lines of (time s, value) points, `value` `None` (or not finite) breaking the
 /// line, decimated by min/max bucketing (see the module docs).
 fn decimate(samples: &[Sample], value: impl Fn(&Sample) -> Option<f64>) -> Vec<Vec<(f64, f64)>> {
+    decimate_at(samples, |s| s.time_s, value)
+}
+
+/// [`decimate`] with each point at `time(sample)`: the simulated cues' own instant.
+fn decimate_at(
+    samples: &[Sample],
+    time: impl Fn(&Sample) -> f64,
+    value: impl Fn(&Sample) -> Option<f64>,
+) -> Vec<Vec<(f64, f64)>> {
     /// A bucket's extremes: (position in the bucket, time s, value).
     struct Extremes {
         min: (usize, f64, f64),
@@ -294,9 +304,10 @@ fn decimate(samples: &[Sample], value: impl Fn(&Sample) -> Option<f64>) -> Vec<V
     let mut bucket: Option<Extremes> = None;
     for chunk in samples.chunks(bucket_len) {
         for (i, sample) in chunk.iter().enumerate() {
+            let t = time(sample);
             let point = value(sample)
-                .filter(|v| v.is_finite() && sample.time_s.is_finite())
-                .map(|v| (i, sample.time_s, v));
+                .filter(|v| v.is_finite() && t.is_finite())
+                .map(|v| (i, t, v));
             match (point, bucket.as_mut()) {
                 (Some(p), Some(b)) => {
                     if p.2 < b.min.2 {
@@ -369,7 +380,11 @@ impl<'a> Figure<'a> {
                     line(
                         "simulated",
                         SIMULATED,
-                        decimate(samples, |s| Some(s.simulated.specific_force_mps2[axis])),
+                        decimate_at(
+                            samples,
+                            |s| s.simulated_time_s,
+                            |s| Some(s.simulated.specific_force_mps2[axis]),
+                        ),
                     ),
                 ],
             });
@@ -388,9 +403,11 @@ impl<'a> Figure<'a> {
                     line(
                         "simulated",
                         SIMULATED,
-                        decimate(samples, |s| {
-                            Some(s.simulated.angular_velocity_radps[axis].to_degrees())
-                        }),
+                        decimate_at(
+                            samples,
+                            |s| s.simulated_time_s,
+                            |s| Some(s.simulated.angular_velocity_radps[axis].to_degrees()),
+                        ),
                     ),
                 ],
             });
@@ -584,10 +601,12 @@ mod tests {
             rejected: false,
             vehicle: vehicle_fx.map(cues),
             simulated: cues(0.0),
+            simulated_time_s: time_s,
             pose: Pose {
                 position_m: [0.0; 3],
                 attitude_rad: [0.0; 3],
             },
+            servo_pose: None,
             legs_m: Vec::new(),
             joint_positions: Vec::new(),
         }

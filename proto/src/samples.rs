@@ -34,6 +34,16 @@ pub struct Pose {
     pub attitude_rad: [f64; 3],
 }
 
+impl Pose {
+    /// The wire pose as position and attitude.
+    fn of(pose: &pb::Dof6) -> Self {
+        Self {
+            position_m: [pose.x, pose.y, pose.z],
+            attitude_rad: [pose.roll, pose.pitch, pose.yaw],
+        }
+    }
+}
+
 /// One command and the state it answered.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Sample {
@@ -47,14 +57,23 @@ pub struct Sample {
     pub rejected: bool,
     /// The vehicle's cues, when the command answers a recorded state.
     pub vehicle: Option<Cues>,
-    /// The cues the platform's motion gives the pilot.
+    /// The cues the platform's motion gives the pilot, at `simulated_time_s`.
     pub simulated: Cues,
+    /// The instant of `simulated`: the previous command's time (the latest instant the commanded
+    /// positions determine; the command's own for the first), s.
+    #[serde(default)]
+    pub simulated_time_s: f64,
     /// The platform pose commanded.
     pub pose: Pose,
-    /// Actuator (leg) lengths commanded, m; empty for other kinematics.
+    /// The pose sent to the servos with the platform's lead compensation, where it has one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub servo_pose: Option<Pose>,
+    /// Actuator (leg) lengths sent, m (of the servo pose where there is one); empty for other
+    /// kinematics.
     pub legs_m: Vec<f64>,
-    /// Joint positions of other kinematics (a gimbal platform's drives, m, and gimbals, rad), in
-    /// the platform's joint order; empty for a hexapod.
+    /// Joint positions sent by other kinematics (a gimbal platform's drives, m, and gimbals,
+    /// rad; a centrifuge's arm, drives and gimbals), in the platform's joint order; empty for a
+    /// hexapod.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub joint_positions: Vec<f64>,
 }
@@ -84,10 +103,12 @@ pub fn phase_name(phase: i32) -> &'static str {
 /// The samples of a recording, in order.
 pub fn samples(recording: &Recording) -> Vec<Sample> {
     let mut states = recording.states.iter();
+    let mut previous_time_s = None;
     recording
         .commands
         .iter()
         .map(|c| {
+            let simulated_time_s = previous_time_s.replace(c.time_s).unwrap_or(c.time_s);
             let state = if answers_a_state(c) {
                 states.next()
             } else {
@@ -107,10 +128,9 @@ pub fn samples(recording: &Recording) -> Vec<Sample> {
                     specific_force_mps2: xyz(c.simulated_specific_force.as_ref()),
                     angular_velocity_radps: xyz(c.simulated_angular_velocity.as_ref()),
                 },
-                pose: Pose {
-                    position_m: [pose.x, pose.y, pose.z],
-                    attitude_rad: [pose.roll, pose.pitch, pose.yaw],
-                },
+                simulated_time_s,
+                pose: Pose::of(&pose),
+                servo_pose: c.servo_pose.as_ref().map(Pose::of),
                 legs_m: c.actuator_lengths_m.clone(),
                 joint_positions: c.joint_positions.clone(),
             }
@@ -169,5 +189,35 @@ mod tests {
         assert_eq!(fx, [Some(0.1), None, Some(0.2), Some(0.3), None, None]);
         assert!(s[2].rejected && !s[3].rejected);
         assert_eq!(s[4].phase, "PARKING");
+        assert!(
+            s.iter().all(|s| s.servo_pose.is_none()),
+            "no lead compensation"
+        );
+        let simulated_at: Vec<f64> = s.iter().map(|s| s.simulated_time_s).collect();
+        assert_eq!(
+            simulated_at,
+            [1.0, 1.0, 1.0, 2.0, 3.0, 3.0],
+            "the previous command's time"
+        );
+    }
+
+    /// A command with a servo pose (lead compensation) carries it into its sample.
+    #[test]
+    fn the_servo_pose_sent_is_kept() {
+        let mut c = command(1, pb::Phase::Active, "");
+        c.servo_pose = Some(pb::Dof6 {
+            x: 0.2,
+            pitch: 0.05,
+            ..Default::default()
+        });
+        let recording = Recording {
+            states: vec![pb::VehicleState::default()],
+            commands: vec![c],
+            ..Recording::default()
+        };
+        let s = samples(&recording);
+        let servo = s[0].servo_pose.expect("servo pose");
+        assert_eq!(servo.position_m, [0.2, 0.0, 0.0]);
+        assert_eq!(servo.attitude_rad, [0.0, 0.05, 0.0]);
     }
 }

@@ -562,9 +562,10 @@ fn replay_mcap(args: &ReplayArgs) -> anyhow::Result<motion_cueing::FidelityRepor
     let mut out = std::io::BufWriter::new(
         File::create(&args.out).with_context(|| format!("creating {out_shown}"))?,
     );
-    motion_proto::csv::write_header_with_joints(&mut out, session.joint_names())?;
+    let layout = session.csv_layout();
+    motion_proto::csv::write_header(&mut out, &layout)?;
     for c in &replayed.answers {
-        motion_proto::csv::write_row(&mut out, c)?;
+        motion_proto::csv::write_row(&mut out, &layout, c)?;
     }
     std::io::Write::flush(&mut out).with_context(|| format!("writing {out_shown}"))?;
     Ok(replayed.report)

@@ -336,9 +336,14 @@ impl SessionCore {
             .parking_bound_s(1.0 / self.params.nominal_rate_hz)
     }
 
-    /// The names of the platform's joints, in command order: the CSV columns of a replay.
-    pub fn joint_names(&self) -> &'static [&'static str; 6] {
-        self.engine.platform().kinematics.joint_names()
+    /// The columns of this session's command CSV: its platform's joints, and the servo pose when
+    /// the platform has lead compensation.
+    pub fn csv_layout(&self) -> motion_proto::csv::Layout<'static> {
+        let platform = self.engine.platform();
+        motion_proto::csv::Layout {
+            joints: platform.kinematics.joint_names(),
+            servo_pose: platform.lead_compensation.is_some(),
+        }
     }
 
     /// The parameters in force.

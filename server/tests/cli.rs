@@ -486,9 +486,11 @@ fn replay_of_a_recording_gives_its_commands_and_takes_overrides() {
         record_live_session(&dir.0.join("data"), &maneuver("b747_turbulence.csv"), 800);
     let recording = recording.to_string_lossy().into_owned();
     let mut live = Vec::new();
-    motion_proto::csv::write_header(&mut live).expect("writes");
+    motion_proto::csv::write_header(&mut live, &motion_proto::csv::Layout::HEXAPOD)
+        .expect("writes");
     for c in &answers {
-        motion_proto::csv::write_row(&mut live, c).expect("writes");
+        motion_proto::csv::write_row(&mut live, &motion_proto::csv::Layout::HEXAPOD, c)
+            .expect("writes");
     }
     let out = dir.path("replayed.csv");
     let o = motion_server(&["replay", "--input", &recording, "--out", &out]);

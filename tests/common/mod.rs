@@ -373,9 +373,10 @@ pub async fn fly_run(
 /// The replay CSV of `commands`.
 pub fn csv_of(commands: &[v1::PlatformCommand]) -> Vec<u8> {
     let mut out = Vec::new();
-    motion_proto::csv::write_header(&mut out).expect("writes");
+    motion_proto::csv::write_header(&mut out, &motion_proto::csv::Layout::HEXAPOD).expect("writes");
     for c in commands {
-        motion_proto::csv::write_row(&mut out, c).expect("writes");
+        motion_proto::csv::write_row(&mut out, &motion_proto::csv::Layout::HEXAPOD, c)
+            .expect("writes");
     }
     out
 }

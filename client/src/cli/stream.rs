@@ -132,15 +132,18 @@ pub async fn run(target: &super::Target, args: StreamArgs) -> anyhow::Result<()>
             std::fs::File::create(path).with_context(|| format!("creating {}", path.display()))?,
         );
         // The joint columns are named for the platform in force (legs, or a gimbal's drives
-        // and gimbals), from the configuration the server answered with.
+        // and gimbals), from the configuration the server answered with; the servo pose is
+        // written where the platform has lead compensation.
         let platform = motion_cueing::PlatformConfig::from_toml(&opened.platform_toml)
             .context("reading the platform configuration the server answered with")?;
-        let joints = motion_cueing::platform::Platform::new(&platform)
-            .kinematics
-            .joint_names();
-        motion_client::csv::write_header_with_joints(&mut out, joints)?;
+        let platform = motion_cueing::platform::Platform::new(&platform);
+        let layout = motion_client::csv::Layout {
+            joints: platform.kinematics.joint_names(),
+            servo_pose: platform.lead_compensation.is_some(),
+        };
+        motion_client::csv::write_header(&mut out, &layout)?;
         for c in &driven.answers {
-            motion_client::csv::write_row(&mut out, c)?;
+            motion_client::csv::write_row(&mut out, &layout, c)?;
         }
         std::io::Write::flush(&mut out)?;
     }

@@ -6,4 +6,4 @@ pub mod read;
 pub mod write;
 
 pub use read::{CsvError, CsvStates};
-pub use write::{HEADER, write_header, write_header_with_joints, write_row};
+pub use write::{HEADER, Layout, write_header, write_row};

@@ -90,14 +90,18 @@ pub fn select(samples: Vec<Sample>, selection: &Selection) -> Vec<Sample> {
         .collect()
 }
 
-/// The CSV header for samples with `legs` leg lengths and `joints` other joint positions.
-fn header(legs: usize, joints: usize) -> String {
+/// The CSV header for samples with `legs` leg lengths and `joints` other joint positions, and
+/// the servo pose when `servo`.
+fn header(servo: bool, legs: usize, joints: usize) -> String {
     let mut h = String::from(
         "time_s,seq,phase,rejected,\
          vehicle_fx_mps2,vehicle_fy_mps2,vehicle_fz_mps2,vehicle_p_radps,vehicle_q_radps,vehicle_r_radps,\
-         simulated_fx_mps2,simulated_fy_mps2,simulated_fz_mps2,simulated_p_radps,simulated_q_radps,simulated_r_radps,\
+         simulated_time_s,simulated_fx_mps2,simulated_fy_mps2,simulated_fz_mps2,simulated_p_radps,simulated_q_radps,simulated_r_radps,\
          x_m,y_m,z_m,roll_rad,pitch_rad,yaw_rad",
     );
+    if servo {
+        h.push_str(",servo_x_m,servo_y_m,servo_z_m,servo_roll_rad,servo_pitch_rad,servo_yaw_rad");
+    }
     for i in 1..=legs {
         let _ = write!(h, ",leg{i}_m");
     }
@@ -108,15 +112,18 @@ fn header(legs: usize, joints: usize) -> String {
     h
 }
 
-/// Samples as CSV: vehicle columns are empty where the command answered no state (parking).
+/// Samples as CSV: vehicle columns are empty where the command answered no state (parking);
+/// the servo pose's columns (lead compensation) come after the pose when any sample has one, and
+/// the legs or joints are those sent (of the servo pose where there is one).
 pub fn to_csv(samples: &[Sample]) -> String {
+    let servo = samples.iter().any(|s| s.servo_pose.is_some());
     let legs = samples.iter().map(|s| s.legs_m.len()).max().unwrap_or(0);
     let joints = samples
         .iter()
         .map(|s| s.joint_positions.len())
         .max()
         .unwrap_or(0);
-    let mut out = header(legs, joints);
+    let mut out = header(servo, legs, joints);
     for s in samples {
         let _ = write!(
             out,
@@ -140,6 +147,7 @@ pub fn to_csv(samples: &[Sample]) -> String {
         }
         let simulated = &s.simulated;
         let pose = &s.pose;
+        let _ = write!(out, ",{}", s.simulated_time_s);
         for x in simulated
             .specific_force_mps2
             .iter()
@@ -148,6 +156,16 @@ pub fn to_csv(samples: &[Sample]) -> String {
             .chain(&pose.attitude_rad)
         {
             let _ = write!(out, ",{x}");
+        }
+        if servo {
+            match &s.servo_pose {
+                Some(p) => {
+                    for x in p.position_m.iter().chain(&p.attitude_rad) {
+                        let _ = write!(out, ",{x}");
+                    }
+                }
+                None => out.push_str(",,,,,,"),
+            }
         }
         for (values, count) in [(&s.legs_m, legs), (&s.joint_positions, joints)] {
             for i in 0..count {
@@ -180,13 +198,39 @@ mod tests {
                 specific_force_mps2: [0.0, 0.0, -9.8],
                 angular_velocity_radps: [0.0; 3],
             },
+            simulated_time_s: 0.995,
             pose: Pose {
                 position_m: [0.1, 0.2, 0.3],
                 attitude_rad: [0.01, 0.02, 0.03],
             },
+            servo_pose: None,
             legs_m,
             joint_positions,
         }
+    }
+
+    /// With lead compensation the servo pose sent has its own named columns after the pose,
+    /// before the legs (which are the servo pose's).
+    #[test]
+    fn the_servo_pose_gets_named_columns() {
+        let mut s = sample(vec![1.6; 6], vec![]);
+        s.servo_pose = Some(Pose {
+            position_m: [0.11, 0.2, 0.3],
+            attitude_rad: [0.01, 0.025, 0.03],
+        });
+        let csv = to_csv(&[s]);
+        let (header, row) = csv.split_once('\n').expect("two lines");
+        assert!(
+            header.ends_with(
+                ",yaw_rad,servo_x_m,servo_y_m,servo_z_m,servo_roll_rad,servo_pitch_rad,\
+                 servo_yaw_rad,leg1_m,leg2_m,leg3_m,leg4_m,leg5_m,leg6_m"
+            ),
+            "{header}"
+        );
+        assert!(
+            row.ends_with(",0.03,0.11,0.2,0.3,0.01,0.025,0.03,1.6,1.6,1.6,1.6,1.6,1.6\n"),
+            "{row}"
+        );
     }
 
     /// A gimbal platform's samples carry its joints as `joint1..joint6`; a hexapod's its legs.

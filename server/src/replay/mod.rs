@@ -67,7 +67,8 @@ pub fn replay_csv(
 ) -> Result<FidelityReport, ReplayError> {
     let mut states = CsvStates::new(input)?;
     let mut out = std::io::BufWriter::new(output);
-    csv::write_header_with_joints(&mut out, session.joint_names()).map_err(ReplayError::Output)?;
+    let layout = session.csv_layout();
+    csv::write_header(&mut out, &layout).map_err(ReplayError::Output)?;
     while let Some((line, state)) = states.next_state()? {
         // A replay never parks (no watchdog, and consecutive refusals are only reported).
         let Some(outcome) = session.on_sample(sample_from_wire(&state)) else {
@@ -76,8 +77,12 @@ pub fn replay_csv(
         if let Some(reason) = &outcome.command.command.rejection {
             on_refused(line, reason);
         }
-        csv::write_row(&mut out, &command_to_wire(state.seq, &outcome.command))
-            .map_err(ReplayError::Output)?;
+        csv::write_row(
+            &mut out,
+            &layout,
+            &command_to_wire(state.seq, &outcome.command),
+        )
+        .map_err(ReplayError::Output)?;
     }
     out.flush().map_err(ReplayError::Output)?;
     Ok(session.report())

@@ -19,7 +19,10 @@
 //! allowed step is allowed, and by induction from neutral at rest every command can brake. When
 //! the per-DOF step is not allowed, it is blended toward the braking step by the largest allowed
 //! fraction (bisection), which keeps every per-DOF limit (the allowed velocities of each axis
-//! form an interval). Only if even braking were refused (rounding at the boundary) does the
+//! form an interval); then each DOF in turn (x … yaw) takes as much more of its own step as the
+//! legs allow, so a DOF whose move relieves the legs goes on while one that would press a leg
+//! further waits — one fraction for all would stop them all, and a platform at the stroke with
+//! its washout asking the way back would never move again. Only if even braking were refused (rounding at the boundary) does the
 //! envelope fall back to the braking step itself while its legs are in their stroke, else to
 //! stopping where the command is (a pose that was allowed) — a last resort no test reaches.
 //!
@@ -62,6 +65,10 @@ impl LimitFlags {
 
 /// Bisection steps when blending a refused step toward braking: λ to 2⁻²⁰ ≈ 1e-6.
 const BLEND_BISECTION_STEPS: u32 = 20;
+
+/// Bisection steps of each DOF's own share after the common blend: to 2⁻¹² ≈ 2.4e-4 of what is
+/// left of its step (the common blend already took the bulk).
+const DOF_BISECTION_STEPS: u32 = 12;
 
 /// One step's command from the envelope.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -228,6 +235,30 @@ impl Envelope {
                 refused = mid;
             }
         }
-        blend(allowed)
+        let mut chosen = blend(allowed);
+        for i in 0..6 {
+            let with = |share: f64| {
+                let mut moves = chosen;
+                let (b, c) = (&braking[i], &candidate[i]);
+                moves[i] =
+                    self.axes[i].moving_at(b.velocity + share * (c.velocity - b.velocity), dt);
+                moves
+            };
+            if self.legs_can_brake(hexapod, &with(1.0), dt) {
+                chosen = with(1.0);
+                continue;
+            }
+            let (mut low, mut high) = (allowed, 1.0_f64);
+            for _ in 0..DOF_BISECTION_STEPS {
+                let mid = 0.5 * (low + high);
+                if self.legs_can_brake(hexapod, &with(mid), dt) {
+                    low = mid;
+                } else {
+                    high = mid;
+                }
+            }
+            chosen = with(low);
+        }
+        chosen
     }
 }
