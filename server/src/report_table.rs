@@ -9,8 +9,15 @@ pub fn render(r: &FidelityReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "samples {}  accepted {}  rejected {}  limited {} (actuator stroke {})  duration {:.2} s",
-        r.samples, r.accepted, r.rejected, r.limited, r.limited_by_actuator_stroke, r.duration_s
+        "samples {}  accepted {}  rejected {}  limited {} = {:.1}% (actuator stroke {})  \
+         duration {:.2} s",
+        r.samples,
+        r.accepted,
+        r.rejected,
+        r.limited,
+        100.0 * r.limited_fraction,
+        r.limited_by_actuator_stroke,
+        r.duration_s
     );
     let _ = writeln!(s, "PI1 {:.4}  PI2 {:.4}", r.pi1, r.pi2);
     let _ = writeln!(
@@ -42,12 +49,31 @@ pub fn render(r: &FidelityReport) -> String {
         let _ = write!(s, "  {} {:.0}%", d.dof, d.percent_of_limit);
     }
     s.push('\n');
+    if !r.limits.is_empty() {
+        let _ = writeln!(
+            s,
+            "{:<16}{:>10}{:>12}{:>12}{:>12}",
+            "limited", "rows %", "peak pos %", "peak vel %", "peak acc %"
+        );
+        for l in &r.limits {
+            let _ = writeln!(
+                s,
+                "{:<16}{:>10.1}{:>12.0}{:>12.0}{:>12.0}",
+                l.coordinate,
+                100.0 * l.limited_fraction,
+                l.peak_position_percent,
+                l.peak_velocity_percent,
+                l.peak_acceleration_percent
+            );
+        }
+    }
     s
 }
 
 /// Renders several reports side by side, one column per configuration (`motion-server
-/// compare`): PI1 and PI2, limited samples, RMS error and time above threshold per channel (raw
-/// and perceived through the vestibular models), and workspace use per DOF.
+/// compare`): PI1 and PI2, limited samples and their fraction, RMS error and time above threshold
+/// per channel (raw and perceived through the vestibular models), workspace use per DOF, and per
+/// limited coordinate the fraction of rows limited and the peak use of each of its limits.
 pub fn compare(names: &[String], reports: &[FidelityReport]) -> String {
     let width = names.iter().map(|n| n.len() + 2).max().unwrap_or(0).max(12);
     let mut s = String::new();
@@ -74,6 +100,13 @@ pub fn compare(names: &[String], reports: &[FidelityReport]) -> String {
     row(
         "limited samples",
         reports.iter().map(|r| r.limited.to_string()).collect(),
+    );
+    row(
+        "limited %",
+        reports
+            .iter()
+            .map(|r| format!("{:.1}", 100.0 * r.limited_fraction))
+            .collect(),
     );
     let channels = reports.first().map_or(0, |r| r.channels.len());
     for k in 0..channels {
@@ -115,6 +148,44 @@ pub fn compare(names: &[String], reports: &[FidelityReport]) -> String {
                 .iter()
                 .map(|r| format!("{:.0}", r.workspace[k].percent_of_limit))
                 .collect(),
+        );
+    }
+    // The same platform, so the same coordinates, in every column.
+    let coordinates = reports.first().map_or(0, |r| r.limits.len());
+    for k in 0..coordinates {
+        let name = &reports[0].limits[k].coordinate;
+        let of = |f: fn(&motion_cueing::fidelity::LimitUse) -> f64| -> Vec<String> {
+            reports
+                .iter()
+                .map(|r| {
+                    r.limits
+                        .get(k)
+                        .map_or_else(String::new, |l| format!("{:.0}", f(l)))
+                })
+                .collect()
+        };
+        row(
+            &format!("limited {name} %"),
+            reports
+                .iter()
+                .map(|r| {
+                    r.limits.get(k).map_or_else(String::new, |l| {
+                        format!("{:.1}", 100.0 * l.limited_fraction)
+                    })
+                })
+                .collect(),
+        );
+        row(
+            &format!("peak {name} pos %"),
+            of(|l| l.peak_position_percent),
+        );
+        row(
+            &format!("peak {name} vel %"),
+            of(|l| l.peak_velocity_percent),
+        );
+        row(
+            &format!("peak {name} acc %"),
+            of(|l| l.peak_acceleration_percent),
         );
     }
     s

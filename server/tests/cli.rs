@@ -139,6 +139,22 @@ fn replay_writes_commands_and_the_report() {
     assert!(json["pi1"].as_f64().is_some_and(|v| v > 0.0));
     assert_eq!(json["channels"].as_array().map(Vec::len), Some(6));
     assert_eq!(json["workspace"].as_array().map(Vec::len), Some(6));
+    // Per limited coordinate: how often limited, and the peak use of each limit, in the JSON and
+    // the table on stderr.
+    let limits = json["limits"].as_array().expect("limits");
+    assert_eq!(limits.len(), 6);
+    assert_eq!(limits[4]["coordinate"], "pitch");
+    assert!(limits.iter().all(|l| {
+        l["peak_acceleration_percent"]
+            .as_f64()
+            .is_some_and(|v| (0.0..=100.0 * (1.0 + 1e-6)).contains(&v))
+    }));
+    assert!(
+        json["limited_fraction"]
+            .as_f64()
+            .is_some_and(|f| (0.0..=1.0).contains(&f))
+    );
+    assert!(stderr(&o).contains("peak acc %"), "{}", stderr(&o));
 }
 
 /// `motion-server replay` of a bundled maneuver through `cueing` on `platform`: the CSV's header
@@ -746,6 +762,9 @@ fn compare_puts_the_recorded_washout_and_others_side_by_side() {
         "above threshold p s",
         "perceived above p s",
         "workspace pitch %",
+        "limited %",
+        "limited roll %",
+        "peak pitch acc %",
     ] {
         assert!(
             table.lines().any(|l| l.starts_with(label)),
