@@ -31,7 +31,6 @@
 //! the target's own (pass-through, bit for bit). Rejoining after a limit is the same law, so the
 //! positions stay as smooth as the limits say whichever way the axis came back.
 
-use crate::frames::nearest_turn;
 use crate::platform::CoordinateLimits;
 
 /// The share of the acceleration limit the axis spends closing a gap to its target; the rest is
@@ -95,12 +94,16 @@ impl Axis {
         self.desired + self.desired_velocity * h
     }
 
-    /// Neutral, by whole turns nearest to where the axis is for one that turns without end.
+    /// Neutral, by whole turns nearest to where the axis is for one that turns without end: the
+    /// neutral plus a whole number of turns, so that once the axis is there the target is where
+    /// it is, bit for bit (parking ends).
     pub fn neutral_target(&self) -> f64 {
-        if self.limits.is_endless() {
-            nearest_turn(self.limits.neutral, self.position)
+        let l = &self.limits;
+        if l.is_endless() {
+            let turns = ((self.position - l.neutral) / std::f64::consts::TAU).round();
+            l.neutral + turns * std::f64::consts::TAU
         } else {
-            self.limits.neutral
+            l.neutral
         }
     }
 
@@ -342,6 +345,43 @@ mod tests {
                 axis.commit(&m, 100.0, h);
             }
             assert_eq!(axis.velocity, 0.0, "stopped");
+        }
+    }
+
+    /// An axis that turns without end parks to the neutral nearest by whole turns, and ends
+    /// there: wound any number of turns, the target is a fixed point once reached.
+    #[test]
+    fn an_endless_axis_parks_by_whole_turns_and_ends() {
+        let endless = CoordinateLimits {
+            lo: f64::NEG_INFINITY,
+            hi: f64::INFINITY,
+            neutral: 0.0,
+            velocity: 2.7,
+            acceleration: 1.6,
+        };
+        for turns in [-21.0, -5.0, 1.0, 6.0, 20.0, 1000.0] {
+            let mut axis = Axis::new(endless);
+            axis.position = turns * std::f64::consts::TAU + 0.4;
+            axis.desired = axis.position;
+            let h = 0.01;
+            let mut steps = 0;
+            while !axis.is_at_neutral() {
+                steps += 1;
+                assert!(
+                    steps < 1000,
+                    "{turns} turns: never parked, at {}",
+                    axis.position
+                );
+                let target = axis.neutral_target();
+                let (m, _) = axis.track(target, h);
+                axis.commit(&m, target, h);
+            }
+            let expected = turns * std::f64::consts::TAU;
+            assert!(
+                (axis.position - expected).abs() < 1e-9,
+                "{turns}: {}",
+                axis.position
+            );
         }
     }
 }
