@@ -185,12 +185,24 @@ pub struct SessionCore {
 }
 
 impl SessionCore {
-    /// A session at neutral, engaging.
+    /// A session at neutral, engaging. Its parking ticks, `1/nominal_rate` apart, must be steps
+    /// the cueing configuration's input bounds accept (the envelope takes them like samples').
     pub fn new(
         cueing: &CueingConfig,
         platform: &PlatformConfig,
         params: SessionParams,
     ) -> Result<Self, motion_cueing::ConfigError> {
+        let bounds = cueing.input_bounds();
+        let tick = 1.0 / params.nominal_rate_hz;
+        if !(bounds.min_dt_s..=bounds.max_dt_s).contains(&tick) {
+            return Err(motion_cueing::ConfigError::Inconsistent {
+                key: "nominal_rate_hz".into(),
+                message: format!(
+                    "{} Hz parks in ticks of {tick} s, outside the input bounds' steps [{}, {}] s",
+                    params.nominal_rate_hz, bounds.min_dt_s, bounds.max_dt_s
+                ),
+            });
+        }
         Ok(Self {
             params,
             engine: Engine::new(cueing, platform)?,
@@ -290,7 +302,7 @@ impl SessionCore {
         }
         let dt = 1.0 / self.params.nominal_rate_hz;
         let time_s = self.engine.last_command().time_s + dt;
-        let command = self.engine.park(time_s, dt);
+        let command = self.engine.park(time_s);
         if self.engine.is_at_neutral() {
             self.phase = Phase::Parked;
         }
@@ -380,6 +392,36 @@ mod tests {
         s.specific_force.x = 2.0;
         s.angular_velocity.x = 0.1;
         s
+    }
+
+    /// Parking ticks the input bounds would refuse could never park: refused at the start,
+    /// naming the rate and the bounds.
+    #[test]
+    fn a_rate_whose_parking_ticks_the_bounds_refuse_is_refused() {
+        let cueing = CueingConfig::from_toml(&format!(
+            "{}\n[input]\nmax_dt_s = 0.05\n",
+            find(PresetKind::Cueing, "moog-mb-e").expect("preset").toml
+        ))
+        .expect("valid");
+        let platform = PlatformConfig::from_toml(
+            find(PresetKind::Platform, "stewart-utias")
+                .expect("preset")
+                .toml,
+        )
+        .expect("valid");
+        let params = SessionParams {
+            nominal_rate_hz: 10.0,
+            ..SessionParams::default()
+        };
+        let err = SessionCore::new(&cueing, &platform, params)
+            .err()
+            .expect("refused")
+            .to_string();
+        assert_eq!(
+            err,
+            "nominal_rate_hz: 10 Hz parks in ticks of 0.1 s, outside the input bounds' steps \
+             [0.0001, 0.05] s"
+        );
     }
 
     #[test]

@@ -103,6 +103,8 @@ pub struct Engine {
     washout: Box<dyn Washout>,
     placement: Placement,
     envelope: Envelope,
+    /// The servo pose's own envelope, on a platform with lead compensation.
+    servo_envelope: Option<Envelope>,
     platform: Platform,
     cue_model: CueModel,
     fidelity: FidelityAccumulator,
@@ -120,6 +122,7 @@ impl Engine {
         let cue_model = CueModel::new(platform.pilot_head_m, 0.0);
         let neutral = [0.0; 6];
         let envelope = Envelope::new(&platform);
+        let servo_envelope = platform.lead_compensation.map(|_| Envelope::new(&platform));
         let last = Command {
             time_s: 0.0,
             pose: neutral,
@@ -137,6 +140,7 @@ impl Engine {
             washout,
             placement,
             envelope,
+            servo_envelope,
             fidelity: FidelityAccumulator::new(
                 &platform.limits,
                 platform.kinematics.coordinate_names(),
@@ -183,7 +187,7 @@ impl Engine {
                     .placement
                     .reference_pose(&blend.apply(&at_washout_point));
                 let e = self.envelope.step(&desired, dt_s, &self.platform);
-                self.command(sample.time_s, &e, None)
+                self.command(sample.time_s, dt_s, &e, None)
             }
         };
         self.fidelity.observe(&Observation {
@@ -211,7 +215,7 @@ impl Engine {
             (Some(before), Some(after)) if coasts && after > before => {
                 let dt_s = after - before;
                 let e = self.envelope.coast(dt_s, &self.platform);
-                self.last = self.command(after, &e, Some(reason));
+                self.last = self.command(after, dt_s, &e, Some(reason));
                 self.last
             }
             (_, Some(after)) => self.repeated(after, reason),
@@ -232,17 +236,27 @@ impl Engine {
         }
     }
 
-    /// The command for an envelope step ending at `time_s`: the servo pose with the platform's
-    /// lead compensation, the joints of what is sent, the cues (those of the previous command's
+    /// The command for an envelope step of `dt_s` ending at `time_s`: the servo pose with the
+    /// platform's lead compensation (its own envelope tracking eq. A.1's target, so it stays
+    /// inside the limits), the joints of what is sent, the cues (those of the previous command's
     /// instant, which the fidelity report compares).
-    fn command(&mut self, time_s: f64, e: &Enveloped, rejection: Option<RejectReason>) -> Command {
-        let servo_pose = self
-            .platform
-            .servo_pose(&e.pose, &e.velocity, &e.acceleration);
-        let joints = match &servo_pose {
-            Some(servo) => self.platform.kinematics.joints(servo),
-            None => e.joints,
+    fn command(
+        &mut self,
+        time_s: f64,
+        dt_s: f64,
+        e: &Enveloped,
+        rejection: Option<RejectReason>,
+    ) -> Command {
+        let servo = match (
+            &mut self.servo_envelope,
+            self.platform
+                .lead_target(&e.pose, &e.velocity, &e.acceleration),
+        ) {
+            (Some(envelope), Some(target)) => Some(envelope.step(&target, dt_s, &self.platform)),
+            _ => None,
         };
+        let joints = servo.as_ref().map_or(e.joints, |s| s.joints);
+        let servo_pose = servo.map(|s| s.pose);
         self.fidelity.note_limits(&e.use_of_limits);
         let cues = self
             .cue_model
@@ -262,25 +276,41 @@ impl Engine {
         }
     }
 
-    /// One parking step of `dt_s` ending at `time_s`: the envelope brings the platform back to
-    /// neutral inside its limits, with no sample (the washout is not stepped and the fidelity
-    /// report counts no sample).
-    pub fn park(&mut self, time_s: f64, dt_s: f64) -> Command {
+    /// One parking step ending at `time_s`: the envelope brings the platform back to neutral
+    /// inside its limits, with no sample (the washout is not stepped and the fidelity report
+    /// counts no sample). The step must be one a sample could make — `time_s` after the last
+    /// command by a step the input bounds accept — or the command in force is repeated; a sample
+    /// after parking is judged from the last parking step.
+    pub fn park(&mut self, time_s: f64) -> Command {
+        let dt_s = time_s - self.last.time_s;
+        if !self.validator.accepts_step(dt_s) {
+            return self.last;
+        }
+        self.validator.advance_to(time_s);
         let e = self.envelope.park(dt_s, &self.platform);
-        self.last = self.command(time_s, &e, None);
+        self.last = self.command(time_s, dt_s, &e, None);
         self.last
     }
 
     /// An upper bound on how long parking at steps of `dt_s` takes from any state the envelope
     /// allows, s ([`Envelope::parking_bound_s`]).
     pub fn parking_bound_s(&self, dt_s: f64) -> f64 {
-        self.envelope.parking_bound_s(dt_s)
+        // The servo pose parks after the pose at worst: its target is still once the pose is.
+        let servo = self
+            .servo_envelope
+            .as_ref()
+            .map_or(0.0, |s| s.parking_bound_s(dt_s));
+        self.envelope.parking_bound_s(dt_s) + servo
     }
 
     /// True when the platform is at neutral and at rest (a joint that turns without end, by
-    /// whole turns).
+    /// whole turns), and so is the servo pose where there is one.
     pub fn is_at_neutral(&self) -> bool {
         self.envelope.is_at_neutral()
+            && self
+                .servo_envelope
+                .as_ref()
+                .is_none_or(Envelope::is_at_neutral)
     }
 
     /// The last command that answered an accepted sample or a parking step.

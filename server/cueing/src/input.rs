@@ -137,9 +137,17 @@ impl Validator {
         self.previous_time_s
     }
 
-    /// The largest accepted step, s.
-    pub fn max_dt_s(&self) -> f64 {
-        self.bounds.max_dt_s
+    /// Moves the time reference to `time_s` (a parking step the engine took on its own clock),
+    /// so a later sample is stepped from there, and an earlier one refused.
+    pub fn advance_to(&mut self, time_s: f64) {
+        self.previous_time_s = Some(time_s);
+    }
+
+    /// True for a step inside `[min_dt_s, max_dt_s]`, to the same rounding tolerance as a
+    /// sample's.
+    pub fn accepts_step(&self, dt_s: f64) -> bool {
+        dt_s >= self.bounds.min_dt_s * (1.0 - BOUND_ROUNDING)
+            && dt_s <= self.bounds.max_dt_s * (1.0 + BOUND_ROUNDING)
     }
 
     /// Checks a sample. `Ok(None)` for the first sample (nothing to step from), `Ok(Some(dt))`

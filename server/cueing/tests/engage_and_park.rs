@@ -121,7 +121,7 @@ fn parking_returns_exactly_to_neutral_inside_the_envelope() {
     let mut previous_step = 0.005;
     for step in 1..=1000 {
         t += dt;
-        let c = engine.park(t, dt);
+        let c = engine.park(t);
         inside(&engine, &c);
         // The reported motion is the pose's own: velocity over the step, second difference.
         for i in 0..6 {

@@ -48,7 +48,7 @@ fn park(engine: &mut Engine, audit: &mut Audit) -> f64 {
             "not parked within {bound} s"
         );
         t += dt;
-        let c = engine.park(t, dt);
+        let c = engine.park(t);
         judge(audit, &c);
     }
     f64::from(ticks) * dt
@@ -283,5 +283,46 @@ fn irregular_steps_keep_every_difference_inside() {
             limited > 100,
             "{cueing} on {platform}: limited on {limited} rows"
         );
+    }
+}
+
+/// (7) Parking from the legs' stroke in a corner stays within the stated bound at any tick: the
+/// classical washout blasts the Langley VMS into a corner for 0.3 s and coasts there on refused
+/// samples, then parks. The legs' first box bound never credited the DOFs that relieve them, and
+/// yaw, which sets the bound, was served last: parking took 1.8× the bound at 0.1 ms ticks.
+#[test]
+fn parking_from_the_stroke_stays_within_the_bound_at_any_tick() {
+    for tick in [0.01, 0.001, 0.0001] {
+        let mut engine = engine("classical-third-order", "langley-vms");
+        let mut audit = Audit::new(engine.platform(), 0.1);
+        let mut t = 0.0;
+        for _ in 0..60 {
+            t += 0.005;
+            let mut s = VehicleSample::at_rest(t);
+            s.specific_force = [-20.0, -20.0, -15.81].into();
+            s.angular_velocity = [-1.0, -1.0, -1.0].into();
+            judge(&mut audit, &engine.step(&s));
+        }
+        for _ in 0..200 {
+            t += 0.1;
+            let mut s = VehicleSample::at_rest(t);
+            s.specific_force.x = f64::NAN;
+            judge(&mut audit, &engine.step(&s));
+        }
+        let bound = engine.parking_bound_s(tick);
+        let mut ticks = 0u32;
+        let mut stroke_limited = 0u32;
+        while !engine.is_at_neutral() {
+            ticks += 1;
+            assert!(
+                f64::from(ticks) * tick <= bound,
+                "tick {tick}: not parked within {bound} s"
+            );
+            t += tick;
+            let c = engine.park(t);
+            stroke_limited += u32::from(c.flags.contains(64));
+            judge(&mut audit, &c);
+        }
+        assert!(stroke_limited > 0, "tick {tick}: started at the stroke");
     }
 }

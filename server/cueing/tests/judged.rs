@@ -44,8 +44,8 @@ const HEXAPODS_AND_SERIAL: &[&str] = &[
 /// Engage time of a session by default, s.
 const ENGAGE_S: f64 = 2.0;
 
-/// Parking tick, s (a session's default 100 Hz).
-const PARK_DT_S: f64 = 0.01;
+/// Parking ticks, s: a session's default 100 Hz, and its fastest and slowest (10 kHz, 10 Hz).
+const PARK_TICKS_S: [f64; 4] = [0.01, 0.0001, 0.001, 0.1];
 
 /// Largest accepted step of the presets' input bounds, s.
 const MAX_STEP_S: f64 = 0.1;
@@ -156,9 +156,14 @@ struct Flight {
 }
 
 /// Flies `samples` as a session does (engaging over [`ENGAGE_S`] of sample time from the first
-/// accepted sample), then parks; every command judged. Parking must end at neutral within the
-/// envelope's stated bound.
-fn fly(cueing: &str, platform: &str, samples: &[VehicleSample]) -> Result<Flight, String> {
+/// accepted sample), then parks at ticks of `park_dt_s`; every command judged. Parking must end
+/// at neutral within the envelope's stated bound.
+fn fly(
+    cueing: &str,
+    platform: &str,
+    samples: &[VehicleSample],
+    park_dt_s: f64,
+) -> Result<Flight, String> {
     let mut engine = engine(cueing, platform);
     let mut audit = Audit::new(engine.platform(), MAX_STEP_S);
     let mut reported = Reported {
@@ -191,19 +196,19 @@ fn fly(cueing: &str, platform: &str, samples: &[VehicleSample]) -> Result<Flight
             samples.len()
         ));
     }
-    let bound = engine.parking_bound_s(PARK_DT_S);
+    let bound = engine.parking_bound_s(park_dt_s);
     let mut t = engine.last_command().time_s;
     let mut ticks = 0u32;
     while !engine.is_at_neutral() {
         ticks += 1;
-        if f64::from(ticks) * PARK_DT_S > bound {
+        if f64::from(ticks) * park_dt_s > bound {
             return Err(format!(
                 "not parked within the bound {bound:.2} s: {:?}",
                 engine.last_command().pose
             ));
         }
-        t += PARK_DT_S;
-        let c = engine.park(t, PARK_DT_S);
+        t += park_dt_s;
+        let c = engine.park(t);
         audit
             .check(&sent(&c))
             .map_err(|v| format!("parking: {v}"))?;
@@ -376,7 +381,7 @@ fn every_washout_on_every_platform_stays_inside_on_every_maneuver() {
     for (cueing, platforms) in PAIRS {
         for platform in *platforms {
             for (name, samples) in &maneuvers {
-                match fly(cueing, platform, samples) {
+                match fly(cueing, platform, samples, PARK_TICKS_S[0]) {
                     Ok(flight) => {
                         judged += flight.commands;
                         if *name == "random walk then rest" {
@@ -460,17 +465,19 @@ fn pair() -> impl Strategy<Value = (&'static str, &'static str)> {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 1024, ..ProptestConfig::default() })]
 
     /// Whatever arrives — NaN, ±Inf, huge values, repeated, backward, jumping and too-close
     /// times, steps anywhere in the accepted range — every command is inside, and parking from
-    /// wherever the input left the platform ends at neutral within the stated bound.
+    /// wherever the input left the platform, at any tick a session may park at, ends at neutral
+    /// within the stated bound.
     #[test]
     fn whatever_arrives_every_command_is_inside_and_parking_ends_at_neutral(
         samples in samples(),
         (cueing, platform) in pair(),
+        park_dt_s in proptest::sample::select(PARK_TICKS_S.to_vec()),
     ) {
-        if let Err(e) = fly(cueing, platform, &samples) {
+        if let Err(e) = fly(cueing, platform, &samples, park_dt_s) {
             return Err(TestCaseError::fail(format!("{cueing} on {platform}: {e}")));
         }
     }

@@ -37,6 +37,13 @@ use crate::platform::CoordinateLimits;
 /// left for the target's own motion.
 pub const TRACKING_SHARE: f64 = 0.5;
 
+/// Travel kept back from each end by the braking boundary, m or rad. Each step re-derives the
+/// velocity from rounded positions, so the braking invariant drifts by about an ulp of the
+/// position per step (1e-13 m, seen over the 20,000 steps a full-stroke brake takes at 0.1 ms):
+/// unchecked, it reached the end of the travel and emptied the allowed interval. 10 nm covers
+/// braking at 0.1 ms steps for far longer than any preset takes to stop.
+pub const BRAKING_MARGIN: f64 = 1e-8;
+
 /// A candidate step: the position at its end and the segment's velocity.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Move {
@@ -65,7 +72,8 @@ pub struct Axis {
     /// Duration of the last segment; `None` at rest since the start, when the first step is
     /// judged against a rest segment as long as itself.
     step_s: Option<f64>,
-    /// Where the target was at the last point.
+    /// Where the target was at the last point (by the same whole turns as `position` for an
+    /// endless axis).
     desired: f64,
     /// The target's velocity over its last step (for coasting).
     desired_velocity: f64,
@@ -117,13 +125,17 @@ impl Axis {
         let l = &self.limits;
         let change = l.acceleration * 0.5 * (self.step_s.unwrap_or(h) + h);
         let upper = l.velocity.min(self.velocity + change).min(approach_speed(
-            l.hi - self.position,
+            l.hi - BRAKING_MARGIN - self.position,
             l.acceleration,
             h,
         ));
         let lower = (-l.velocity)
             .max(self.velocity - change)
-            .max(-approach_speed(self.position - l.lo, l.acceleration, h));
+            .max(-approach_speed(
+                self.position - l.lo - BRAKING_MARGIN,
+                l.acceleration,
+                h,
+            ));
         (lower, upper)
     }
 
@@ -181,7 +193,9 @@ impl Axis {
         (speed * speed / (2.0 * a)).copysign(m.velocity)
     }
 
-    /// Takes the step `m` of `h` with the target at `desired`.
+    /// Takes the step `m` of `h` with the target at `desired`. An axis that turns without end is
+    /// then moved back by whole turns, target too, to within half a turn of 0: its differences
+    /// keep the precision of a small angle however many turns it has made.
     pub fn commit(&mut self, m: &Move, desired: f64, h: f64) -> Committed {
         let velocity = (m.position - self.position) / h;
         let acceleration = (velocity - self.velocity) / (0.5 * (self.step_s.unwrap_or(h) + h));
@@ -190,10 +204,23 @@ impl Axis {
         self.position = m.position;
         self.velocity = velocity;
         self.step_s = Some(h);
+        if self.limits.is_endless() && self.position.abs() > std::f64::consts::PI {
+            let turns = std::f64::consts::TAU * (self.position / std::f64::consts::TAU).round();
+            self.position -= turns;
+            self.desired -= turns;
+        }
         Committed {
             velocity,
             acceleration,
         }
+    }
+
+    /// Roughly how long the axis still needs to reach `target` from where it is (gap at the top
+    /// speed, plus stopping from its speed), s: to rank the axes when they share what the legs
+    /// allow.
+    pub fn time_to_target_s(&self, target: f64) -> f64 {
+        let l = &self.limits;
+        (target - self.position).abs() / l.velocity + self.velocity.abs() / l.acceleration
     }
 
     /// An upper bound on how long parking at steps of `h` takes from any state the envelope
@@ -349,7 +376,8 @@ mod tests {
     }
 
     /// An axis that turns without end parks to the neutral nearest by whole turns, and ends
-    /// there: wound any number of turns, the target is a fixed point once reached.
+    /// there: wound any number of turns, the target is a fixed point once reached, and the axis
+    /// is kept within half a turn of 0.
     #[test]
     fn an_endless_axis_parks_by_whole_turns_and_ends() {
         let endless = CoordinateLimits {
@@ -376,10 +404,44 @@ mod tests {
                 let (m, _) = axis.track(target, h);
                 axis.commit(&m, target, h);
             }
-            let expected = turns * std::f64::consts::TAU;
+            // The nearest whole turn (the 0.4 rad back), kept within half a turn of 0.
+            assert_eq!(axis.position, 0.0, "{turns}: at {}", axis.position);
+            assert!(steps < 200, "{turns}: took {steps} steps for 0.4 rad");
+        }
+    }
+
+    /// Braking the whole stroke at 0.1 ms and 0.2 ms steps (the Ames generator's x drive: ±2.743
+    /// m, 4.298 m/s, 2.134 m/s²): the rounding of thousands of steps does not creep past the end
+    /// of the travel, so the second differences stay inside the limit all the way (it broke it by
+    /// 0.7 % at the stop without the margin).
+    #[test]
+    fn a_full_stroke_brake_at_the_finest_steps_stays_inside() {
+        let drive = CoordinateLimits {
+            lo: -2.743,
+            hi: 2.743,
+            neutral: 0.0,
+            velocity: 4.298,
+            acceleration: 2.134,
+        };
+        for h in [1e-4, 2e-4] {
+            let mut axis = Axis::new(drive);
+            let (mut w_prev, mut worst) = (0.0_f64, 0.0_f64);
+            for _ in 0..(6.0 / h) as u32 {
+                let before = axis.position;
+                let (m, _) = axis.track(1e3, h);
+                axis.commit(&m, 1e3, h);
+                let w = (axis.position - before) / h;
+                worst = worst.max((w - w_prev).abs() / h / drive.acceleration);
+                w_prev = w;
+                assert!(axis.position <= drive.hi, "{h}: {}", axis.position);
+            }
             assert!(
-                (axis.position - expected).abs() < 1e-9,
-                "{turns}: {}",
+                worst <= 1.0 + 1e-6,
+                "{h}: second difference {worst} of the limit"
+            );
+            assert!(
+                axis.position > drive.hi - 1e-6,
+                "{h}: reached the end: {}",
                 axis.position
             );
         }

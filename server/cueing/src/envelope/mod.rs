@@ -19,10 +19,11 @@
 //! allowed step is allowed, and by induction from neutral at rest every command can brake. When
 //! the per-DOF step is not allowed, it is blended toward the braking step by the largest allowed
 //! fraction (bisection), which keeps every per-DOF limit (the allowed velocities of each axis
-//! form an interval); then each DOF in turn (x … yaw) takes as much more of its own step as the
-//! legs allow, so a DOF whose move relieves the legs goes on while one that would press a leg
-//! further waits — one fraction for all would stop them all, and a platform at the stroke with
-//! its washout asking the way back would never move again. Only if even braking were refused (rounding at the boundary) does the
+//! form an interval); then each DOF in turn — the one with the most time still to go to its
+//! target first — takes as much more of its own step as the legs allow, so a DOF whose move
+//! relieves the legs goes on while one that would press a leg further waits (one fraction for
+//! all would stop them all, and a platform at the stroke with its washout asking the way back
+//! would never move again), and the DOF that sets how long parking takes is served first. Only if even braking were refused (rounding at the boundary) does the
 //! envelope fall back to the braking step itself while its legs are in their stroke, else to
 //! stopping where the command is (a pose that was allowed) — a last resort no test reaches.
 //!
@@ -158,7 +159,7 @@ impl Envelope {
             && !self.legs_can_brake(hexapod, &moves, dt)
         {
             flags.0 |= LimitFlags::ACTUATOR_STROKE;
-            moves = self.blended_toward_braking(hexapod, platform, &moves, dt);
+            moves = self.blended_toward_braking(hexapod, platform, &moves, desired, dt);
         }
         let mut use_of_limits = [[0.0; 3]; 6];
         for (i, axis) in self.axes.iter_mut().enumerate() {
@@ -187,6 +188,17 @@ impl Envelope {
         }
     }
 
+    /// The DOFs, the one with the most time still to go to its target first (ties by index): the
+    /// order in which they take what the legs let them, so the DOF that sets how long parking
+    /// takes is not the one left waiting.
+    fn longest_to_target_first(&self, desired: &Dof6) -> [usize; 6] {
+        let time_to_go: [f64; 6] =
+            std::array::from_fn(|i| self.axes[i].time_to_target_s(desired[i]));
+        let mut order = [0, 1, 2, 3, 4, 5];
+        order.sort_by(|&a, &b| time_to_go[b].total_cmp(&time_to_go[a]).then(a.cmp(&b)));
+        order
+    }
+
     /// True when braking every DOF from the step `moves` keeps every leg in its stroke.
     fn legs_can_brake(
         &self,
@@ -199,12 +211,14 @@ impl Envelope {
         hexapod.can_brake(&pose, &Attitude::new(&[pose[3], pose[4], pose[5]]), &travel)
     }
 
-    /// The refused step `candidate` blended toward braking by the largest allowed fraction.
+    /// The refused step `candidate` toward `desired` blended toward braking by the largest
+    /// allowed fraction, then each DOF's own share.
     fn blended_toward_braking(
         &self,
         hexapod: &crate::platform::stewart::Hexapod,
         platform: &Platform,
         candidate: &[Move; 6],
+        desired: &Dof6,
         dt: f64,
     ) -> [Move; 6] {
         let braking: [Move; 6] = std::array::from_fn(|i| self.axes[i].braking(dt));
@@ -236,7 +250,7 @@ impl Envelope {
             }
         }
         let mut chosen = blend(allowed);
-        for i in 0..6 {
+        for i in self.longest_to_target_first(desired) {
             let with = |share: f64| {
                 let mut moves = chosen;
                 let (b, c) = (&braking[i], &candidate[i]);

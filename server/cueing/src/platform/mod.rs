@@ -249,42 +249,17 @@ impl Platform {
         }
     }
 
-    /// The servo command for a commanded trajectory: with lead compensation
+    /// The servo command a commanded trajectory asks for: with lead compensation
     /// `y_c = a2·ÿ + a1·ẏ + y` per DOF (Schmidt & Conrad App. A, eq. A.1: the lead cancels the
     /// servo's lag so the cab follows `y`); `None` without it. Eq. A.1 is stated for the
     /// translational drives; on the rotations it applies to the Euler angles, which for a gimbal
-    /// cab approximates a lead on the gimbal angles near neutral.
-    ///
-    /// Not even the servo command leaves the travel: each DOF is clamped to its position limit,
-    /// and if the joints (legs, gimbals) cannot reach the result, the lead is scaled back by the
-    /// largest fraction they can (bisection from the commanded pose, which they always reach).
-    pub fn servo_pose(&self, pose: &Dof6, velocity: &Dof6, acceleration: &Dof6) -> Option<Dof6> {
+    /// cab approximates a lead on the gimbal angles near neutral. The engine sends it through an
+    /// envelope of its own, so what the servos get stays inside the limits too.
+    pub fn lead_target(&self, pose: &Dof6, velocity: &Dof6, acceleration: &Dof6) -> Option<Dof6> {
         let (a1, a2) = self.lead_compensation.as_ref()?;
-        let lead: Dof6 = std::array::from_fn(|i| a2[i] * acceleration[i] + a1[i] * velocity[i]);
-        let with = |fraction: f64| -> Dof6 {
-            std::array::from_fn(|i| {
-                let limit = self.limits.position[i];
-                (pose[i] + fraction * lead[i]).clamp(-limit, limit)
-            })
-        };
-        let reachable = |candidate: &Dof6| {
-            self.kinematics
-                .is_feasible(&self.kinematics.joints(candidate))
-        };
-        let full = with(1.0);
-        if reachable(&full) {
-            return Some(full);
-        }
-        let (mut low, mut high) = (0.0, 1.0);
-        for _ in 0..20 {
-            let mid = 0.5 * (low + high);
-            if reachable(&with(mid)) {
-                low = mid;
-            } else {
-                high = mid;
-            }
-        }
-        Some(with(low))
+        Some(std::array::from_fn(|i| {
+            pose[i] + a2[i] * acceleration[i] + a1[i] * velocity[i]
+        }))
     }
 }
 
@@ -306,8 +281,7 @@ mod tests {
     use super::*;
     use crate::presets::{PresetKind, find};
 
-    /// Eq. A.1 per DOF on the Ames generator with a lead on the longitudinal drive, and the clamp
-    /// at the 2.743 m travel.
+    /// Eq. A.1 per DOF on the Ames generator with a lead on the longitudinal drive.
     #[test]
     fn lead_compensation_adds_a2_acceleration_and_a1_velocity() {
         let text = find(PresetKind::Platform, "ames-aamg")
@@ -322,16 +296,11 @@ mod tests {
         let pose = [1.0, 0.5, 0.0, 0.1, 0.0, 0.0];
         let velocity = [2.0, 1.0, 0.0, 0.3, 0.0, 0.0];
         let acceleration = [1.5, 0.0, 0.0, 0.0, 0.0, 0.0];
-        let servo = platform
-            .servo_pose(&pose, &velocity, &acceleration)
+        let target = platform
+            .lead_target(&pose, &velocity, &acceleration)
             .expect("compensated");
-        assert_eq!(servo[0], 0.002 * 1.5 + 0.05 * 2.0 + 1.0);
-        assert_eq!(&servo[1..], &pose[1..], "no lead on the other DOF");
-        let near_limit = [2.7, 0.0, 0.0, 0.0, 0.0, 0.0];
-        let servo = platform
-            .servo_pose(&near_limit, &velocity, &acceleration)
-            .expect("compensated");
-        assert_eq!(servo[0], 2.743, "clamped to the travel");
+        assert_eq!(target[0], 0.002 * 1.5 + 0.05 * 2.0 + 1.0);
+        assert_eq!(&target[1..], &pose[1..], "no lead on the other DOF");
         let plain = Platform::new(
             &PlatformConfig::from_toml(
                 find(PresetKind::Platform, "ames-aamg")
@@ -340,6 +309,6 @@ mod tests {
             )
             .expect("valid"),
         );
-        assert_eq!(plain.servo_pose(&pose, &velocity, &acceleration), None);
+        assert_eq!(plain.lead_target(&pose, &velocity, &acceleration), None);
     }
 }

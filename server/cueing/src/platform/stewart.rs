@@ -17,6 +17,16 @@
 //! stroke may always move back — and additive along a braking path (the rest term of the whole
 //! box covers a step's rest, the change of the gradient over the step and the rest of the box
 //! left), which is the induction the envelope's braking rests on.
+//!
+//! That bound takes the worst first-order change and the worst rest apart, at different corners
+//! of the box, so a DOF that shortens a leg at its longest is never credited for it. When it
+//! refuses, the exact maximum of the same majorant over the box is taken instead: with
+//! `|Δ_i| = sign(Δ_i)·Δ_i` linear on the box the majorant
+//! `l + ∇l·Δ + ½·((Σ c_i·|Δ_i|)²/l_min + r·(Σ_rot |Δ_i|)²)` (`c_i` 1 or `r`) is convex there, so
+//! its maximum is at one of the box's 64 vertices, each a subset of the DOFs moved to the end of
+//! their travel. It is never above the first bound and still additive along a braking path (the
+//! same argument, vertex by vertex), so the induction holds; and it lets the legs relieved by
+//! parking move the platform off its stroke at speed.
 use nalgebra::Vector3;
 
 use crate::config::HexapodGeometry;
@@ -76,7 +86,8 @@ impl Hexapod {
 
     /// True when every leg stays inside its stroke while the DOFs move from `pose` (whose
     /// orientation is `attitude`) monotonically by at most `travel` (m, rad; its sign the
-    /// direction): the box bound of the module docs.
+    /// direction): the box bounds of the module docs, the quick one first, the vertices' when it
+    /// refuses.
     pub fn can_brake(&self, pose: &Dof6, attitude: &Attitude, travel: &Dof6) -> bool {
         let r = self.joint_radius_m;
         let rotation_travel: f64 = travel[3..].iter().map(|t| t.abs()).sum();
@@ -118,8 +129,40 @@ impl Hexapod {
                     shorter -= change;
                 }
             }
-            length + longer + rest <= self.leg_max_m && length - shorter - rest >= self.leg_min_m
+            if length + longer + rest <= self.leg_max_m && length - shorter - rest >= self.leg_min_m
+            {
+                return true;
+            }
+            let (up, down) = self.vertex_bounds(&gradient, travel);
+            length + up <= self.leg_max_m && length - down >= self.leg_min_m
         })
+    }
+
+    /// The exact maxima over the braking box's vertices of the majorant's lengthening and
+    /// shortening (module docs), for a leg with `gradient` in the pose.
+    fn vertex_bounds(&self, gradient: &[f64; 6], travel: &Dof6) -> (f64, f64) {
+        let r = self.joint_radius_m;
+        // Per subset of the DOFs (bit i: DOF i at the end of its travel): first-order change,
+        // joint travel Σ c_i·|Δ_i|, rotation Σ_rot |Δ_i|, built from the subset without its lowest
+        // bit.
+        let mut change = [0.0; 64];
+        let mut joint = [0.0; 64];
+        let mut rotation = [0.0; 64];
+        let (mut up, mut down) = (0.0_f64, 0.0_f64);
+        for subset in 1..64usize {
+            let i = subset.trailing_zeros() as usize;
+            let rest_of = subset & (subset - 1);
+            let t = travel[i].abs();
+            change[subset] = change[rest_of] + gradient[i] * travel[i];
+            joint[subset] = joint[rest_of] + if i < 3 { t } else { r * t };
+            rotation[subset] = rotation[rest_of] + if i < 3 { 0.0 } else { t };
+            let rest = 0.5
+                * (joint[subset] * joint[subset] / self.leg_min_m
+                    + r * rotation[subset] * rotation[subset]);
+            up = up.max(change[subset] + rest);
+            down = down.max(rest - change[subset]);
+        }
+        (up, down)
     }
 }
 
