@@ -326,3 +326,43 @@ fn parking_from_the_stroke_stays_within_the_bound_at_any_tick() {
         assert!(stroke_limited > 0, "tick {tick}: started at the stroke");
     }
 }
+
+/// (8) The finest steps a session may use: a violent random walk at 10 kHz (forces to ±55 m/s²,
+/// rates to ±5.5 rad/s, changed every 5 ms) on the Ames generator, the Langley VMS and Desdemona.
+/// Braking over a whole stroke at 0.1 ms steps let rounding creep past the end of the travel and
+/// broke the acceleration limit by up to 4 %.
+#[test]
+fn ten_kilohertz_keeps_every_difference_inside() {
+    for (cueing, platform) in [
+        ("coordinated-ames", "ames-aamg"),
+        ("moog-mb-e", "langley-vms"),
+        ("spherical-desdemona", "desdemona"),
+    ] {
+        let mut engine = engine(cueing, platform);
+        let mut audit = Audit::new(engine.platform(), 0.1);
+        let mut state = 100u64;
+        let mut next = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let (mut f, mut w) = ([0.0; 3], [0.0; 3]);
+        for k in 1..=150_000u32 {
+            if k % 50 == 0 {
+                for i in 0..3 {
+                    f[i] = (f[i] + 12.0 * next()).clamp(-55.0, 55.0);
+                    w[i] = (w[i] + 1.2 * next()).clamp(-5.5, 5.5);
+                }
+            }
+            let mut s = VehicleSample::at_rest(f64::from(k) * 1e-4);
+            s.specific_force = [f[0], f[1], f[2] - 9.81].into();
+            s.angular_velocity = w.into();
+            judge(&mut audit, &engine.step(&s));
+        }
+        assert!(
+            engine.report().limited > 1000,
+            "{cueing} on {platform}: driven into the limits"
+        );
+    }
+}
