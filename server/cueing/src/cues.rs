@@ -16,7 +16,7 @@
 use nalgebra::Vector3;
 
 use crate::dof::Dof6;
-use crate::frames::{Attitude, STANDARD_GRAVITY, gravity_in_fixed};
+use crate::frames::{Attitude, STANDARD_GRAVITY, body_rates_at, gravity_in_fixed};
 
 /// The cues felt at the pilot head at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -45,8 +45,8 @@ impl Cues {
 #[derive(Debug, Clone, PartialEq)]
 pub struct CueModel {
     head_in_platform_m: Vector3<f64>,
-    /// The previous command's time and pose.
-    previous: (f64, Dof6),
+    /// The previous command's time, pose and orientation.
+    previous: (f64, Dof6, Attitude),
     /// Body rates of the segment ending at the previous command, and its length (`None` at
     /// rest since the start).
     segment_rate: Vector3<f64>,
@@ -59,7 +59,7 @@ impl CueModel {
     pub fn new(head_in_platform_m: [f64; 3], time_s: f64) -> Self {
         Self {
             head_in_platform_m: Vector3::from(head_in_platform_m),
-            previous: (time_s, [0.0; 6]),
+            previous: (time_s, [0.0; 6], Attitude::neutral()),
             segment_rate: Vector3::zeros(),
             segment_s: None,
         }
@@ -71,35 +71,40 @@ impl CueModel {
         self.previous.0 = time_s;
     }
 
-    /// The cues at the previous command, given the new command at `time_s`: its pose, its
-    /// segment velocity and the second divided difference at the previous command
-    /// (`acceleration`), all as the envelope reports them.
-    pub fn cues(&mut self, time_s: f64, pose: &Dof6, velocity: &Dof6, acceleration: &Dof6) -> Cues {
-        let (previous_time, previous_pose) = self.previous;
+    /// The cues at the previous command, given the new command at `time_s`: its pose (whose
+    /// orientation is `attitude`), its segment velocity and the second divided difference at the
+    /// previous command (`acceleration`), all as the envelope reports them.
+    pub fn cues(
+        &mut self,
+        time_s: f64,
+        pose: &Dof6,
+        attitude: &Attitude,
+        velocity: &Dof6,
+        acceleration: &Dof6,
+    ) -> Cues {
+        let (previous_time, previous_pose, previous_attitude) = self.previous;
         let h = time_s - previous_time;
         let h_before = self.segment_s.unwrap_or(h);
-        let mid: [f64; 3] = std::array::from_fn(|i| 0.5 * (previous_pose[3 + i] + pose[3 + i]));
-        let rate = Attitude::new(&mid).body_rates_from_euler_rates(&[
-            velocity[3],
-            velocity[4],
-            velocity[5],
-        ]);
+        let rate = body_rates_at(
+            0.5 * (previous_pose[3] + pose[3]),
+            0.5 * (previous_pose[4] + pose[4]),
+            &[velocity[3], velocity[4], velocity[5]],
+        );
         let span = h_before + h;
         let angular_velocity = (self.segment_rate * h + rate * h_before) / span;
         let angular_acceleration = (rate - self.segment_rate) / (0.5 * span);
-        let attitude = Attitude::new(&[previous_pose[3], previous_pose[4], previous_pose[5]]);
         let accel_in_fixed = Vector3::new(acceleration[0], acceleration[1], acceleration[2]);
         let r = &self.head_in_platform_m;
         let lever =
             angular_acceleration.cross(r) + angular_velocity.cross(&angular_velocity.cross(r));
         let cues = Cues {
             time_s: previous_time,
-            specific_force: attitude.fixed_from_platform().transpose()
+            specific_force: previous_attitude.fixed_from_platform().transpose()
                 * (accel_in_fixed - gravity_in_fixed())
                 + lever,
             angular_velocity,
         };
-        self.previous = (time_s, *pose);
+        self.previous = (time_s, *pose, *attitude);
         self.segment_rate = rate;
         self.segment_s = Some(h);
         cues
@@ -112,7 +117,13 @@ mod tests {
 
     #[test]
     fn neutral_at_rest_feels_one_g_up() {
-        let cues = CueModel::new([0.0; 3], 0.0).cues(0.01, &[0.0; 6], &[0.0; 6], &[0.0; 6]);
+        let cues = CueModel::new([0.0; 3], 0.0).cues(
+            0.01,
+            &[0.0; 6],
+            &Attitude::neutral(),
+            &[0.0; 6],
+            &[0.0; 6],
+        );
         assert_eq!(
             cues.specific_force,
             Vector3::new(0.0, 0.0, -STANDARD_GRAVITY)
@@ -124,19 +135,22 @@ mod tests {
     #[test]
     fn surge_acceleration_and_pitch_tilt_are_felt_as_fx() {
         let mut model = CueModel::new([0.0; 3], 0.0);
-        let surge = model.cues(0.01, &[0.0; 6], &[0.0; 6], &[1.5, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let surge = model.cues(
+            0.01,
+            &[0.0; 6],
+            &Attitude::neutral(),
+            &[0.0; 6],
+            &[1.5, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
         assert!((surge.specific_force.x - 1.5).abs() < 1e-15);
         // Tilted at the previous command, at rest.
         let theta: f64 = 0.1;
         let tilted = [0.0, 0.0, 0.0, 0.0, theta, 0.0];
-        model.cues(
-            0.02,
-            &tilted,
-            &[0.0, 0.0, 0.0, 0.0, theta / 0.01, 0.0],
-            &[0.0; 6],
-        );
-        model.cues(0.03, &tilted, &[0.0; 6], &[0.0; 6]);
-        let tilt = model.cues(0.04, &tilted, &[0.0; 6], &[0.0; 6]);
+        let at = Attitude::new(&[0.0, theta, 0.0]);
+        let rate = [0.0, 0.0, 0.0, 0.0, theta / 0.01, 0.0];
+        model.cues(0.02, &tilted, &at, &rate, &[0.0; 6]);
+        model.cues(0.03, &tilted, &at, &[0.0; 6], &[0.0; 6]);
+        let tilt = model.cues(0.04, &tilted, &at, &[0.0; 6], &[0.0; 6]);
         assert!((tilt.specific_force.x - STANDARD_GRAVITY * theta.sin()).abs() < 1e-12);
     }
 
@@ -149,7 +163,8 @@ mod tests {
         let mut cues = Cues::at_rest(0.0);
         for k in 1..=3 {
             let t = f64::from(k) * 0.01;
-            cues = model.cues(t, &[0.0, 0.0, 0.0, 0.0, 0.0, t], &v, &[0.0; 6]);
+            let pose = [0.0, 0.0, 0.0, 0.0, 0.0, t];
+            cues = model.cues(t, &pose, &Attitude::new(&[0.0, 0.0, t]), &v, &[0.0; 6]);
         }
         assert!((cues.specific_force.x + 0.5).abs() < 1e-12, "{cues:?}");
         assert!(cues.specific_force.y.abs() < 1e-12);
@@ -169,7 +184,8 @@ mod tests {
         for t in times {
             let w = (yaw(t) - yaw(previous)) / (t - previous);
             let pose = [0.0, 0.0, 0.0, 0.0, 0.0, yaw(t)];
-            cues = model.cues(t, &pose, &[0.0, 0.0, 0.0, 0.0, 0.0, w], &[0.0; 6]);
+            let at = Attitude::new(&[0.0, 0.0, yaw(t)]);
+            cues = model.cues(t, &pose, &at, &[0.0, 0.0, 0.0, 0.0, 0.0, w], &[0.0; 6]);
             previous = t;
         }
         assert_eq!(cues.time_s, 0.03);

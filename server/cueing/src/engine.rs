@@ -260,7 +260,7 @@ impl Engine {
         self.fidelity.note_limits(&e.use_of_limits);
         let cues = self
             .cue_model
-            .cues(time_s, &e.pose, &e.velocity, &e.acceleration);
+            .cues(time_s, &e.pose, &e.attitude, &e.velocity, &e.acceleration);
         self.fidelity.observe_cues(&cues);
         Command {
             time_s,

@@ -50,6 +50,11 @@ impl Attitude {
         }
     }
 
+    /// The sines and the cosines of `[roll, pitch, yaw]`.
+    pub fn sin_cos(&self) -> ([f64; 3], [f64; 3]) {
+        (self.sin, self.cos)
+    }
+
     /// The neutral orientation.
     pub fn neutral() -> Self {
         Self::new(&[0.0; 3])
@@ -82,6 +87,19 @@ impl Attitude {
             -dtheta * sf + dpsi * cf * ct,
         )
     }
+}
+
+/// Body rates `ω = (p, q, r)` from Euler-angle rates at roll `roll_rad` and pitch `pitch_rad`
+/// (the yaw does not enter): [`Attitude::body_rates_from_euler_rates`] without building the
+/// whole attitude.
+pub fn body_rates_at(roll_rad: f64, pitch_rad: f64, euler_rates_rad_s: &[f64; 3]) -> Vector3<f64> {
+    let ((sf, cf), (st, ct)) = (roll_rad.sin_cos(), pitch_rad.sin_cos());
+    let [dphi, dtheta, dpsi] = *euler_rates_rad_s;
+    Vector3::new(
+        dphi - dpsi * st,
+        dtheta * cf + dpsi * sf * ct,
+        -dtheta * sf + dpsi * cf * ct,
+    )
 }
 
 /// The Z-Y-X angles `[roll, pitch, yaw]` of a rotation matrix `R_IS` (pitch in [−90°, 90°],

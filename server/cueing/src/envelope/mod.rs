@@ -82,6 +82,8 @@ pub struct Enveloped {
     pub acceleration: Dof6,
     /// Joint positions: a hexapod's leg lengths, a serial platform's joints.
     pub joints: JointPositions,
+    /// The pose's orientation, its trigonometry done once for the kinematics and the cues.
+    pub attitude: Attitude,
     /// What was limited.
     pub flags: LimitFlags,
     /// Per limited coordinate, `[position, velocity, acceleration]` as fractions of its limits.
@@ -155,11 +157,16 @@ impl Envelope {
                 flags.0 |= 1 << i;
             }
         }
-        if let Kinematics::Hexapod(hexapod) = &platform.kinematics
-            && !self.legs_can_brake(hexapod, &moves, dt)
-        {
-            flags.0 |= LimitFlags::ACTUATOR_STROKE;
-            moves = self.blended_toward_braking(hexapod, platform, &moves, desired, dt);
+        // The candidate's attitude, which is the command's unless the legs refuse it.
+        let mut attitude = None;
+        if let Kinematics::Hexapod(hexapod) = &platform.kinematics {
+            let candidate = orientation(&moves);
+            if self.legs_can_brake(hexapod, &moves, &candidate, dt) {
+                attitude = Some(candidate);
+            } else {
+                flags.0 |= LimitFlags::ACTUATOR_STROKE;
+                moves = self.blended_toward_braking(hexapod, platform, &moves, desired, dt);
+            }
         }
         let mut use_of_limits = [[0.0; 3]; 6];
         for (i, axis) in self.axes.iter_mut().enumerate() {
@@ -175,7 +182,7 @@ impl Envelope {
         self.pose = pose;
         self.pose_velocity = velocity;
         self.pose_step_s = Some(dt);
-        let attitude = Attitude::new(&[pose[3], pose[4], pose[5]]);
+        let attitude = attitude.unwrap_or_else(|| Attitude::new(&[pose[3], pose[4], pose[5]]));
         Enveloped {
             pose,
             velocity,
@@ -183,9 +190,20 @@ impl Envelope {
             joints: platform
                 .kinematics
                 .joints_of(&coordinates, &pose, &attitude),
+            attitude,
             flags,
             use_of_limits,
         }
+    }
+
+    /// [`Envelope::legs_can_brake`] of `moves`, its orientation worked out.
+    fn can_take(
+        &self,
+        hexapod: &crate::platform::stewart::Hexapod,
+        moves: &[Move; 6],
+        dt: f64,
+    ) -> bool {
+        self.legs_can_brake(hexapod, moves, &orientation(moves), dt)
     }
 
     /// The DOFs, the one with the most time still to go to its target first (ties by index): the
@@ -199,16 +217,18 @@ impl Envelope {
         order
     }
 
-    /// True when braking every DOF from the step `moves` keeps every leg in its stroke.
+    /// True when braking every DOF from the step `moves`, whose pose's orientation is
+    /// `attitude`, keeps every leg in its stroke.
     fn legs_can_brake(
         &self,
         hexapod: &crate::platform::stewart::Hexapod,
         moves: &[Move; 6],
+        attitude: &Attitude,
         dt: f64,
     ) -> bool {
         let pose = moves.map(|m| m.position);
         let travel = std::array::from_fn(|i| self.axes[i].braking_travel(&moves[i], dt));
-        hexapod.can_brake(&pose, &Attitude::new(&[pose[3], pose[4], pose[5]]), &travel)
+        hexapod.can_brake(&pose, attitude, &travel)
     }
 
     /// The refused step `candidate` toward `desired` blended toward braking by the largest
@@ -228,7 +248,7 @@ impl Envelope {
                 self.axes[i].moving_at(b.velocity + lambda * (c.velocity - b.velocity), dt)
             })
         };
-        if !self.legs_can_brake(hexapod, &braking, dt) {
+        if !self.legs_can_brake(hexapod, &braking, &orientation(&braking), dt) {
             // Rounding at the boundary: brake while the legs are in their stroke, else stop.
             let pose = braking.map(|m| m.position);
             return if platform
@@ -243,7 +263,7 @@ impl Envelope {
         let (mut allowed, mut refused) = (0.0_f64, 1.0_f64);
         for _ in 0..BLEND_BISECTION_STEPS {
             let mid = 0.5 * (allowed + refused);
-            if self.legs_can_brake(hexapod, &blend(mid), dt) {
+            if self.can_take(hexapod, &blend(mid), dt) {
                 allowed = mid;
             } else {
                 refused = mid;
@@ -258,14 +278,14 @@ impl Envelope {
                     self.axes[i].moving_at(b.velocity + share * (c.velocity - b.velocity), dt);
                 moves
             };
-            if self.legs_can_brake(hexapod, &with(1.0), dt) {
+            if self.can_take(hexapod, &with(1.0), dt) {
                 chosen = with(1.0);
                 continue;
             }
             let (mut low, mut high) = (allowed, 1.0_f64);
             for _ in 0..DOF_BISECTION_STEPS {
                 let mid = 0.5 * (low + high);
-                if self.legs_can_brake(hexapod, &with(mid), dt) {
+                if self.can_take(hexapod, &with(mid), dt) {
                     low = mid;
                 } else {
                     high = mid;
@@ -275,4 +295,9 @@ impl Envelope {
         }
         chosen
     }
+}
+
+/// The orientation of the pose the moves end at.
+fn orientation(moves: &[Move; 6]) -> Attitude {
+    Attitude::new(&[moves[3].position, moves[4].position, moves[5].position])
 }

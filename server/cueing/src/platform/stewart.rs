@@ -96,7 +96,7 @@ impl Hexapod {
             * (joint_travel * joint_travel / self.leg_min_m
                 + r * rotation_travel * rotation_travel);
         let position = Vector3::new(pose[0], pose[1], pose[2]);
-        let [(sf, cf), (st, ct), (sp, cp)] = [pose[3], pose[4], pose[5]].map(f64::sin_cos);
+        let ([sf, st, sp], [cf, ct, cp]) = attitude.sin_cos();
         let rx = |v: Vector3<f64>| Vector3::new(v.x, cf * v.y - sf * v.z, sf * v.y + cf * v.z);
         let ry = |v: Vector3<f64>| Vector3::new(ct * v.x + st * v.z, v.y, -st * v.x + ct * v.z);
         let rz = |v: Vector3<f64>| Vector3::new(cp * v.x - sp * v.y, sp * v.x + cp * v.y, v.z);
