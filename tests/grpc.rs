@@ -217,6 +217,11 @@ async fn a_client_that_disconnects_mid_stream_gets_its_session_parked_and_record
         let mut streaming = motion_client::Client::connect(format!("http://{relay_addr}"))
             .await
             .expect("connects");
+        // The session was opened on another connection: this one is given its key.
+        streaming
+            .keys()
+            .keep(&opened.session_id, &opened.session_key)
+            .expect("a key");
         let (tx, mut commands) = streaming.stream(&opened.session_id).await.expect("streams");
         for s in states.iter().take(1000) {
             tx.send(*s).await.expect("sends");

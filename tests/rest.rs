@@ -45,8 +45,16 @@ impl Answer {
     }
 }
 
+/// The hosts a server on loopback answers.
+fn loopback() -> motion_server::http::host::AllowedHosts {
+    motion_server::http::host::AllowedHosts::new(None, &[])
+}
+
 async fn call(router: &axum::Router, method: Method, uri: &str, body: Option<Value>) -> Answer {
-    let mut request = Request::builder().method(method).uri(uri);
+    let mut request = Request::builder()
+        .method(method)
+        .uri(uri)
+        .header(header::HOST, "127.0.0.1:8080");
     let body = match body {
         Some(v) => {
             request = request.header(header::CONTENT_TYPE, "application/json");
@@ -106,7 +114,7 @@ async fn router_over(server: TestServer) -> (axum::Router, Arc<Registry>, common
     let store = Store::open(&data.0).await.expect("opens the database");
     let registry = Arc::new(Registry::new(store, &data.0));
     (
-        motion_server::http::router(Arc::clone(&registry), None),
+        motion_server::http::router(Arc::clone(&registry), None, loopback()),
         registry,
         data,
     )
@@ -513,7 +521,7 @@ async fn the_openapi_document_lists_every_route_and_each_one_is_served() {
     let dir = common::TempDir::new("rest-openapi");
     let store = Store::open(&dir.0).await.expect("opens");
     let registry = Arc::new(Registry::new(store, &dir.0));
-    let router = motion_server::http::router(registry, None);
+    let router = motion_server::http::router(registry, None, loopback());
     let doc = get(&router, "/api/v1/openapi.json").await;
     assert_eq!(doc.status, StatusCode::OK);
     let doc = doc.json();
@@ -675,7 +683,7 @@ async fn pages_walk_a_long_list_with_no_duplicates_or_gaps() {
         inserted.push(row.id);
     }
     let registry = Arc::new(Registry::new(store, &dir.0));
-    let router = motion_server::http::router(registry, None);
+    let router = motion_server::http::router(registry, None, loopback());
     for (filter, expected) in [
         ("", inserted.clone()),
         (

@@ -190,10 +190,11 @@ async fn a_client_whose_liveliness_token_disappears_is_parked() {
     let id = opened.session_id.clone();
 
     // The simulator: its own Zenoh session, holding the client token, streaming states.
+    let key = common::session_key(&opened);
     let simulator = raw_session(&endpoint).await;
     let _token = simulator
         .liveliness()
-        .declare_token(keys::live_client(&id))
+        .declare_token(keys::live_client(&id, key.key()))
         .await
         .expect("token");
     let commands = simulator
@@ -203,10 +204,14 @@ async fn a_client_whose_liveliness_token_disappears_is_parked() {
         .expect("subscribes");
     let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
     for state in &states[..300] {
-        simulator
-            .put(keys::state(&id), state.encode_to_vec())
-            .await
-            .expect("puts");
+        common::put_state(
+            &simulator,
+            &id,
+            &key,
+            state.encode_to_vec(),
+            Default::default(),
+        )
+        .await;
         let sample = commands.recv_async().await.expect("command");
         let command =
             v1::PlatformCommand::decode(sample.payload().to_bytes().as_ref()).expect("decodes");
@@ -221,7 +226,7 @@ async fn a_client_whose_liveliness_token_disappears_is_parked() {
         info.end_reason,
         format!(
             "the stream broke: the client's liveliness token {} disappeared",
-            keys::live_client(&id)
+            keys::live_client(&id, key.key())
         )
     );
     assert_eq!(info.sample_count, 300);
@@ -235,6 +240,7 @@ async fn bad_payloads_are_refused_and_counted_and_the_session_goes_on() {
     let opened = open_default(&mut observer).await;
     let id = opened.session_id.clone();
     // No client token: nothing parks the session for lack of one.
+    let key = common::session_key(&opened);
     let simulator = raw_session(&endpoint).await;
     let commands = simulator
         .declare_subscriber(keys::command(&id))
@@ -291,11 +297,7 @@ async fn bad_payloads_are_refused_and_counted_and_the_session_goes_on() {
         ),
     ];
     for (k, (payload, encoding, refused)) in payloads.iter().enumerate() {
-        simulator
-            .put(keys::state(&id), payload.clone())
-            .encoding(encoding.clone())
-            .await
-            .expect("puts");
+        common::put_state(&simulator, &id, &key, payload.clone(), encoding.clone()).await;
         let sample = tokio::time::timeout(Duration::from_secs(10), commands.recv_async())
             .await
             .expect("every message is answered")
@@ -447,6 +449,11 @@ async fn two_servers_on_one_zenoh_network_open_each_session_once_and_answer_for_
     for k in 0..4 {
         let opened = open_default(&mut near[k % 2]).await;
         let other = &mut near[(k + 1) % 2];
+        // The key travels with the id from the client that opened the session.
+        other
+            .keys()
+            .keep(&opened.session_id, &opened.session_key)
+            .expect("a key");
         let streamed = drive_lockstep(other, &opened.session_id, &states[..200]).await;
         assert!(streamed.end.is_ok(), "{:?}", streamed.end);
         let info = other.close(&opened.session_id).await.expect("closes");
@@ -482,21 +489,13 @@ async fn wildcard_keys_name_no_session() {
         .await
         .expect("subscribes");
     let state = motion_client::vehicle_state(0, 0.0, [0.0, 0.0, -9.81], [0.0; 3]);
-    // A put on every session's state key is no session's state: refused and counted.
+    // A put on every session's state key is no session's state: dropped before the session,
+    // never answered nor counted against it (tests/hostile.rs counts it server-wide).
     raw.put("motion/v1/session/*/state", state.encode_to_vec())
         .await
         .expect("puts");
-    let sample = tokio::time::timeout(Duration::from_secs(10), commands.recv_async())
-        .await
-        .expect("answered")
-        .expect("sample");
-    let c = v1::PlatformCommand::decode(sample.payload().to_bytes().as_ref()).expect("decodes");
-    assert!(c.rejected);
-    assert!(
-        c.reject_reason.contains("published on another key"),
-        "{}",
-        c.reject_reason
-    );
+    let answer = tokio::time::timeout(Duration::from_millis(500), commands.recv_async()).await;
+    assert!(answer.is_err(), "a wildcard put is not answered");
     // ... and a DELETE on it ends no stream; nor does a query on every session close one.
     raw.delete("motion/v1/session/*/state")
         .await
@@ -523,7 +522,7 @@ async fn wildcard_keys_name_no_session() {
     }
     let info = client.get(&id).await.expect("info");
     assert!(info.ended_at.is_empty(), "the session runs on");
-    assert_eq!((info.sample_count, info.rejected_count), (2, 2));
+    assert_eq!((info.sample_count, info.rejected_count), (0, 0));
     assert!(
         !server
             .data_dir()

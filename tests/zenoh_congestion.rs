@@ -132,8 +132,17 @@ async fn a_client_flooding_its_session_is_refused_and_counted_and_never_holds_up
         .congestion_control(zenoh::qos::CongestionControl::Block)
         .await
         .expect("publisher");
+    let key = common::session_key(&flooded);
     for state in &states {
-        publisher.put(state.encode_to_vec()).await.expect("puts");
+        let payload = state.encode_to_vec();
+        let proof = key
+            .prove(motion_proto::proof::What::State, &payload)
+            .to_vec();
+        publisher
+            .put(payload)
+            .attachment(proof)
+            .await
+            .expect("puts");
     }
     let steady = steady.await.expect("steady session");
     assert!(steady.end.is_ok(), "{:?}", steady.end);

@@ -22,11 +22,13 @@ pub mod drive;
 pub mod maneuver;
 pub mod plot;
 pub mod rest;
+pub mod session_keys;
 pub mod zenoh;
 
 pub use motion_proto::{csv, v1};
 
 use motion_proto::v1::motion_cueing_client::MotionCueingClient;
+use session_keys::SessionKeys;
 use tokio::sync::mpsc;
 use tokio_stream::wrappers::ReceiverStream;
 use tonic::transport::Channel;
@@ -69,6 +71,11 @@ pub enum ClientError {
     /// The token cannot travel in a header.
     #[error("the auth token must be visible ASCII characters")]
     Token,
+    /// This client did not open the session, so it holds no key to stream or close it with.
+    #[error(
+        "session {0} was not opened by this client: streaming or closing it needs its session key"
+    )]
+    NoSessionKey(String),
     /// The state stream is closed (the session parked or the connection dropped).
     #[error("the state stream is closed")]
     StreamClosed,
@@ -218,6 +225,14 @@ impl Connection {
         }
     }
 
+    /// The keys of the sessions this connection opened.
+    pub fn keys(&self) -> &SessionKeys {
+        match self {
+            Connection::Grpc(c) => c.keys(),
+            Connection::Zenoh(c) => c.keys(),
+        }
+    }
+
     /// The state of a session.
     pub async fn get(&mut self, session_id: &str) -> Result<v1::SessionInfo, ClientError> {
         match self {
@@ -261,10 +276,12 @@ impl tonic::service::Interceptor for BearerToken {
 
 type Authorized = tonic::service::interceptor::InterceptedService<Channel, BearerToken>;
 
-/// A connection to a motion-cueing server.
+/// A connection to a motion-cueing server. It keeps the keys of the sessions it opens
+/// ([`session_keys`]): only it (and its clones) can stream and close them.
 #[derive(Debug, Clone)]
 pub struct Client {
     inner: MotionCueingClient<Authorized>,
+    keys: SessionKeys,
 }
 
 impl Client {
@@ -289,7 +306,14 @@ impl Client {
             .map_err(|error| ClientError::Connect { url, error })?;
         Ok(Self {
             inner: MotionCueingClient::with_interceptor(channel, bearer),
+            keys: SessionKeys::default(),
         })
+    }
+
+    /// The keys of the sessions this client opened; [`SessionKeys::keep`] adds one opened
+    /// elsewhere (its `session_key`), to close it from here.
+    pub fn keys(&self) -> &SessionKeys {
+        &self.keys
     }
 
     /// Opens a session.
@@ -305,7 +329,9 @@ impl Client {
                     call: "OpenSession",
                     status,
                 })?;
-        Ok(response.into_inner())
+        let opened = response.into_inner();
+        self.keys.keep(&opened.session_id, &opened.session_key)?;
+        Ok(opened)
     }
 
     /// Starts streaming a session: states go into the sender, commands come out of the stream.
@@ -319,6 +345,17 @@ impl Client {
             .parse()
             .map_err(|_| ClientError::SessionId(session_id.to_owned()))?;
         request.metadata_mut().insert(SESSION_ID_METADATA, value);
+        // Without the key the server says what the session is (unknown, ended, not ours).
+        if let Some(held) = self.keys.get(session_id) {
+            let key = held
+                .key()
+                .to_hex()
+                .parse()
+                .map_err(|_| ClientError::SessionId(session_id.to_owned()))?;
+            request
+                .metadata_mut()
+                .insert(motion_proto::proof::SESSION_KEY_METADATA, key);
+        }
         let response =
             self.inner
                 .stream_session(request)
@@ -364,6 +401,7 @@ impl Client {
                 what: "ReplaySession",
                 error: e.to_string(),
             })?;
+        self.keys.keep(&replay.session_id, &replay.session_key)?;
         Ok((replay, CommandStream(Commands::Grpc(response.into_inner()))))
     }
 
@@ -371,6 +409,12 @@ impl Client {
     pub async fn close(&mut self, session_id: &str) -> Result<v1::SessionInfo, ClientError> {
         let request = v1::CloseSessionRequest {
             session_id: session_id.to_owned(),
+            // An ended session's summary needs no key.
+            session_key: self
+                .keys
+                .get(session_id)
+                .map(|k| k.key().to_hex())
+                .unwrap_or_default(),
         };
         let response =
             self.inner
@@ -380,6 +424,7 @@ impl Client {
                     call: "CloseSession",
                     status,
                 })?;
+        self.keys.forget(session_id);
         Ok(response.into_inner())
     }
 

@@ -14,6 +14,7 @@
 use std::time::Duration;
 
 use motion_proto::keys;
+use motion_proto::proof::What;
 use prost::Message as _;
 use tokio::sync::mpsc;
 use zenoh::Wait as _;
@@ -25,6 +26,7 @@ use zenoh::qos::{CongestionControl, Priority};
 use zenoh::query::{ConsolidationMode, QueryTarget};
 use zenoh::sample::{Sample, SampleKind};
 
+use crate::session_keys::SessionKeys;
 use crate::{ClientError, CommandStream, STATE_QUEUE, StateSender, v1};
 
 /// The server's default Zenoh endpoint.
@@ -68,6 +70,7 @@ fn zenoh_error(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> ClientEr
 #[derive(Clone)]
 pub struct ZenohClient {
     session: zenoh::Session,
+    keys: SessionKeys,
 }
 
 impl std::fmt::Debug for ZenohClient {
@@ -113,7 +116,15 @@ impl ZenohClient {
         let session = zenoh::open(config)
             .await
             .map_err(zenoh_error("opening a Zenoh session"))?;
-        Ok(Self { session })
+        Ok(Self {
+            session,
+            keys: SessionKeys::default(),
+        })
+    }
+
+    /// The keys of the sessions this client opened ([`crate::Client::keys`]).
+    pub fn keys(&self) -> &SessionKeys {
+        &self.keys
     }
 
     /// The Zenoh session, to declare more (a monitor's subscriber, say).
@@ -126,16 +137,18 @@ impl ZenohClient {
         call: &'static str,
         key: &str,
         payload: Vec<u8>,
+        proof: Option<Vec<u8>>,
         asked: Asked,
     ) -> Result<M, ClientError> {
         let (target, timeout) = match asked {
             Asked::AnyServer => (QueryTarget::BestMatching, OPEN_TIMEOUT),
             Asked::EveryServer(timeout) => (QueryTarget::All, timeout),
         };
-        let replies = self
-            .session
-            .get(key)
-            .payload(payload)
+        let mut query = self.session.get(key).payload(payload);
+        if let Some(proof) = proof {
+            query = query.attachment(proof);
+        }
+        let replies = query
             .target(target)
             // Every reply, even several on one key (several servers): the owner's must not be
             // folded away.
@@ -181,13 +194,17 @@ impl ZenohClient {
         &self,
         request: v1::OpenSessionRequest,
     ) -> Result<v1::OpenSessionResponse, ClientError> {
-        self.query(
-            "OpenSession",
-            keys::OPEN,
-            request.encode_to_vec(),
-            Asked::AnyServer,
-        )
-        .await
+        let opened: v1::OpenSessionResponse = self
+            .query(
+                "OpenSession",
+                keys::OPEN,
+                request.encode_to_vec(),
+                None,
+                Asked::AnyServer,
+            )
+            .await?;
+        self.keys.keep(&opened.session_id, &opened.session_key)?;
+        Ok(opened)
     }
 
     /// Fails unless the session runs on Zenoh: its server's liveliness token shows up on
@@ -227,6 +244,7 @@ impl ZenohClient {
         let session_id = checked(session_id)?;
         let session_live = self.session_live(session_id).await?;
         self.running(session_id, &session_live).await?;
+        let held = self.keys.require(session_id)?;
         let stream = self.commands(session_id, session_live).await?;
         // Reliable and in order, as over gRPC: a state is never dropped on the way.
         let publisher = self
@@ -245,11 +263,14 @@ impl ZenohClient {
             .name("motion-zenoh-states".into())
             .spawn(move || {
                 while let Some(state) = rx.blocking_recv() {
-                    if publisher.put(state.encode_to_vec()).wait().is_err() {
+                    let payload = state.encode_to_vec();
+                    let proof = held.prove(What::State, &payload).to_vec();
+                    if publisher.put(payload).attachment(proof).wait().is_err() {
                         return;
                     }
                 }
-                let _ = publisher.delete().wait();
+                let proof = held.prove(What::End, &[]).to_vec();
+                let _ = publisher.delete().attachment(proof).wait();
             })
             .map_err(|e| ClientError::Zenoh {
                 what: "starting the state publisher thread".into(),
@@ -281,10 +302,11 @@ impl ZenohClient {
             .with(FifoChannel::new(COMMAND_QUEUE))
             .await
             .map_err(zenoh_error("subscribing to the commands"))?;
+        let key = self.keys.require(session_id)?;
         let token = self
             .session
             .liveliness()
-            .declare_token(keys::live_client(session_id))
+            .declare_token(keys::live_client(session_id, key.key()))
             .await
             .map_err(zenoh_error("declaring the client's liveliness token"))?;
         Ok(ZenohCommands {
@@ -308,10 +330,12 @@ impl ZenohClient {
                 "ReplaySession",
                 keys::REPLAY,
                 request.encode_to_vec(),
+                None,
                 Asked::AnyServer,
             )
             .await?;
         let session_id = checked(&response.session_id)?;
+        self.keys.keep(session_id, &response.session_key)?;
         let session_live = self.session_live(session_id).await?;
         let stream = self.commands(session_id, session_live).await?;
         Ok((response, CommandStream::zenoh(stream)))
@@ -320,13 +344,22 @@ impl ZenohClient {
     /// Closes a session (parking it if it moves) and returns its summary.
     pub async fn close(&self, session_id: &str) -> Result<v1::SessionInfo, ClientError> {
         let session_id = checked(session_id)?;
-        self.query(
-            "CloseSession",
-            &keys::close(session_id),
-            Vec::new(),
-            Asked::EveryServer(CLOSE_TIMEOUT),
-        )
-        .await
+        // An ended session's summary needs no proof.
+        let proof = self
+            .keys
+            .get(session_id)
+            .map(|k| k.prove(What::Close, &[]).to_vec());
+        let info = self
+            .query(
+                "CloseSession",
+                &keys::close(session_id),
+                Vec::new(),
+                proof,
+                Asked::EveryServer(CLOSE_TIMEOUT),
+            )
+            .await?;
+        self.keys.forget(session_id);
+        Ok(info)
     }
 
     /// The state of a session.
@@ -336,6 +369,7 @@ impl ZenohClient {
             "GetSession",
             &keys::info(session_id),
             Vec::new(),
+            None,
             Asked::EveryServer(OPEN_TIMEOUT),
         )
         .await

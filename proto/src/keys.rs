@@ -42,9 +42,13 @@ pub fn live_session(session_id: &str) -> String {
     format!("motion/v1/live/session/{session_id}")
 }
 
-/// The liveliness token a client may hold; the session parks when it disappears.
-pub fn live_client(session_id: &str) -> String {
-    format!("motion/v1/live/client/{session_id}")
+/// The liveliness token a client may hold; the session parks when it disappears. Its last
+/// segment is [`crate::proof::SessionKey::liveliness_tag`], which only the key's holder can make.
+pub fn live_client(session_id: &str, key: &crate::proof::SessionKey) -> String {
+    format!(
+        "motion/v1/live/client/{session_id}/{}",
+        key.liveliness_tag(session_id)
+    )
 }
 
 /// The session id in a per-session key (`motion/v1/session/{id}/...`), if it is one.

@@ -13,6 +13,7 @@ pub mod v1 {
 
 pub mod csv;
 pub mod keys;
+pub mod proof;
 pub mod recording;
 pub mod samples;
 

@@ -89,6 +89,14 @@ struct ServeArgs {
     /// Serve on addresses other than loopback without a token (or Zenoh on them at all).
     #[arg(long, env = "MOTION_ALLOW_REMOTE_WITHOUT_AUTH")]
     allow_remote_without_auth: bool,
+    /// A host name the REST API answers to besides localhost, the loopback addresses and its
+    /// own address (the `Host` header; DNS rebinding is refused), repeatable.
+    #[arg(
+        long = "allowed-host",
+        env = "MOTION_ALLOWED_HOSTS",
+        value_delimiter = ','
+    )]
+    allowed_hosts: Vec<String>,
     /// Where the database and recordings live [default: ./motion-data].
     #[arg(long, env = "MOTION_DATA_DIR")]
     data_dir: Option<PathBuf>,
@@ -105,8 +113,8 @@ struct ServeArgs {
     #[arg(long, env = "MOTION_NO_ZENOH", conflicts_with_all = ["zenoh_listen", "zenoh_connect", "zenoh_config"])]
     no_zenoh: bool,
     /// A TOML file with `grpc_addr`, `http_addr`, `data_dir`, `zenoh_listen`, `zenoh_connect`,
-    /// `zenoh_config`, `no_zenoh`, `auth_token` and `allow_remote_without_auth`; flags and the
-    /// environment win.
+    /// `zenoh_config`, `no_zenoh`, `auth_token`, `allow_remote_without_auth` and
+    /// `allowed_hosts`; flags and the environment win.
     #[arg(long, env = "MOTION_CONFIG")]
     config: Option<PathBuf>,
 }
@@ -124,6 +132,7 @@ struct ServeFile {
     no_zenoh: Option<bool>,
     auth_token: Option<String>,
     allow_remote_without_auth: Option<bool>,
+    allowed_hosts: Option<Vec<String>>,
 }
 
 #[derive(clap::Args)]
@@ -230,6 +239,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         .transpose()?;
     let allow_remote =
         args.allow_remote_without_auth || file.allow_remote_without_auth.unwrap_or(false);
+    let allowed_hosts = or_file(args.allowed_hosts, file.allowed_hosts);
     let zenoh = if no_zenoh {
         None
     } else {
@@ -260,6 +270,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
             http: Some(http),
             zenoh,
             auth_token,
+            allowed_hosts,
         };
         motion_server::server::run_with(&data_dir, options, shutdown_signal()).await?;
         Ok(())

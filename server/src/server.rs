@@ -48,6 +48,7 @@ pub async fn run(
         http: None,
         zenoh,
         auth_token: None,
+        allowed_hosts: Vec::new(),
     };
     run_with(data_dir, options, shutdown).await
 }
@@ -62,6 +63,9 @@ pub struct Options {
     pub zenoh: Option<zenoh::Config>,
     /// The token the REST API and the gRPC service require, if any.
     pub auth_token: Option<AuthToken>,
+    /// Host names the REST API answers besides the loopback names and its own address
+    /// ([`crate::http::host`]).
+    pub allowed_hosts: Vec<String>,
 }
 
 /// Serves as `options` say with data in `data_dir` until `shutdown` resolves.
@@ -75,6 +79,7 @@ pub async fn run_with(
         http,
         zenoh,
         auth_token,
+        allowed_hosts,
     } = options;
     let reflection = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(motion_proto::FILE_DESCRIPTOR_SET)
@@ -122,7 +127,9 @@ pub async fn run_with(
             .map(|a| a.to_string())
             .unwrap_or_default();
         tracing::info!(http = %address, "serving the REST API under {}", crate::http::BASE);
-        let app = crate::http::router(Arc::clone(&registry), auth_token.clone());
+        let hosts =
+            crate::http::host::AllowedHosts::new(listener.local_addr().ok(), &allowed_hosts);
+        let app = crate::http::router(Arc::clone(&registry), auth_token.clone(), hosts);
         let mut stopped = http_stopped.clone();
         tokio::spawn(async move {
             axum::serve(listener, app)

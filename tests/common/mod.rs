@@ -137,6 +137,7 @@ impl TestServer {
             zenoh: config,
             auth_token: token
                 .map(|t| motion_server::auth::AuthToken::new(t).expect("a valid token")),
+            allowed_hosts: Vec::new(),
         };
         let task = tokio::spawn(async move {
             motion_server::server::run_with(&dir, options, async {
@@ -443,6 +444,36 @@ pub async fn raw_session(endpoint: &str) -> zenoh::Session {
         .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
         .expect("endpoint");
     zenoh::open(config).await.expect("joins Zenoh")
+}
+
+/// The key of a session opened elsewhere, to prove a raw client's messages with (as the session's
+/// own client does).
+pub fn session_key(
+    opened: &v1::OpenSessionResponse,
+) -> std::sync::Arc<motion_client::session_keys::Held> {
+    let keys = motion_client::session_keys::SessionKeys::default();
+    keys.keep(&opened.session_id, &opened.session_key)
+        .expect("a session key");
+    keys.require(&opened.session_id).expect("kept")
+}
+
+/// Puts `payload` on session `id`'s state key from a raw Zenoh session, proven with `key`.
+pub async fn put_state(
+    zenoh: &zenoh::Session,
+    id: &str,
+    key: &motion_client::session_keys::Held,
+    payload: Vec<u8>,
+    encoding: zenoh::bytes::Encoding,
+) {
+    let proof = key
+        .prove(motion_proto::proof::What::State, &payload)
+        .to_vec();
+    zenoh
+        .put(motion_proto::keys::state(id), payload)
+        .encoding(encoding)
+        .attachment(proof)
+        .await
+        .expect("puts");
 }
 
 /// Runs the Python client `tests/python/SCRIPT` against `server` (it compiles the protos into a

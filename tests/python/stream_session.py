@@ -40,12 +40,15 @@ def states():
 
 
 answers, parking = [], 0
-for command in stub.StreamSession(states(), metadata=[("motion-session-id", opened.session_id)]):
+# The session key: only the client that opened the session can stream and close it.
+metadata = [("motion-session-id", opened.session_id), ("motion-session-key", opened.session_key)]
+for command in stub.StreamSession(states(), metadata=metadata):
     if command.phase in (types_pb2.PHASE_PARKING, types_pb2.PHASE_PARKED):
         parking += 1
     else:
         answers.append(command)
-summary = stub.CloseSession(service_pb2.CloseSessionRequest(session_id=opened.session_id))
+summary = stub.CloseSession(service_pb2.CloseSessionRequest(
+    session_id=opened.session_id, session_key=opened.session_key))
 print(json.dumps({
     "answers": len(answers),
     "seqs_match": [c.seq for c in answers] == list(range(200)),

@@ -1,10 +1,13 @@
 """A Python simulator on the service over Zenoh (eclipse-zenoh): compile the protos as they are
 with grpcio-tools, open a session with a query, hold the client's liveliness token, publish one
 second of level flight with a surge push at 200 Hz (each state once the previous command has
-come back), end the stream with a DELETE and print what came back.
+come back), end the stream with a DELETE and print what came back. Every state and the DELETE
+carry a proof of the session key (HMAC-SHA256, zenoh.proto), so nobody else can steer the session.
 
     python3 zenoh_session.py tcp/127.0.0.1:7447 path/to/proto OUT_DIR
 """
+import hashlib
+import hmac
 import json
 import queue
 import subprocess
@@ -40,11 +43,23 @@ with zenoh.open(config) as session:
         sys.exit(f"OpenSession: {error.code}: {error.message}")
     opened = service_pb2.OpenSessionResponse.FromString(reply.ok.payload.to_bytes())
     sid = opened.session_id
+    key = bytes.fromhex(opened.session_key)
+    counter = 0
+
+    def proof(domain, payload=b""):
+        """The attachment that proves a message comes from this session's client."""
+        global counter
+        counter += 1
+        message = domain + b"\0" + sid.encode() + b"\0" + counter.to_bytes(8, "big") + payload
+        return counter.to_bytes(8, "big") + hmac.new(key, message, hashlib.sha256).digest()
+
+    live_tag = hmac.new(key, b"motion/v1/live\0" + sid.encode() + b"\0" + bytes(8),
+                        hashlib.sha256).digest()[:16].hex()
 
     # Commands and the end arrive on one key: PUTs are commands, the final DELETE the end.
     inbox = queue.Queue()
     commands = session.declare_subscriber(f"motion/v1/session/{sid}/command", inbox.put)
-    token = session.liveliness().declare_token(f"motion/v1/live/client/{sid}")
+    token = session.liveliness().declare_token(f"motion/v1/live/client/{sid}/{live_tag}")
     states = session.declare_publisher(
         f"motion/v1/session/{sid}/state",
         encoding=zenoh.Encoding.APPLICATION_PROTOBUF.with_schema("motion.v1.VehicleState"),
@@ -60,10 +75,11 @@ with zenoh.open(config) as session:
             specific_force=types_pb2.Vector3(x=1.0 if k >= 20 else 0.0, y=0.0, z=-9.81),
             angular_velocity=types_pb2.Vector3(),
         )
-        states.put(state.SerializeToString())
+        payload = state.SerializeToString()
+        states.put(payload, attachment=proof(b"motion/v1/state", payload))
         sample = inbox.get(timeout=10)
         answers.append(types_pb2.PlatformCommand.FromString(sample.payload.to_bytes()))
-    states.delete()  # the end of the stream: the session parks
+    states.delete(attachment=proof(b"motion/v1/end"))  # the end of the stream: the session parks
 
     parking = 0
     while True:

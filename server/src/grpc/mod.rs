@@ -11,6 +11,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use futures::Stream;
+use motion_proto::proof::SESSION_KEY_METADATA;
 use motion_proto::v1 as pb;
 use motion_proto::v1::motion_cueing_server::MotionCueing;
 use tokio_stream::wrappers::ReceiverStream;
@@ -73,6 +74,14 @@ impl MotionCueing for Service {
                 Status::invalid_argument(format!("metadata `{SESSION_ID_METADATA}` is not text"))
             })?
             .to_owned();
+        let key = request
+            .metadata()
+            .get(SESSION_KEY_METADATA)
+            .and_then(|v| v.to_str().ok());
+        // Not running: `start_stream` says whether it ended or never was.
+        if let Ok(owner) = self.registry.owner(&id) {
+            owner.check_key(key)?;
+        }
         let (tx, rx) = tokio::sync::mpsc::channel(COMMAND_QUEUE);
         self.registry
             .start_stream(
@@ -89,9 +98,11 @@ impl MotionCueing for Service {
         &self,
         request: Request<pb::CloseSessionRequest>,
     ) -> Result<Response<pb::SessionInfo>, Status> {
+        let request = request.into_inner();
+        let key = Some(request.session_key.as_str()).filter(|k| !k.is_empty());
         Ok(Response::new(
             self.registry
-                .close(&request.into_inner().session_id)
+                .close_as_client(&request.session_id, key)
                 .await?,
         ))
     }

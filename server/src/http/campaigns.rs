@@ -44,7 +44,7 @@ fn store(registry: &Registry) -> CampaignStore {
 }
 
 fn body<T: serde::de::DeserializeOwned>(bytes: &Bytes) -> Result<T, Problem> {
-    serde_json::from_slice(bytes).map_err(|e| Problem::bad_request(format!("request body: {e}")))
+    super::problem::json_body(bytes)
 }
 
 fn created<T: Serialize>(location: String, value: T) -> Response {

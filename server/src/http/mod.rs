@@ -7,6 +7,7 @@
 //! `GET /` serves the campaign page ([`PAGE`]).
 
 pub mod campaigns;
+pub mod host;
 pub mod presets;
 pub mod problem;
 pub mod samples;
@@ -121,7 +122,11 @@ pub fn api(registry: Arc<Registry>) -> (Router, utoipa::openapi::OpenApi) {
 
 /// The whole HTTP service: the API, its document, access control and a problem for any other
 /// path.
-pub fn router(registry: Arc<Registry>, token: Option<AuthToken>) -> Router {
+pub fn router(
+    registry: Arc<Registry>,
+    token: Option<AuthToken>,
+    allowed_hosts: host::AllowedHosts,
+) -> Router {
     let (api, doc) = api(registry);
     let doc = Router::new()
         .route(
@@ -150,6 +155,69 @@ pub fn router(registry: Arc<Registry>, token: Option<AuthToken>) -> Router {
         })
         .layer(axum::middleware::from_fn_with_state(token, authorize))
         .layer(axum::middleware::from_fn(same_origin))
+        .layer(axum::middleware::from_fn_with_state(
+            allowed_hosts,
+            host::allowed_host,
+        ))
+        .layer(axum::middleware::from_fn(bounded_uri))
+        .layer(axum::extract::DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .layer(axum::middleware::map_response(as_problem))
+}
+
+/// Largest request body read, bytes (axum's default limit, stated).
+pub const MAX_BODY_BYTES: usize = 2 * 1024 * 1024;
+
+/// Longest request target (path and query) served, bytes.
+pub const MAX_URI_BYTES: usize = 8 * 1024;
+
+/// Refuses a request target longer than [`MAX_URI_BYTES`] (414), before any route parses it.
+async fn bounded_uri(request: Request, next: Next) -> Response {
+    let len = request
+        .uri()
+        .path_and_query()
+        .map_or(0, |p| p.as_str().len());
+    if len > MAX_URI_BYTES {
+        return Problem::new(
+            StatusCode::URI_TOO_LONG,
+            format!(
+                "the request target is {len} bytes long, more than the {MAX_URI_BYTES} allowed"
+            ),
+        )
+        .into_response();
+    }
+    next.run(request).await
+}
+
+/// Turns an error the framework answered itself (a body over the limit, a bad header) into a
+/// problem, so every error of the API is `application/problem+json`.
+async fn as_problem(response: Response) -> Response {
+    let status = response.status();
+    let is_problem = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .is_some_and(|c| c.as_bytes() == problem::PROBLEM_JSON.as_bytes());
+    if !(status.is_client_error() || status.is_server_error()) || is_problem {
+        return response;
+    }
+    let (parts, body) = response.into_parts();
+    let text = axum::body::to_bytes(body, 4096)
+        .await
+        .map(|b| String::from_utf8_lossy(&b).trim().to_owned())
+        .unwrap_or_default();
+    let detail = if status == StatusCode::PAYLOAD_TOO_LARGE {
+        format!("the request body is larger than the {MAX_BODY_BYTES} bytes allowed")
+    } else if text.is_empty() {
+        status.canonical_reason().unwrap_or("error").to_owned()
+    } else {
+        text
+    };
+    let mut problem = Problem::new(status, detail).into_response();
+    for (name, value) in &parts.headers {
+        if name != header::CONTENT_TYPE && name != header::CONTENT_LENGTH {
+            problem.headers_mut().insert(name.clone(), value.clone());
+        }
+    }
+    problem
 }
 
 /// Refuses what a web page of another site could make a browser send (CSRF): a request that
@@ -170,7 +238,11 @@ async fn same_origin(request: Request, next: Next) -> Response {
         if origin_host != host {
             return Problem::new(
                 StatusCode::FORBIDDEN,
-                format!("a request from {origin} to change {host}'s data is refused (another site's page)"),
+                format!(
+                    "a request from {} to change {}'s data is refused (another site's page)",
+                    problem::shown(origin),
+                    problem::shown(host)
+                ),
             )
             .into_response();
         }

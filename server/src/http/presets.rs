@@ -84,6 +84,9 @@ pub struct Health {
     pub version: String,
     /// Sessions running now.
     pub sessions_running: usize,
+    /// Messages on sessions' Zenoh keys refused since start because they were not from the
+    /// sessions' clients (wildcard keys, no or a wrong proof, a proof seen before).
+    pub refused_foreign: u64,
 }
 
 /// Whether the server serves (open without a token, for probes).
@@ -93,5 +96,6 @@ pub async fn health(State(registry): State<Arc<Registry>>) -> Json<Health> {
         status: "ok".into(),
         version: env!("CARGO_PKG_VERSION").into(),
         sessions_running: registry.running(),
+        refused_foreign: registry.foreign().count(),
     })
 }

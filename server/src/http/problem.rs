@@ -11,6 +11,11 @@ use crate::sessions::{ErrorKind, ServiceError};
 /// The media type of a problem.
 pub const PROBLEM_JSON: &str = "application/problem+json";
 
+/// Characters of a problem's `detail` at most: whatever a message quotes, a problem stays small.
+pub const MAX_DETAIL_CHARS: usize = 600;
+
+pub use crate::text::shown;
+
 /// An RFC 9457 problem.
 #[derive(Debug, Clone, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Problem {
@@ -28,11 +33,16 @@ pub struct Problem {
 impl Problem {
     /// A problem with `status`.
     pub fn new(status: StatusCode, detail: impl Into<String>) -> Self {
+        let mut detail = detail.into();
+        if let Some((end, _)) = detail.char_indices().nth(MAX_DETAIL_CHARS) {
+            detail.truncate(end);
+            detail.push('…');
+        }
         Self {
             kind: "about:blank".into(),
             title: status.canonical_reason().unwrap_or("Error").into(),
             status: status.as_u16(),
-            detail: detail.into(),
+            detail,
         }
     }
 
@@ -61,6 +71,7 @@ impl From<ServiceError> for Problem {
             ErrorKind::InvalidArgument => StatusCode::BAD_REQUEST,
             ErrorKind::NotFound => StatusCode::NOT_FOUND,
             ErrorKind::FailedPrecondition => StatusCode::CONFLICT,
+            ErrorKind::PermissionDenied => StatusCode::FORBIDDEN,
             ErrorKind::ResourceExhausted => StatusCode::TOO_MANY_REQUESTS,
             ErrorKind::Unavailable => StatusCode::SERVICE_UNAVAILABLE,
             ErrorKind::DeadlineExceeded
@@ -130,23 +141,13 @@ where
     }
 }
 
-/// A JSON body of type `T`; a bad one is a 400 problem naming the field.
-pub struct ApiJson<T>(pub T);
-
-impl<T, S> axum::extract::FromRequest<S> for ApiJson<T>
-where
-    T: serde::de::DeserializeOwned,
-    S: Send + Sync,
-{
-    type Rejection = Problem;
-
-    async fn from_request(
-        request: axum::extract::Request,
-        state: &S,
-    ) -> Result<Self, Self::Rejection> {
-        axum::Json::<T>::from_request(request, state)
-            .await
-            .map(|j| ApiJson(j.0))
-            .map_err(|e| Problem::bad_request(format!("request body: {}", e.body_text())))
-    }
+/// A JSON body of type `T` from its bytes: every text field held to its bound
+/// ([`crate::text::check_json`]) before the document becomes a `T`; a bad one is a 400 problem
+/// naming the field.
+pub fn json_body<T: serde::de::DeserializeOwned>(bytes: &[u8]) -> Result<T, Problem> {
+    let document: serde_json::Value = serde_json::from_slice(bytes)
+        .map_err(|e| Problem::bad_request(format!("request body: {e}")))?;
+    crate::text::check_json(&document)
+        .map_err(|e| Problem::bad_request(format!("request body: {e}")))?;
+    serde_json::from_value(document).map_err(|e| Problem::bad_request(format!("request body: {e}")))
 }

@@ -431,7 +431,7 @@ fn body<T: serde::de::DeserializeOwned + Default>(bytes: &Bytes) -> Result<T, Pr
     if bytes.iter().all(u8::is_ascii_whitespace) {
         return Ok(T::default());
     }
-    serde_json::from_slice(bytes).map_err(|e| Problem::bad_request(format!("request body: {e}")))
+    super::problem::json_body(bytes)
 }
 
 /// Replays the session as a new session linked to it, as fast as the server can; answers at once

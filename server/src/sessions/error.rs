@@ -12,6 +12,8 @@ pub enum ErrorKind {
     NotFound,
     /// The session is not in a state for this (already streaming, ended).
     FailedPrecondition,
+    /// The caller is not the session's client (no key, or another key).
+    PermissionDenied,
     /// The server runs as many sessions as it can.
     ResourceExhausted,
     /// The server is shutting down.
@@ -33,6 +35,7 @@ impl ErrorKind {
             ErrorKind::InvalidArgument => tonic::Code::InvalidArgument,
             ErrorKind::NotFound => tonic::Code::NotFound,
             ErrorKind::FailedPrecondition => tonic::Code::FailedPrecondition,
+            ErrorKind::PermissionDenied => tonic::Code::PermissionDenied,
             ErrorKind::ResourceExhausted => tonic::Code::ResourceExhausted,
             ErrorKind::Unavailable => tonic::Code::Unavailable,
             ErrorKind::DeadlineExceeded => tonic::Code::DeadlineExceeded,

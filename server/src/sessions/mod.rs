@@ -7,10 +7,12 @@
 
 mod error;
 pub mod open;
+mod owner;
 mod registry;
 pub mod replay;
 pub mod task;
 
 pub use error::{ErrorKind, ServiceError};
+pub use owner::{Foreign, Owner};
 pub use registry::{IDLE_OPEN_TIMEOUT, Registry};
 pub use task::{CommandSink, FirstState, Inbound, StateSource, end_status};

@@ -119,6 +119,7 @@ fn resolve(request: pb::OpenSessionRequest) -> Result<Resolved, ServiceError> {
         request.max_consecutive_rejections
     };
     let labels = request.labels.unwrap_or_default();
+    check_labels(&labels)?;
     Ok(Resolved {
         cueing,
         platform,
@@ -135,6 +136,22 @@ fn resolve(request: pb::OpenSessionRequest) -> Result<Resolved, ServiceError> {
         parent: None,
         run: None,
     })
+}
+
+/// Refuses labels longer than their bounds ([`crate::text`]): notes are long text, the others
+/// names.
+pub(crate) fn check_labels(labels: &pb::SessionLabels) -> Result<(), ServiceError> {
+    use crate::text::{MAX_NAME_CHARS, MAX_TEXT_CHARS, check};
+    for (field, value, max) in [
+        ("labels.pilot", &labels.pilot, MAX_NAME_CHARS),
+        ("labels.campaign", &labels.campaign, MAX_NAME_CHARS),
+        ("labels.condition", &labels.condition, MAX_NAME_CHARS),
+        ("labels.task", &labels.task, MAX_NAME_CHARS),
+        ("labels.notes", &labels.notes, MAX_TEXT_CHARS),
+    ] {
+        check(field, value, max).map_err(ServiceError::invalid_argument)?;
+    }
+    Ok(())
 }
 
 /// A request for a campaign run: its condition's configurations and the run's labels.
@@ -195,7 +212,7 @@ pub async fn open(
     let record = resolved.record;
     let (cueing_toml, platform_toml) =
         (resolved.cueing_toml.clone(), resolved.platform_toml.clone());
-    let session_id = registry.open(resolved).await?;
+    let (session_id, owner) = registry.open(resolved).await?;
     Ok(pb::OpenSessionResponse {
         session_id,
         cueing_toml,
@@ -206,6 +223,7 @@ pub async fn open(
         record,
         max_consecutive_rejections: params.max_consecutive_rejections,
         run_id: run.unwrap_or(0),
+        session_key: owner.key_hex(),
     })
 }
 

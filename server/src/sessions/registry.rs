@@ -11,7 +11,7 @@ use tokio::sync::watch;
 use super::open::Resolved;
 use super::replay::{self, Pacing};
 use super::task::{self, CommandSink, FirstState, StateSource};
-use super::{ErrorKind, ServiceError};
+use super::{ErrorKind, Foreign, Owner, ServiceError};
 use crate::recording::Recorder;
 use crate::session::{ParkReason, Phase, SessionCore, SessionParams};
 use crate::storage::{Labels, SessionEnd, SessionRow, Store, now_rfc3339};
@@ -69,6 +69,8 @@ pub(super) struct Slot {
     parent: Option<String>,
     run: Option<i64>,
     pub live: Live,
+    /// The key of the client that opened it.
+    owner: Arc<Owner>,
     ready: std::sync::Mutex<Option<Ready>>,
     park: watch::Sender<Option<ParkReason>>,
     done: watch::Sender<Option<pb::SessionInfo>>,
@@ -102,6 +104,13 @@ pub struct Registry {
     /// Opens in progress, counted against [`MAX_SESSIONS`].
     opening: AtomicUsize,
     shutting_down: AtomicBool,
+    /// Messages on sessions' keys from someone other than their clients.
+    foreign: Foreign,
+}
+
+/// No session `id` (quoted by a prefix: an id comes from outside).
+fn unknown(id: &str) -> ServiceError {
+    ServiceError::not_found(format!("no session {}", crate::text::shown(id)))
 }
 
 fn row_to_wire(row: SessionRow) -> pb::SessionInfo {
@@ -132,6 +141,7 @@ impl Registry {
             sessions: std::sync::Mutex::new(HashMap::new()),
             opening: AtomicUsize::new(0),
             shutting_down: AtomicBool::new(false),
+            foreign: Foreign::default(),
         }
     }
 
@@ -154,9 +164,39 @@ impl Registry {
         self.sessions.lock().ok().and_then(|s| s.get(id).cloned())
     }
 
+    /// Messages on sessions' keys that were not from their clients, refused server-wide.
+    pub fn foreign(&self) -> &Foreign {
+        &self.foreign
+    }
+
+    /// Who may steer and end running session `id`.
+    pub fn owner(&self, id: &str) -> Result<Arc<Owner>, ServiceError> {
+        self.slot(id)
+            .map(|slot| Arc::clone(&slot.owner))
+            .ok_or_else(|| {
+                ServiceError::not_found(format!("no running session {}", crate::text::shown(id)))
+            })
+    }
+
+    /// Ends running session `id` for a caller that showed `key` (gRPC `CloseSession`); an ended
+    /// session's summary needs no key.
+    pub async fn close_as_client(
+        self: &Arc<Self>,
+        id: &str,
+        key: Option<&str>,
+    ) -> Result<pb::SessionInfo, ServiceError> {
+        if let Some(slot) = self.slot(id) {
+            slot.owner.check_key(key)?;
+        }
+        self.close(id).await
+    }
+
     /// Creates a session: engine, recording, database row. A session that has not started
     /// streaming within [`IDLE_OPEN_TIMEOUT`] is closed.
-    pub(crate) async fn open(self: &Arc<Self>, r: Resolved) -> Result<String, ServiceError> {
+    pub(crate) async fn open(
+        self: &Arc<Self>,
+        r: Resolved,
+    ) -> Result<(String, Arc<Owner>), ServiceError> {
         // Reserve a place under the lock, so concurrent opens cannot exceed the limit.
         {
             let sessions = self
@@ -176,7 +216,7 @@ impl Registry {
         }
         let opened = self.create(r).await;
         self.opening.fetch_sub(1, Ordering::SeqCst);
-        let id = opened?;
+        let (id, owner) = opened?;
         let registry = Arc::clone(self);
         let idle_id = id.clone();
         tokio::spawn(async move {
@@ -194,11 +234,12 @@ impl Registry {
                     .await;
             }
         });
-        Ok(id)
+        Ok((id, owner))
     }
 
-    async fn create(self: &Arc<Self>, r: Resolved) -> Result<String, ServiceError> {
+    async fn create(self: &Arc<Self>, r: Resolved) -> Result<(String, Arc<Owner>), ServiceError> {
         let id = uuid::Uuid::new_v4().to_string();
+        let owner = Arc::new(Owner::generate(&id)?);
         let core = SessionCore::new(&r.cueing, &r.platform, r.params)
             .map_err(|e| ServiceError::invalid_argument(e.to_string()))?;
         let created_at = now_rfc3339();
@@ -266,6 +307,7 @@ impl Registry {
             parent: r.parent,
             run: r.run,
             live: Live::default(),
+            owner: Arc::clone(&owner),
             ready: std::sync::Mutex::new(Some(Ready { core, recorder })),
             park: watch::channel(None).0,
             done: watch::channel(None).0,
@@ -284,7 +326,7 @@ impl Registry {
             return Err(ServiceError::unavailable("the server is shutting down"));
         }
         tracing::info!(session = %id, "opened");
-        Ok(id)
+        Ok((id, owner))
     }
 
     /// Starts the stream of a session that has not streamed yet: its task reads states from
@@ -303,7 +345,7 @@ impl Registry {
                     "session {id} has ended"
                 )));
             }
-            None => return Err(ServiceError::not_found(format!("no session {id}"))),
+            None => return Err(unknown(id)),
         };
         let (Ready { core, recorder }, park) = self.take_ready(&slot, "is already streaming")?;
         let sink = sink(core.params());
@@ -367,7 +409,7 @@ impl Registry {
             .get(id)
             .await
             .map_err(|e| ServiceError::internal("reading the session", e))?
-            .ok_or_else(|| ServiceError::not_found(format!("no session {id}")))?;
+            .ok_or_else(|| unknown(id))?;
         let Some(relative) = row.recording_path.clone() else {
             return Err(ServiceError::failed_precondition(format!(
                 "session {id} was not recorded (it was opened with record = false)"
@@ -386,9 +428,7 @@ impl Registry {
         pacing: Pacing,
         sink: Sink,
     ) -> Result<(), ServiceError> {
-        let slot = self
-            .slot(id)
-            .ok_or_else(|| ServiceError::not_found(format!("no session {id}")))?;
+        let slot = self.slot(id).ok_or_else(|| unknown(id))?;
         let (Ready { core, recorder }, park) = self.take_ready(&slot, "has already started")?;
         let running = Arc::clone(&slot);
         let runtime = tokio::runtime::Handle::current();
@@ -457,7 +497,7 @@ impl Registry {
             .map_err(|e| ServiceError::internal("reading the session", e))?
         {
             Some(row) => Ok(row_to_wire(row)),
-            None => Err(ServiceError::not_found(format!("no session {id}"))),
+            None => Err(unknown(id)),
         }
     }
 

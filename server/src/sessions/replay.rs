@@ -112,7 +112,10 @@ pub async fn open(
         text_of(PresetKind::Platform, "platform", request.platform)?.unwrap_or(setup.platform_toml);
     let (cueing, platform) = configs(&cueing_toml, &platform_toml)?;
     let labels = match request.labels {
-        Some(l) => l.into(),
+        Some(l) => {
+            super::open::check_labels(&l)?;
+            l.into()
+        }
         None => row.labels,
     };
     let resolved = Resolved {
@@ -126,7 +129,7 @@ pub async fn open(
         parent: Some(parent.clone()),
         run: None,
     };
-    let session_id = registry.open(resolved).await?;
+    let (session_id, owner) = registry.open(resolved).await?;
     Ok(OpenedReplay {
         response: pb::ReplaySessionResponse {
             session_id,
@@ -134,6 +137,7 @@ pub async fn open(
             state_count: recording.states.len() as u64,
             cueing_toml,
             platform_toml,
+            session_key: owner.key_hex(),
         },
         states: recording.states,
         pacing,

@@ -4,6 +4,7 @@
 //! - queryable `motion/v1/sessions/open`: `OpenSessionRequest` in, `OpenSessionResponse` out; the
 //!   session starts at once ([`session::attach`]);
 //! - queryables `motion/v1/session/*/close` and `motion/v1/session/*/info`: `SessionInfo` out;
+//!   a close of a running session needs a fresh proof of its key ([`motion_proto::proof`]);
 //! - a failed query is answered with a `ServiceError` reply carrying the gRPC code.
 //!
 //! Several servers may share a Zenoh network: the open queryable is *complete*, so a client's
@@ -105,13 +106,30 @@ impl SessionCall {
         }
     }
 
+    /// Answers the call on session `id`; a close of a running session must carry a fresh proof
+    /// of its key as the query's attachment (`proof`).
     async fn run(
         self,
         registry: &Arc<Registry>,
         id: &str,
+        proof: Option<&[u8]>,
     ) -> Result<pb::SessionInfo, ServiceError> {
         match self {
-            SessionCall::Close => registry.close(id).await,
+            SessionCall::Close => {
+                if let Ok(owner) = registry.owner(id)
+                    && !owner.accept(motion_proto::proof::What::Close, &[], proof)
+                {
+                    registry.foreign().note();
+                    return Err(ServiceError::new(
+                        crate::sessions::ErrorKind::PermissionDenied,
+                        format!(
+                            "the close query carries no fresh proof of session {id}'s key: only \
+                             the client that opened a session can close it"
+                        ),
+                    ));
+                }
+                registry.close(id).await
+            }
             SessionCall::Info => registry.info(id).await,
         }
     }
@@ -126,7 +144,8 @@ fn session_id(query: &Query, call: &str) -> Result<String, ServiceError> {
         .map(str::to_owned)
         .ok_or_else(|| {
             ServiceError::invalid_argument(format!(
-                "`{key}` names no one session: query motion/v1/session/{{id}}/{call} with the id"
+                "`{}` names no one session: query motion/v1/session/{{id}}/{call} with the id",
+                crate::text::shown(key)
             ))
         })
 }
@@ -175,8 +194,9 @@ impl ZenohTransport {
                 .serve(key, false, move |query| {
                     let registry = Arc::clone(&r);
                     async move {
+                        let proof = query.attachment().map(|a| a.to_bytes().into_owned());
                         let info = match session_id(&query, call.name()) {
-                            Ok(id) => call.run(&registry, &id).await,
+                            Ok(id) => call.run(&registry, &id, proof.as_deref()).await,
                             Err(e) => Err(e),
                         };
                         reply(query, info).await;

@@ -5,6 +5,15 @@
 //! reply is lost: the subscriber on the state key, the liveliness subscriber on the client's
 //! token, the command publishers and the session's own token.
 //!
+//! Only the session's client steers it: Zenoh's callback drops every sample that is not on the
+//! exact state key (a put on `motion/v1/session/*/state` reaches every session's subscriber) or
+//! carries no valid, fresh proof of the session key ([`crate::sessions::Owner`]), and counts it
+//! server-wide; such a sample never reaches the session's queue, so it can neither fill it nor
+//! count toward the session's consecutive rejections. The client's liveliness key ends in a tag
+//! made from the key, and a withdrawn token parks the session only once a liveliness query
+//! confirms that no token is left on that key (so a copy of the token, declared and withdrawn
+//! by someone who saw it, parks nothing).
+//!
 //! Nothing here ever blocks Zenoh's receiving threads (a handful serve every link of the
 //! server): states go from Zenoh's callback into the session's queue with a `try_send`, and a
 //! state that finds the queue full (a client sending far ahead of the session, or while it parks)
@@ -34,9 +43,10 @@ use zenoh::sample::{Sample, SampleKind};
 use super::payload::decode_state;
 use crate::session::ParkReason;
 use crate::sessions::{
-    CommandSink, ErrorKind, FirstState, IDLE_OPEN_TIMEOUT, Inbound, Registry, ServiceError,
+    CommandSink, ErrorKind, FirstState, IDLE_OPEN_TIMEOUT, Inbound, Owner, Registry, ServiceError,
     StateSource,
 };
+use motion_proto::proof::What;
 
 /// States queued from Zenoh toward the session; past it, states are refused (at 1 kHz, a
 /// quarter of a second ahead of the session).
@@ -52,6 +62,9 @@ fn state_encodings() -> [Encoding; 4] {
     ]
 }
 
+/// How long a liveliness query that confirms a withdrawn client token waits for replies.
+const TOKEN_CONFIRM_WAIT: std::time::Duration = std::time::Duration::from_millis(500);
+
 /// What the server has seen of the client's liveliness token.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum ClientToken {
@@ -59,7 +72,7 @@ enum ClientToken {
     Unseen,
     /// Declared.
     Present,
-    /// Declared, then gone.
+    /// Declared, then gone: no token is left on its key.
     Gone,
 }
 
@@ -72,7 +85,6 @@ pub struct ZenohStates {
     overflowed: Arc<AtomicU64>,
     /// How many of those the session has refused.
     refused_overflow: u64,
-    state_key: String,
     /// Kept declared while the session runs; its callback moves `client`.
     _client_subscriber: Subscriber<()>,
     client: watch::Receiver<ClientToken>,
@@ -88,15 +100,8 @@ fn unreadable(why: &'static str, detail: String) -> Inbound {
 }
 
 impl ZenohStates {
+    /// A sample the callback let through: on the state key, proven by the session's client.
     fn read(&self, sample: &Sample) -> Inbound {
-        // The subscriber also hears puts on wildcard keys that include this one
-        // (`motion/v1/session/*/state`): they are no session's states.
-        if sample.key_expr().as_str() != self.state_key {
-            return unreadable(
-                "it was published on another key",
-                format!("key `{}`", sample.key_expr()),
-            );
-        }
         if sample.kind() == SampleKind::Delete {
             return Inbound::Ended;
         }
@@ -156,20 +161,112 @@ impl StateSource for ZenohStates {
     }
 }
 
-/// States from Zenoh's callback into the session's queue, never waiting.
+/// True when `sample` is from the session's client: on the exact state key `key`, with a fresh
+/// proof of the session key for what it is (a state or the end of the stream).
+fn from_client(sample: &Sample, key: &str, owner: &Owner) -> bool {
+    if sample.key_expr().as_str() != key {
+        return false;
+    }
+    let proof = sample.attachment().map(|a| a.to_bytes());
+    let (what, payload) = match sample.kind() {
+        SampleKind::Put => (What::State, sample.payload().to_bytes()),
+        SampleKind::Delete => (What::End, std::borrow::Cow::Borrowed(&[][..])),
+    };
+    owner.accept(what, &payload, proof.as_deref())
+}
+
+/// The client's states from Zenoh's callback into the session's queue, never waiting; anything
+/// else is dropped there and counted in the registry's [`crate::sessions::Foreign`].
 fn queue_states(
     zenoh: &zenoh::Session,
     key: String,
+    owner: Arc<Owner>,
+    registry: Arc<Registry>,
 ) -> impl Future<Output = zenoh::Result<(Subscriber<()>, mpsc::Receiver<Sample>, Arc<AtomicU64>)>> {
     let (tx, rx) = mpsc::channel(STATE_QUEUE);
     let overflowed = Arc::new(AtomicU64::new(0));
     let counter = Arc::clone(&overflowed);
-    let declaring = zenoh.declare_subscriber(key).callback(move |sample| {
-        if let Err(mpsc::error::TrySendError::Full(_)) = tx.try_send(sample) {
-            counter.fetch_add(1, Ordering::Relaxed);
-        }
-    });
+    let declaring = zenoh
+        .declare_subscriber(key.clone())
+        .callback(move |sample| {
+            if !from_client(&sample, &key, &owner) {
+                registry.foreign().note();
+                return;
+            }
+            if let Err(mpsc::error::TrySendError::Full(_)) = tx.try_send(sample) {
+                counter.fetch_add(1, Ordering::Relaxed);
+            }
+        });
     async move { Ok((declaring.await?, rx, overflowed)) }
+}
+
+/// Follows the client's liveliness token on `key`: a withdrawal is believed only once a
+/// liveliness query finds no token left there (someone who saw the token may declare a copy and
+/// withdraw it; the client's own is still there).
+async fn watch_client_token(
+    zenoh: &zenoh::Session,
+    key: String,
+) -> zenoh::Result<(Subscriber<()>, watch::Receiver<ClientToken>)> {
+    let (token_seen, client) = watch::channel(ClientToken::Unseen);
+    let runtime = tokio::runtime::Handle::current();
+    let querier = zenoh.clone();
+    let confirm_key = key.clone();
+    let subscriber = zenoh
+        .liveliness()
+        .declare_subscriber(&key)
+        .history(true)
+        .callback(move |sample| match sample.kind() {
+            // Gone stays gone: a token declared again after the client was lost does not undo
+            // the loss.
+            SampleKind::Put => {
+                token_seen.send_if_modified(|t| {
+                    let was = *t;
+                    if was == ClientToken::Unseen {
+                        *t = ClientToken::Present;
+                    }
+                    was == ClientToken::Unseen
+                });
+            }
+            SampleKind::Delete => {
+                let (querier, key, seen) =
+                    (querier.clone(), confirm_key.clone(), token_seen.clone());
+                runtime.spawn(async move {
+                    let left = token_left(&querier, &key).await;
+                    seen.send_if_modified(|t| {
+                        let lost = !left && *t == ClientToken::Present;
+                        if lost {
+                            *t = ClientToken::Gone;
+                        }
+                        lost
+                    });
+                });
+            }
+        })
+        .await?;
+    Ok((subscriber, client))
+}
+
+/// True when a liveliness query finds a token on `key` (a failed query counts as one: the
+/// session is then left to its watchdog).
+async fn token_left(zenoh: &zenoh::Session, key: &str) -> bool {
+    let replies = match zenoh
+        .liveliness()
+        .get(key)
+        .timeout(TOKEN_CONFIRM_WAIT)
+        .await
+    {
+        Ok(replies) => replies,
+        Err(e) => {
+            tracing::warn!(key, "asking whether the client's token is left: {e}");
+            return true;
+        }
+    };
+    while let Ok(reply) = replies.recv_async().await {
+        if reply.result().is_ok_and(|s| s.kind() == SampleKind::Put) {
+            return true;
+        }
+    }
+    false
 }
 
 /// The command key.
@@ -355,29 +452,17 @@ pub async fn attach(
     tracker: &tokio_util::task::TaskTracker,
     id: &str,
 ) -> Result<(), ServiceError> {
-    let state_key = keys::state(id);
-    let (subscriber, states, overflowed) = queue_states(zenoh, state_key.clone())
-        .await
-        .map_err(declare_failed(id, "the state subscriber"))?;
-    let client_key = keys::live_client(id);
-    let (token_seen, client) = watch::channel(ClientToken::Unseen);
-    let client_subscriber = zenoh
-        .liveliness()
-        .declare_subscriber(&client_key)
-        .history(true)
-        .callback(move |sample| {
-            token_seen.send_modify(|t| {
-                // Gone stays gone: a token declared again after the client was lost does not
-                // undo the loss.
-                *t = match (sample.kind(), *t) {
-                    (_, ClientToken::Gone) | (SampleKind::Delete, ClientToken::Present) => {
-                        ClientToken::Gone
-                    }
-                    (SampleKind::Put, _) => ClientToken::Present,
-                    (SampleKind::Delete, ClientToken::Unseen) => ClientToken::Unseen,
-                }
-            });
-        })
+    let owner = registry.owner(id)?;
+    let (subscriber, states, overflowed) = queue_states(
+        zenoh,
+        keys::state(id),
+        Arc::clone(&owner),
+        Arc::clone(registry),
+    )
+    .await
+    .map_err(declare_failed(id, "the state subscriber"))?;
+    let client_key = keys::live_client(id, owner.key());
+    let (client_subscriber, client) = watch_client_token(zenoh, client_key.clone())
         .await
         .map_err(declare_failed(id, "the client liveliness subscriber"))?;
     let commands = CommandSide::declare(zenoh, id, CongestionControl::Drop).await?;
@@ -386,7 +471,6 @@ pub async fn attach(
         states,
         overflowed,
         refused_overflow: 0,
-        state_key,
         _client_subscriber: client_subscriber,
         client,
         client_key,

@@ -1,0 +1,73 @@
+//! The keys of the sessions a client opened ([`motion_proto::proof`]): kept from the open (or
+//! replay) response and shown, or proven with, when the client streams or closes the session.
+//! Clones of a client share them, so a session opened on one clone streams on another.
+
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+
+use motion_proto::proof::{PROOF_LEN, SessionKey, What};
+
+use crate::ClientError;
+
+/// One session's key, and the counter of its last Zenoh proof.
+#[derive(Debug)]
+pub struct Held {
+    session_id: String,
+    key: SessionKey,
+    counter: AtomicU64,
+}
+
+impl Held {
+    /// The key.
+    pub fn key(&self) -> &SessionKey {
+        &self.key
+    }
+
+    /// The proof for the next message: `what` with `payload` (the counter moves on).
+    pub fn prove(&self, what: What, payload: &[u8]) -> [u8; PROOF_LEN] {
+        let counter = self.counter.fetch_add(1, Ordering::AcqRel) + 1;
+        self.key.prove(what, &self.session_id, counter, payload)
+    }
+}
+
+/// The keys of the sessions this client (and its clones) opened.
+#[derive(Debug, Clone, Default)]
+pub struct SessionKeys(Arc<Mutex<HashMap<String, Arc<Held>>>>);
+
+impl SessionKeys {
+    /// Keeps `key_hex` (a response's `session_key`) for session `session_id`.
+    pub fn keep(&self, session_id: &str, key_hex: &str) -> Result<(), ClientError> {
+        let key = SessionKey::from_hex(key_hex).map_err(|e| ClientError::Decode {
+            what: "session_key",
+            error: e.to_string(),
+        })?;
+        let held = Arc::new(Held {
+            session_id: session_id.to_owned(),
+            key,
+            counter: AtomicU64::new(0),
+        });
+        if let Ok(mut keys) = self.0.lock() {
+            keys.insert(session_id.to_owned(), held);
+        }
+        Ok(())
+    }
+
+    /// The key of session `session_id`, if this client holds it.
+    pub fn get(&self, session_id: &str) -> Option<Arc<Held>> {
+        self.0.lock().ok()?.get(session_id).cloned()
+    }
+
+    /// The key of session `session_id`, or the error that says it is not this client's.
+    pub fn require(&self, session_id: &str) -> Result<Arc<Held>, ClientError> {
+        self.get(session_id)
+            .ok_or_else(|| ClientError::NoSessionKey(session_id.to_owned()))
+    }
+
+    /// Forgets an ended session's key.
+    pub fn forget(&self, session_id: &str) {
+        if let Ok(mut keys) = self.0.lock() {
+            keys.remove(session_id);
+        }
+    }
+}

@@ -1,0 +1,234 @@
+//! Session keys and the proofs that a message comes from a session's own client.
+//!
+//! Opening a session returns a **session key**: 32 random bytes, sent as 64 lowercase hex digits
+//! in `OpenSessionResponse.session_key` (and `ReplaySessionResponse.session_key`). Only the
+//! client that opened the session receives it: a gRPC response goes back on the caller's stream,
+//! a Zenoh reply to the querier alone. Whatever steers or ends the session must show it:
+//!
+//! - over gRPC, `StreamSession` carries it as metadata `motion-session-key` and `CloseSession` in
+//!   its request; the server compares it in constant time;
+//! - over Zenoh every subscriber on a matching key sees what a client puts, so the key itself is
+//!   never sent: each put and DELETE on the state key, and each close query, carries a
+//!   [`PROOF_LEN`]-byte attachment, a counter (8 bytes, big-endian) then
+//!   HMAC-SHA256(key, `motion/v1/{what}` ‖ 0 ‖ session id ‖ 0 ‖ counter ‖ payload), with `what`
+//!   one of [`What`]. The counter starts at 1 and increases strictly over the session's stream
+//!   (its states and its end) and, separately, over its close queries, so a message seen on the
+//!   network cannot be sent again. A subscriber learns the
+//!   proofs it sees and nothing it could sign a new message with.
+//!
+//! A message without a valid, fresh proof is no message of the session's client: the server drops
+//! it and counts it server-wide (`refused_foreign` in `GET /api/v1/health`), and it never counts
+//! toward the session's consecutive rejections, so nobody else can park, steer or end a session.
+
+use hmac::Mac as _;
+
+/// Bytes of a session key.
+pub const KEY_LEN: usize = 32;
+
+/// Bytes of a proof: the counter, then the tag.
+pub const PROOF_LEN: usize = 8 + 32;
+
+/// gRPC metadata carrying the session key on `StreamSession`.
+pub const SESSION_KEY_METADATA: &str = "motion-session-key";
+
+type HmacSha256 = hmac::Hmac<sha2::Sha256>;
+
+/// What a proof is for: the same counter and payload prove nothing for another use.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum What {
+    /// A `VehicleState` put on the state key.
+    State,
+    /// The DELETE on the state key that ends the stream (empty payload).
+    End,
+    /// A close query (empty payload).
+    Close,
+    /// The client's liveliness token (its key's last segment; no counter).
+    Liveliness,
+}
+
+impl What {
+    fn domain(self) -> &'static [u8] {
+        match self {
+            What::State => b"motion/v1/state",
+            What::End => b"motion/v1/end",
+            What::Close => b"motion/v1/close",
+            What::Liveliness => b"motion/v1/live",
+        }
+    }
+}
+
+/// A session key that is not 64 hex digits.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("a session key is {expected} hex digits (this one has {len} characters)", expected = 2 * KEY_LEN)]
+pub struct BadKey {
+    /// Its length.
+    pub len: usize,
+}
+
+/// A session key, ready to sign and check proofs (the HMAC's key schedule done once).
+#[derive(Clone)]
+pub struct SessionKey {
+    bytes: [u8; KEY_LEN],
+    mac: HmacSha256,
+}
+
+impl std::fmt::Debug for SessionKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("SessionKey(..)")
+    }
+}
+
+impl SessionKey {
+    /// The key of these bytes.
+    pub fn from_bytes(bytes: [u8; KEY_LEN]) -> Self {
+        // HMAC takes a key of any length: this cannot fail.
+        let mac = <HmacSha256 as hmac::KeyInit>::new_from_slice(&bytes)
+            .unwrap_or_else(|_| unreachable!("HMAC accepts any key length"));
+        Self { bytes, mac }
+    }
+
+    /// A key from its 64 hex digits (as `OpenSessionResponse.session_key` carries it).
+    pub fn from_hex(text: &str) -> Result<Self, BadKey> {
+        let bad = BadKey { len: text.len() };
+        if text.len() != 2 * KEY_LEN {
+            return Err(bad);
+        }
+        let mut bytes = [0u8; KEY_LEN];
+        for (byte, pair) in bytes.iter_mut().zip(text.as_bytes().chunks_exact(2)) {
+            let digits = std::str::from_utf8(pair).map_err(|_| bad.clone())?;
+            *byte = u8::from_str_radix(digits, 16).map_err(|_| bad.clone())?;
+        }
+        Ok(Self::from_bytes(bytes))
+    }
+
+    /// The 64 lowercase hex digits.
+    pub fn to_hex(&self) -> String {
+        self.bytes.iter().map(|b| format!("{b:02x}")).collect()
+    }
+
+    /// True when `text` is this key's hex form, compared in constant time (the key is the
+    /// secret, not its length).
+    pub fn matches_hex(&self, text: &str) -> bool {
+        let Ok(other) = Self::from_hex(text) else {
+            return false;
+        };
+        let mut difference = 0u8;
+        for (a, b) in self.bytes.iter().zip(other.bytes.iter()) {
+            difference |= a ^ b;
+        }
+        difference == 0
+    }
+
+    fn tag(&self, what: What, session_id: &str, counter: u64, payload: &[u8]) -> HmacSha256 {
+        let mut mac = self.mac.clone();
+        mac.update(what.domain());
+        mac.update(&[0]);
+        mac.update(session_id.as_bytes());
+        mac.update(&[0]);
+        mac.update(&counter.to_be_bytes());
+        mac.update(payload);
+        mac
+    }
+
+    /// The proof attachment of message number `counter` of session `session_id`.
+    pub fn prove(
+        &self,
+        what: What,
+        session_id: &str,
+        counter: u64,
+        payload: &[u8],
+    ) -> [u8; PROOF_LEN] {
+        let tag = self
+            .tag(what, session_id, counter, payload)
+            .finalize()
+            .into_bytes();
+        let mut proof = [0u8; PROOF_LEN];
+        proof[..8].copy_from_slice(&counter.to_be_bytes());
+        proof[8..].copy_from_slice(&tag);
+        proof
+    }
+
+    /// The counter of `proof` if it proves `payload` for `what` of session `session_id` (the
+    /// caller checks that the counter is fresh); `None` for anything else, a proof of the wrong
+    /// length included.
+    pub fn check(&self, what: What, session_id: &str, payload: &[u8], proof: &[u8]) -> Option<u64> {
+        if proof.len() != PROOF_LEN {
+            return None;
+        }
+        let (counter, tag) = proof.split_at(8);
+        let counter = u64::from_be_bytes(counter.try_into().ok()?);
+        self.tag(what, session_id, counter, payload)
+            .verify_slice(tag)
+            .ok()
+            .map(|()| counter)
+    }
+
+    /// The last segment of the client's liveliness key, `motion/v1/live/client/{id}/{tag}`: 32
+    /// hex digits only the key's holder can make, so nobody else can declare (and withdraw) the
+    /// client's token.
+    pub fn liveliness_tag(&self, session_id: &str) -> String {
+        let tag = self
+            .tag(What::Liveliness, session_id, 0, &[])
+            .finalize()
+            .into_bytes();
+        tag[..16].iter().map(|b| format!("{b:02x}")).collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(seed: u8) -> SessionKey {
+        SessionKey::from_bytes([seed; KEY_LEN])
+    }
+
+    #[test]
+    fn a_proof_checks_only_for_its_key_use_session_and_payload() {
+        let k = key(7);
+        let proof = k.prove(What::State, "s1", 5, b"payload");
+        assert_eq!(k.check(What::State, "s1", b"payload", &proof), Some(5));
+        assert_eq!(key(8).check(What::State, "s1", b"payload", &proof), None);
+        assert_eq!(k.check(What::End, "s1", b"payload", &proof), None);
+        assert_eq!(k.check(What::State, "s2", b"payload", &proof), None);
+        assert_eq!(k.check(What::State, "s1", b"payloae", &proof), None);
+        let mut counter_changed = proof;
+        counter_changed[7] ^= 1;
+        assert_eq!(
+            k.check(What::State, "s1", b"payload", &counter_changed),
+            None
+        );
+        assert_eq!(k.check(What::State, "s1", b"payload", &proof[..39]), None);
+        assert_eq!(k.check(What::State, "s1", b"payload", &[]), None);
+    }
+
+    #[test]
+    fn keys_round_trip_as_hex_and_compare() {
+        let k = key(0xab);
+        let hex = k.to_hex();
+        assert_eq!(hex.len(), 64);
+        assert!(SessionKey::from_hex(&hex).expect("hex").matches_hex(&hex));
+        assert!(!k.matches_hex(&key(0xac).to_hex()));
+        assert!(!k.matches_hex("ab"));
+        assert_eq!(
+            SessionKey::from_hex("zz").expect_err("short").to_string(),
+            "a session key is 64 hex digits (this one has 2 characters)"
+        );
+        assert!(SessionKey::from_hex(&"g".repeat(64)).is_err());
+        // Multi-byte characters of the right byte length are refused, not split.
+        assert!(SessionKey::from_hex(&"é".repeat(32)).is_err());
+    }
+
+    /// The format stated in the module docs, computed independently of [`SessionKey::prove`].
+    #[test]
+    fn the_proof_is_the_documented_hmac() {
+        let k = key(1);
+        let mut mac = <HmacSha256 as hmac::KeyInit>::new_from_slice(&[1u8; KEY_LEN]).expect("key");
+        mac.update(b"motion/v1/close\0abc\0");
+        mac.update(&9u64.to_be_bytes());
+        let tag = mac.finalize().into_bytes();
+        let proof = k.prove(What::Close, "abc", 9, &[]);
+        assert_eq!(&proof[..8], &9u64.to_be_bytes());
+        assert_eq!(&proof[8..], tag.as_slice());
+    }
+}
