@@ -441,3 +441,78 @@ async fn oversized_input_gets_problems_that_name_the_bound_and_echo_nothing_long
         ))
     );
 }
+
+/// With a token, Zenoh too needs it: a client without it, or with another, cannot open a
+/// session or put a state; with it, a session runs as in clear.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn with_a_token_an_unauthenticated_zenoh_client_can_neither_open_nor_put() {
+    const TOKEN: &str = "zenoh-token-0123456789";
+    let server = TestServer::start_with_zenoh_and_token("hostile-zenoh-auth", TOKEN).await;
+    let endpoint = server.zenoh.clone().expect("zenoh");
+    let credentials = std::fs::metadata(
+        server
+            .data_dir()
+            .join(motion_server::zenoh::CREDENTIALS_FILE),
+    )
+    .expect("the dictionary is written");
+    assert_eq!(
+        std::os::unix::fs::PermissionsExt::mode(&credentials.permissions()) & 0o777,
+        0o600,
+        "readable by its owner only"
+    );
+    // The authenticated client works.
+    let mut client = server.connection("zenoh").await;
+    let opened = open_default(&mut client).await;
+    let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
+    let streamed = drive_lockstep(&mut client, &opened.session_id, &states[..200]).await;
+    assert!(streamed.end.is_ok(), "{:?}", streamed.end);
+    // The first 200 rows of the maneuver, replayed offline: the same commands as in clear.
+    let dir = common::TempDir::new("hostile-zenoh-auth-input");
+    let first_rows = dir.0.join("first_rows.csv");
+    let text = std::fs::read_to_string(maneuver("b747_turbulence.csv")).expect("reads");
+    let head: Vec<&str> = text.lines().take(201).collect();
+    std::fs::write(&first_rows, head.join("\n") + "\n").expect("writes");
+    assert!(
+        csv_of(&streamed.answers) == replay_csv(&first_rows, "moog-mb-e", "stewart-utias"),
+        "the same commands as in clear"
+    );
+    // Without the token, or with another, Zenoh refuses the link.
+    for password in [None, Some("another-token-0123456789")] {
+        let mut config = common::raw_config(&endpoint);
+        if let Some(password) = password {
+            config
+                .insert_json5("transport/auth/usrpwd/user", "\"motion\"")
+                .expect("user");
+            config
+                .insert_json5("transport/auth/usrpwd/password", &format!("\"{password}\""))
+                .expect("password");
+        }
+        match zenoh::open(config).await {
+            Err(e) => assert!(!e.to_string().is_empty()),
+            Ok(outsider) => {
+                // If the session opens at all, nothing reaches the server.
+                let replies = outsider
+                    .get(keys::OPEN)
+                    .payload(Vec::<u8>::new())
+                    .timeout(Duration::from_secs(2))
+                    .await
+                    .expect("queries");
+                assert!(
+                    replies.recv_async().await.is_err(),
+                    "{password:?}: no server answers"
+                );
+                outsider.close().await.expect("closes");
+            }
+        }
+    }
+    let health: serde_json::Value = reqwest::get(format!(
+        "http://{}/api/v1/health",
+        server.http.expect("REST")
+    ))
+    .await
+    .expect("health")
+    .json()
+    .await
+    .expect("json");
+    assert_eq!(health["sessions_running"], 0, "no session was opened");
+}

@@ -66,6 +66,9 @@ fn zenoh_error(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> ClientEr
     }
 }
 
+/// The Zenoh user a client authenticates as with a server's token.
+pub const ZENOH_USER: &str = "motion";
+
 /// A Zenoh connection to a motion-cueing server.
 #[derive(Clone)]
 pub struct ZenohClient {
@@ -84,7 +87,29 @@ impl std::fmt::Debug for ZenohClient {
 impl ZenohClient {
     /// Connects in client mode to `endpoint`, e.g. `tcp/127.0.0.1:7447`.
     pub async fn connect(endpoint: &str) -> Result<Self, ClientError> {
+        Self::connect_with_token(endpoint, None).await
+    }
+
+    /// Connects in client mode to `endpoint`, authenticating with `token` (a server started with
+    /// `--auth-token`: Zenoh user [`ZENOH_USER`], the token as password, answered to a challenge
+    /// so it never crosses the link).
+    pub async fn connect_with_token(
+        endpoint: &str,
+        token: Option<&str>,
+    ) -> Result<Self, ClientError> {
         let mut config = zenoh::Config::default();
+        if let Some(token) = token {
+            let credentials = [
+                ("transport/auth/usrpwd/user", ZENOH_USER),
+                ("transport/auth/usrpwd/password", token),
+            ];
+            for (key, value) in credentials {
+                let value = serde_json::to_string(value).unwrap_or_default();
+                config
+                    .insert_json5(key, &value)
+                    .map_err(|_| ClientError::Token)?;
+            }
+        }
         let connect = |what: &str| {
             let what = format!("connecting to {endpoint}: {what}");
             move |e: zenoh::Error| ClientError::Zenoh {

@@ -1,5 +1,6 @@
 //! Access control: one shared token (`--auth-token` / `MOTION_AUTH_TOKEN`) that the REST API and
-//! the gRPC service `motion.v1.MotionCueing` require as `Authorization: Bearer <token>`.
+//! the gRPC service `motion.v1.MotionCueing` require as `Authorization: Bearer <token>`, and
+//! Zenoh as the password of user `motion` ([`crate::zenoh::require_token`]).
 //!
 //! The comparison takes the same time whatever the bytes (`subtle`), so a client cannot guess the
 //! token byte by byte from response times. gRPC health and reflection, and `GET /api/v1/health`,
@@ -49,6 +50,13 @@ impl AuthToken {
             return Err(BadToken { len: token.len() });
         }
         Ok(Self(Arc::from(token.as_bytes())))
+    }
+
+    /// The token itself, for the credentials of a transport that checks it on its own (Zenoh's
+    /// user/password authentication).
+    pub fn secret(&self) -> &str {
+        // Built from a `&str` of visible ASCII.
+        std::str::from_utf8(&self.0).unwrap_or_default()
     }
 
     /// Checks an `authorization` header value.

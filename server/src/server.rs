@@ -33,6 +33,9 @@ pub enum ServeError {
     /// Zenoh could not be joined.
     #[error(transparent)]
     Zenoh(#[from] crate::zenoh::ZenohError),
+    /// Zenoh's credentials could not be set up.
+    #[error(transparent)]
+    ZenohConfig(crate::zenoh::ZenohConfigError),
 }
 
 /// Serves gRPC on `listener` (and Zenoh with `zenoh`, unless `None`) with data in `data_dir`
@@ -98,6 +101,17 @@ pub async fn run_with(
         tracing::warn!(session = %id, "closed as aborted: it was left open when the server last stopped");
     }
     let registry = Arc::new(Registry::new(store.clone(), data_dir));
+    // With a token, every Zenoh link authenticates with it too.
+    let zenoh = match (zenoh, &auth_token) {
+        (Some(mut config), Some(token)) => {
+            if let Err(e) = crate::zenoh::require_token(&mut config, data_dir, token.secret()) {
+                store.close().await;
+                return Err(ServeError::ZenohConfig(e));
+            }
+            Some(config)
+        }
+        (zenoh, _) => zenoh,
+    };
     let zenoh = match zenoh {
         Some(config) => match ZenohTransport::start(config, Arc::clone(&registry)).await {
             Ok(z) => Some(z),

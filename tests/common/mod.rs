@@ -99,6 +99,23 @@ impl TestServer {
         Self::serve_with(TempDir::new(name), Some((endpoint, config)), true, None).await
     }
 
+    /// A server that serves Zenoh and the REST API and requires `token` on every transport.
+    pub async fn start_with_zenoh_and_token(name: &str, token: &str) -> Self {
+        let endpoint = free_zenoh_endpoint();
+        let options = motion_server::zenoh::ZenohOptions {
+            listen: vec![endpoint.clone()],
+            ..Default::default()
+        };
+        let config = options.config().expect("zenoh config");
+        Self::serve_with(
+            TempDir::new(name),
+            Some((endpoint, config)),
+            true,
+            Some(token),
+        )
+        .await
+    }
+
     /// As [`Self::start_with_http`], on an existing data directory (a restart).
     pub async fn start_in_with_http(data: TempDir, token: Option<&str>) -> Self {
         Self::serve_with(data, None, true, token).await
@@ -184,7 +201,7 @@ impl TestServer {
     /// A Zenoh client (client mode, multicast scouting off) connected to this server.
     pub async fn zenoh_client(&self) -> ZenohClient {
         let endpoint = self.zenoh.as_deref().expect("the server serves Zenoh");
-        ZenohClient::connect(endpoint)
+        ZenohClient::connect_with_token(endpoint, self.token.as_deref())
             .await
             .expect("connects over Zenoh")
     }
@@ -435,6 +452,13 @@ pub fn python_has(modules: &str, packages: &str) -> bool {
 /// A raw Zenoh client session (client mode, multicast off) to `endpoint`, for what the
 /// motion client library would not do: bad payloads, monitors, a crash.
 pub async fn raw_session(endpoint: &str) -> zenoh::Session {
+    zenoh::open(raw_config(endpoint))
+        .await
+        .expect("joins Zenoh")
+}
+
+/// The configuration of [`raw_session`].
+pub fn raw_config(endpoint: &str) -> zenoh::Config {
     let mut config = zenoh::Config::default();
     config.insert_json5("mode", "\"client\"").expect("mode");
     config
@@ -443,7 +467,7 @@ pub async fn raw_session(endpoint: &str) -> zenoh::Session {
     config
         .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
         .expect("endpoint");
-    zenoh::open(config).await.expect("joins Zenoh")
+    config
 }
 
 /// The key of a session opened elsewhere, to prove a raw client's messages with (as the session's

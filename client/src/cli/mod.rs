@@ -39,7 +39,10 @@ impl Target {
             Transport::Grpc => Connection::Grpc(
                 Client::connect_with_token(self.server.clone(), self.auth_token.as_deref()).await?,
             ),
-            Transport::Zenoh => Connection::Zenoh(ZenohClient::connect(&self.zenoh_connect).await?),
+            Transport::Zenoh => Connection::Zenoh(
+                ZenohClient::connect_with_token(&self.zenoh_connect, self.auth_token.as_deref())
+                    .await?,
+            ),
         })
     }
 }

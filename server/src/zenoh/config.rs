@@ -7,6 +7,14 @@ use std::path::{Path, PathBuf};
 /// Where the server listens for Zenoh when nothing else is said.
 pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
 
+/// The Zenoh user the server and its clients authenticate as when the server has a token (the
+/// password is the token).
+pub const ZENOH_USER: &str = "motion";
+
+/// The file, in the data directory, holding the Zenoh user dictionary (`motion:TOKEN`,
+/// readable by its owner only) of a server with a token.
+pub const CREDENTIALS_FILE: &str = "zenoh-credentials";
+
 /// How the server joins Zenoh.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct ZenohOptions {
@@ -39,6 +47,64 @@ pub enum ZenohConfigError {
         /// Why.
         error: String,
     },
+    /// The credentials could not be set up (the token itself is never shown).
+    #[error("Zenoh credentials {path}: {error}")]
+    Credentials {
+        /// The dictionary file.
+        path: PathBuf,
+        /// Why.
+        error: String,
+    },
+}
+
+/// Requires every Zenoh link to the server to authenticate with `token`: Zenoh's user/password
+/// authentication, a challenge answered with an HMAC of the password, so the token never
+/// crosses the link. Writes the dictionary `motion:TOKEN` to [`CREDENTIALS_FILE`] in `dir`
+/// (owner-only) and presents the same credentials on the links the server opens itself (to a
+/// router or another server).
+pub fn require_token(
+    config: &mut zenoh::Config,
+    dir: &Path,
+    token: &str,
+) -> Result<(), ZenohConfigError> {
+    let path = dir.join(CREDENTIALS_FILE);
+    let failed = |error: String| ZenohConfigError::Credentials {
+        path: path.clone(),
+        error,
+    };
+    write_owner_only(&path, format!("{ZENOH_USER}:{token}\n").as_bytes())
+        .map_err(|e| failed(e.to_string()))?;
+    let dictionary = serde_json::to_string(&path.display().to_string()).unwrap_or_default();
+    for (key, value) in [
+        ("transport/auth/usrpwd/dictionary_file", dictionary),
+        (
+            "transport/auth/usrpwd/user",
+            serde_json::to_string(ZENOH_USER).unwrap_or_default(),
+        ),
+        (
+            "transport/auth/usrpwd/password",
+            serde_json::to_string(token).unwrap_or_default(),
+        ),
+    ] {
+        // The error names the key only: the value may be the token.
+        config
+            .insert_json5(key, &value)
+            .map_err(|e| failed(format!("`{key}`: {e}")))?;
+    }
+    Ok(())
+}
+
+/// Writes `bytes` to `path`, readable and writable by its owner only.
+fn write_owner_only(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    use std::io::Write as _;
+    let mut options = std::fs::OpenOptions::new();
+    options.write(true).create(true).truncate(true);
+    #[cfg(unix)]
+    std::os::unix::fs::OpenOptionsExt::mode(&mut options, 0o600);
+    let mut file = options.open(path)?;
+    #[cfg(unix)]
+    std::fs::set_permissions(path, std::os::unix::fs::PermissionsExt::from_mode(0o600))?;
+    file.write_all(bytes)
 }
 
 fn set(

@@ -28,7 +28,9 @@ use zenoh::Wait as _;
 use zenoh::handlers::FifoChannel;
 use zenoh::query::Query;
 
-pub use config::{DEFAULT_LISTEN, ZenohConfigError, ZenohOptions};
+pub use config::{
+    CREDENTIALS_FILE, DEFAULT_LISTEN, ZENOH_USER, ZenohConfigError, ZenohOptions, require_token,
+};
 
 use crate::sessions::{Registry, ServiceError, open, replay};
 
