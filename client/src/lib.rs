@@ -47,7 +47,7 @@ pub const STATE_QUEUE: usize = 256;
 #[derive(Debug, thiserror::Error)]
 pub enum ClientError {
     /// The server could not be reached.
-    #[error("connecting to {url}: {error}")]
+    #[error("connecting to {url}: {}", with_causes(error))]
     Connect {
         /// The server.
         url: String,
@@ -71,6 +71,11 @@ pub enum ClientError {
     /// The token cannot travel in a header.
     #[error("the auth token must be visible ASCII characters")]
     Token,
+    /// An `https://` URL without the authority to check the server's certificate against.
+    #[error(
+        "{0} is TLS: give the certificate authority that signed the server's certificate (--tls-ca)"
+    )]
+    NoCa(String),
     /// This client did not open the session, so it holds no key to stream or close it with.
     #[error(
         "session {0} was not opened by this client: streaming or closing it needs its session key"
@@ -103,6 +108,22 @@ pub enum ClientError {
         /// Why.
         error: String,
     },
+}
+
+/// An error and its causes, `error: cause: cause` (tonic says only "transport error" itself).
+fn with_causes(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut cause = error.source();
+    while let Some(c) = cause {
+        // Wrappers often repeat their cause's words.
+        let said = c.to_string();
+        if !text.ends_with(&said) {
+            text.push_str(": ");
+            text.push_str(&said);
+        }
+        cause = c.source();
+    }
+    text
 }
 
 impl ClientError {
@@ -296,11 +317,34 @@ impl Client {
         url: impl Into<String>,
         token: Option<&str>,
     ) -> Result<Self, ClientError> {
+        Self::connect_tls(url, token, None).await
+    }
+
+    /// Connects to `url`, sending `token` with every call; an `https://` URL is TLS, the
+    /// server's certificate checked against `ca_pem` (the PEM certificate of the authority that
+    /// signed it, `--tls-ca`).
+    pub async fn connect_tls(
+        url: impl Into<String>,
+        token: Option<&str>,
+        ca_pem: Option<&[u8]>,
+    ) -> Result<Self, ClientError> {
         let url = url.into();
         let bearer = BearerToken::new(token)?;
-        let channel = Channel::from_shared(url.clone())
+        let mut endpoint = Channel::from_shared(url.clone())
             .map_err(|_| ClientError::InvalidUrl(url.clone()))?
-            .tcp_nodelay(true)
+            .tcp_nodelay(true);
+        if url.starts_with("https://") {
+            let ca = ca_pem.ok_or_else(|| ClientError::NoCa(url.clone()))?;
+            let tls = tonic::transport::ClientTlsConfig::new()
+                .ca_certificate(tonic::transport::Certificate::from_pem(ca));
+            endpoint = endpoint
+                .tls_config(tls)
+                .map_err(|error| ClientError::Connect {
+                    url: url.clone(),
+                    error,
+                })?;
+        }
+        let channel = endpoint
             .connect()
             .await
             .map_err(|error| ClientError::Connect { url, error })?;

@@ -15,6 +15,7 @@
 
 mod cli;
 
+use anyhow::Context as _;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
@@ -55,6 +56,10 @@ struct Cli {
     /// The token of a server started with `--auth-token` (REST and gRPC).
     #[arg(long, global = true, env = "MOTION_AUTH_TOKEN", hide_env_values = true)]
     auth_token: Option<String>,
+    /// The certificate authority (PEM) that signed a TLS server's certificate: for `https://`
+    /// gRPC and REST URLs and `tls/` Zenoh endpoints.
+    #[arg(long, global = true, env = "MOTION_TLS_CA")]
+    tls_ca: Option<std::path::PathBuf>,
     #[command(subcommand)]
     command: Command,
 }
@@ -100,8 +105,16 @@ fn main() -> anyhow::Result<()> {
         server: cli.server,
         zenoh_connect: cli.zenoh_connect,
         auth_token: cli.auth_token.clone(),
+        tls_ca: cli.tls_ca.clone(),
     };
-    let rest = motion_client::rest::RestClient::new(&cli.rest, cli.auth_token.as_deref());
+    let rest = match &cli.tls_ca {
+        Some(ca) => motion_client::rest::RestClient::with_ca(
+            &cli.rest,
+            cli.auth_token.as_deref(),
+            &std::fs::read(ca).with_context(|| format!("reading {}", ca.display()))?,
+        )?,
+        None => motion_client::rest::RestClient::new(&cli.rest, cli.auth_token.as_deref()),
+    };
     runtime.block_on(async move {
         match cli.command {
             Command::Stream(args) => cli::stream::run(&target, *args).await,

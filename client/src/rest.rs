@@ -60,6 +60,26 @@ impl RestClient {
         }
     }
 
+    /// As [`RestClient::new`], trusting only the certificate authority `ca_pem` (PEM) for an
+    /// `https://` API (a server started with `--tls-cert`).
+    pub fn with_ca(base: &str, token: Option<&str>, ca_pem: &[u8]) -> Result<Self, RestError> {
+        let failed = |error| RestError::Connect {
+            url: base.to_owned(),
+            error,
+        };
+        let ca = reqwest::Certificate::from_pem(ca_pem).map_err(failed)?;
+        let http = reqwest::Client::builder()
+            .tls_built_in_root_certs(false)
+            .add_root_certificate(ca)
+            .build()
+            .map_err(failed)?;
+        Ok(Self {
+            base: base.trim_end_matches('/').to_owned(),
+            http,
+            token: token.map(str::to_owned),
+        })
+    }
+
     fn url(&self, path: &str) -> String {
         format!("{}/api/v1{path}", self.base)
     }

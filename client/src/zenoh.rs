@@ -97,7 +97,24 @@ impl ZenohClient {
         endpoint: &str,
         token: Option<&str>,
     ) -> Result<Self, ClientError> {
+        Self::connect_tls(endpoint, token, None).await
+    }
+
+    /// Connects as [`Self::connect_with_token`]; a `tls/HOST:PORT` endpoint is TLS, the server's
+    /// certificate checked against the authority in `ca_file` (PEM, `--tls-ca`).
+    pub async fn connect_tls(
+        endpoint: &str,
+        token: Option<&str>,
+        ca_file: Option<&std::path::Path>,
+    ) -> Result<Self, ClientError> {
         let mut config = zenoh::Config::default();
+        if endpoint.starts_with("tls/") {
+            let ca = ca_file.ok_or_else(|| ClientError::NoCa(endpoint.to_owned()))?;
+            let ca = serde_json::to_string(&ca.display().to_string()).unwrap_or_default();
+            config
+                .insert_json5("transport/link/tls/root_ca_certificate", &ca)
+                .map_err(zenoh_error("the certificate authority"))?;
+        }
         if let Some(token) = token {
             let credentials = [
                 ("transport/auth/usrpwd/user", ZENOH_USER),

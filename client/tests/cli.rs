@@ -123,6 +123,7 @@ impl Server {
             zenoh: Some(config),
             auth_token: token.map(|t| motion_server::auth::AuthToken::new(t).expect("valid")),
             allowed_hosts: Vec::new(),
+            tls: None,
         };
         let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
         let dir = data.clone();

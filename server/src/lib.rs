@@ -14,7 +14,7 @@
 //!   files; [`report_table`]: the fidelity report as text;
 //! - [`campaigns`]: experiment campaigns (run plans, rating summaries);
 //! - [`http`]: the REST API under `/api/v1`; [`auth`]: the bearer token both APIs require;
-//!   [`text`]: the bounds on text in and out;
+//!   [`text`]: the bounds on text in and out; [`tls`]: TLS on every transport;
 //! - [`server::run`]: serve on a bound listener until a shutdown future resolves.
 
 pub mod auth;
@@ -30,5 +30,6 @@ pub mod session;
 pub mod sessions;
 pub mod storage;
 pub mod text;
+pub mod tls;
 pub mod wire;
 pub mod zenoh;

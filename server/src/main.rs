@@ -97,6 +97,12 @@ struct ServeArgs {
         value_delimiter = ','
     )]
     allowed_hosts: Vec<String>,
+    /// TLS certificate chain (PEM) for gRPC, the REST API and Zenoh's tls/ endpoints.
+    #[arg(long, env = "MOTION_TLS_CERT")]
+    tls_cert: Option<PathBuf>,
+    /// The certificate's private key (PEM).
+    #[arg(long, env = "MOTION_TLS_KEY")]
+    tls_key: Option<PathBuf>,
     /// Where the database and recordings live [default: ./motion-data].
     #[arg(long, env = "MOTION_DATA_DIR")]
     data_dir: Option<PathBuf>,
@@ -113,8 +119,8 @@ struct ServeArgs {
     #[arg(long, env = "MOTION_NO_ZENOH", conflicts_with_all = ["zenoh_listen", "zenoh_connect", "zenoh_config"])]
     no_zenoh: bool,
     /// A TOML file with `grpc_addr`, `http_addr`, `data_dir`, `zenoh_listen`, `zenoh_connect`,
-    /// `zenoh_config`, `no_zenoh`, `auth_token`, `allow_remote_without_auth` and
-    /// `allowed_hosts`; flags and the environment win.
+    /// `zenoh_config`, `no_zenoh`, `auth_token`, `allow_remote_without_auth`, `allowed_hosts`,
+    /// `tls_cert` and `tls_key`; flags and the environment win.
     #[arg(long, env = "MOTION_CONFIG")]
     config: Option<PathBuf>,
 }
@@ -133,6 +139,8 @@ struct ServeFile {
     auth_token: Option<String>,
     allow_remote_without_auth: Option<bool>,
     allowed_hosts: Option<Vec<String>>,
+    tls_cert: Option<PathBuf>,
+    tls_key: Option<PathBuf>,
 }
 
 #[derive(clap::Args)]
@@ -250,12 +258,23 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         };
         Some(options.config()?)
     };
+    let tls = match (
+        args.tls_cert.or(file.tls_cert),
+        args.tls_key.or(file.tls_key),
+    ) {
+        (Some(cert), Some(key)) => Some(motion_server::tls::TlsFiles::read(&cert, &key)?),
+        (None, None) => None,
+        _ => bail!("--tls-cert and --tls-key go together: give both, or neither"),
+    };
     check_exposure(
         grpc_addr,
         http_addr,
         zenoh.as_ref(),
-        auth_token.is_some(),
-        allow_remote,
+        &Protection {
+            token: auth_token.is_some(),
+            tls: tls.is_some(),
+            allow_remote,
+        },
     )?;
     let runtime = tokio::runtime::Runtime::new().context("starting the runtime")?;
     runtime.block_on(async {
@@ -271,38 +290,33 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
             zenoh,
             auth_token,
             allowed_hosts,
+            tls,
         };
         motion_server::server::run_with(&data_dir, options, shutdown_signal()).await?;
         Ok(())
     })
 }
 
+/// What protects the service: whether it has a token and TLS, and whether the user said the
+/// network is trusted.
+struct Protection {
+    token: bool,
+    tls: bool,
+    allow_remote: bool,
+}
+
 /// Refuses to expose the service beyond this machine unprotected: gRPC or REST on an address
-/// other than loopback needs a token, and Zenoh (which the token does not cover) on endpoints
-/// beyond loopback — listened on or connected to, from the flags or a configuration file, or
-/// Zenoh's own default of every interface when none is set — needs `--allow-remote-without-auth`,
-/// as does either without a token.
+/// other than loopback needs a token and TLS (the token, the session keys and the states would
+/// otherwise cross the network in clear), and Zenoh beyond loopback — listened on or connected
+/// to, from the flags or a configuration file, or Zenoh's own default of every interface when
+/// none is set — needs `tls/` endpoints, the certificate and a token. `--allow-remote-without-auth`
+/// lifts all of it, loudly.
 fn check_exposure(
     grpc: SocketAddr,
     http: SocketAddr,
     zenoh: Option<&zenoh::Config>,
-    has_token: bool,
-    allow_remote: bool,
+    protection: &Protection,
 ) -> anyhow::Result<()> {
-    if allow_remote {
-        return Ok(());
-    }
-    for (what, addr) in [("gRPC", grpc), ("the REST API", http)] {
-        if !addr.ip().is_loopback() && !has_token {
-            bail!(
-                "refusing to serve {what} on {addr} without a token: anyone who reaches it could move the \
-                 platform (give --auth-token, or --allow-remote-without-auth on a trusted network)"
-            );
-        }
-    }
-    let Some(config) = zenoh else {
-        return Ok(());
-    };
     let remote = |endpoint: &str| {
         // `tcp/HOST:PORT[#…]`; a locator without a host is not loopback.
         let address = endpoint.split_once('/').map_or(endpoint, |(_, a)| a);
@@ -314,27 +328,67 @@ fn check_exposure(
                 .parse::<std::net::IpAddr>()
                 .is_ok_and(|ip| ip.is_loopback()))
     };
-    let listen = zenoh_endpoints(config, "listen/endpoints");
-    if listen.is_empty() {
-        bail!(
-            "refusing to join Zenoh with no listen endpoints: Zenoh would listen on every interface, and the \
-             token does not cover Zenoh (set listen.endpoints to tcp/127.0.0.1:PORT, or give \
-             --allow-remote-without-auth on a trusted network)"
-        );
-    }
-    for (what, key) in [
-        ("listen for", "listen/endpoints"),
-        ("connect to", "connect/endpoints"),
-    ] {
-        if let Some(endpoint) = zenoh_endpoints(config, key).into_iter().find(|e| remote(e)) {
-            bail!(
-                "refusing to {what} Zenoh on {endpoint}: the token does not cover Zenoh, so anyone who \
-                 reaches it could move the platform (use tcp/127.0.0.1, or give \
+    let mut exposed = Vec::new();
+    for (what, addr) in [("gRPC", grpc), ("the REST API", http)] {
+        if addr.ip().is_loopback() {
+            continue;
+        }
+        if !protection.token {
+            exposed.push(format!(
+                "refusing to serve {what} on {addr} without a token: anyone who reaches it could move the \
+                 platform (give --auth-token with --tls-cert and --tls-key, or \
                  --allow-remote-without-auth on a trusted network)"
-            );
+            ));
+        } else if !protection.tls {
+            exposed.push(format!(
+                "refusing to serve {what} on {addr} without TLS: the token, the session keys and the \
+                 states would cross the network in clear (give --tls-cert and --tls-key, or \
+                 --allow-remote-without-auth on a trusted network)"
+            ));
         }
     }
-    Ok(())
+    if let Some(config) = zenoh {
+        if zenoh_endpoints(config, "listen/endpoints").is_empty() {
+            exposed.push(
+                "refusing to join Zenoh with no listen endpoints: Zenoh would listen on every interface \
+                 (set listen.endpoints to tcp/127.0.0.1:PORT, or give --allow-remote-without-auth on a \
+                 trusted network)"
+                    .to_owned(),
+            );
+        }
+        for (what, key) in [
+            ("listen for", "listen/endpoints"),
+            ("connect to", "connect/endpoints"),
+        ] {
+            for endpoint in zenoh_endpoints(config, key)
+                .into_iter()
+                .filter(|e| remote(e))
+            {
+                let protected = endpoint.starts_with("tls/") && protection.tls && protection.token;
+                if !protected {
+                    exposed.push(format!(
+                        "refusing to {what} Zenoh on {endpoint}: beyond loopback Zenoh needs a tls/ \
+                         endpoint, --tls-cert and --tls-key and a token, or anyone who reaches it could \
+                         move the platform (use tcp/127.0.0.1, or give --allow-remote-without-auth on a \
+                         trusted network)"
+                    ));
+                }
+            }
+        }
+    }
+    match exposed.first() {
+        None => Ok(()),
+        Some(first) if !protection.allow_remote => bail!("{first}"),
+        Some(_) => {
+            // The user said so: say loudly what that means, on stderr and in the log.
+            for what in &exposed {
+                let what = what.replacen("refusing to", "UNPROTECTED:", 1);
+                eprintln!("WARNING --allow-remote-without-auth: {what}");
+                tracing::warn!("--allow-remote-without-auth: {what}");
+            }
+            Ok(())
+        }
+    }
 }
 
 /// Every endpoint a Zenoh configuration lists under `key` (a list, or lists per mode).

@@ -16,6 +16,7 @@ use crate::auth::AuthToken;
 use crate::grpc::Service;
 use crate::sessions::Registry;
 use crate::storage::{StorageError, Store};
+use crate::tls::{TlsFiles, TlsListener};
 use crate::zenoh::ZenohTransport;
 
 /// Why serving stopped.
@@ -36,6 +37,9 @@ pub enum ServeError {
     /// Zenoh's credentials could not be set up.
     #[error(transparent)]
     ZenohConfig(crate::zenoh::ZenohConfigError),
+    /// TLS could not be set up.
+    #[error("TLS: {0}")]
+    Tls(#[from] crate::tls::TlsError),
 }
 
 /// Serves gRPC on `listener` (and Zenoh with `zenoh`, unless `None`) with data in `data_dir`
@@ -52,6 +56,7 @@ pub async fn run(
         zenoh,
         auth_token: None,
         allowed_hosts: Vec::new(),
+        tls: None,
     };
     run_with(data_dir, options, shutdown).await
 }
@@ -69,6 +74,8 @@ pub struct Options {
     /// Host names the REST API answers besides the loopback names and its own address
     /// ([`crate::http::host`]).
     pub allowed_hosts: Vec<String>,
+    /// TLS on gRPC, the REST API and Zenoh's `tls/` endpoints, if any.
+    pub tls: Option<TlsFiles>,
 }
 
 /// Serves as `options` say with data in `data_dir` until `shutdown` resolves.
@@ -83,7 +90,17 @@ pub async fn run_with(
         zenoh,
         auth_token,
         allowed_hosts,
+        tls,
     } = options;
+    // TLS is set up before anything starts: a bad certificate stops the server at once.
+    let mut grpc_server = tonic::transport::Server::builder();
+    let mut rest_tls = None;
+    if let Some(tls) = &tls {
+        grpc_server = grpc_server
+            .tls_config(tls.grpc())
+            .map_err(|e| ServeError::Tls(crate::tls::TlsError::Config(e.to_string())))?;
+        rest_tls = Some(tls.rustls()?);
+    }
     let reflection = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(motion_proto::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
@@ -101,6 +118,17 @@ pub async fn run_with(
         tracing::warn!(session = %id, "closed as aborted: it was left open when the server last stopped");
     }
     let registry = Arc::new(Registry::new(store.clone(), data_dir));
+    // Zenoh's `tls/` endpoints take the same certificate.
+    let zenoh = match (zenoh, &tls) {
+        (Some(mut config), Some(tls)) => {
+            if let Err(e) = tls.zenoh(&mut config) {
+                store.close().await;
+                return Err(e.into());
+            }
+            Some(config)
+        }
+        (zenoh, _) => zenoh,
+    };
     // With a token, every Zenoh link authenticates with it too.
     let zenoh = match (zenoh, &auth_token) {
         (Some(mut config), Some(token)) => {
@@ -145,19 +173,27 @@ pub async fn run_with(
             crate::http::host::AllowedHosts::new(listener.local_addr().ok(), &allowed_hosts);
         let app = crate::http::router(Arc::clone(&registry), auth_token.clone(), hosts);
         let mut stopped = http_stopped.clone();
-        tokio::spawn(async move {
-            axum::serve(listener, app)
-                .with_graceful_shutdown(async move {
-                    let _ = stopped.wait_for(|s| *s).await;
-                })
-                .await
-        })
+        let until_stopped = async move {
+            let _ = stopped.wait_for(|s| *s).await;
+        };
+        match rest_tls.clone() {
+            None => tokio::spawn(async move {
+                axum::serve(listener, app)
+                    .with_graceful_shutdown(until_stopped)
+                    .await
+            }),
+            Some(config) => tokio::spawn(async move {
+                axum::serve(TlsListener::new(listener, config)?, app)
+                    .with_graceful_shutdown(until_stopped)
+                    .await
+            }),
+        }
     });
     let motion = tonic::service::interceptor::InterceptedService::new(
         MotionCueingServer::new(Service::new(registry)),
         crate::auth::grpc_interceptor(auth_token),
     );
-    let result = tonic::transport::Server::builder()
+    let result = grpc_server
         .add_service(health)
         .add_service(reflection)
         .add_service(motion)

@@ -400,7 +400,7 @@ fn serve_refuses_to_expose_the_service_beyond_loopback_unprotected() {
     assert!(!o.status.success());
     assert!(
         stderr(&o).contains(
-            "refusing to listen for Zenoh on tcp/192.168.1.10:7447: the token does not cover Zenoh"
+            "refusing to listen for Zenoh on tcp/192.168.1.10:7447: beyond loopback Zenoh needs a tls/ endpoint"
         ),
         "{}",
         stderr(&o)
@@ -425,6 +425,29 @@ fn serve_refuses_to_expose_the_service_beyond_loopback_unprotected() {
     assert!(!o.status.success());
     assert!(
         stderr(&o).contains("refusing to connect to Zenoh on tcp/10.1.2.3:7447"),
+        "{}",
+        stderr(&o)
+    );
+    // A token alone is not enough beyond loopback: it and the session keys would cross the
+    // network in clear.
+    let o = serve(&[
+        "--http-addr",
+        "0.0.0.0:0",
+        "--auth-token",
+        "a-long-shared-secret-1234",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains(
+            "refusing to serve the REST API on 0.0.0.0:0 without TLS: the token, the session keys and the states would cross the network in clear"
+        ),
+        "{}",
+        stderr(&o)
+    );
+    let o = serve(&["--http-addr", "127.0.0.1:0", "--tls-cert", "cert.pem"]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("--tls-cert and --tls-key go together"),
         "{}",
         stderr(&o)
     );

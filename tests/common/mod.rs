@@ -45,6 +45,8 @@ pub struct TestServer {
     pub token: Option<String>,
     /// Its Zenoh endpoint (`tcp/127.0.0.1:PORT`), when it joined Zenoh.
     pub zenoh: Option<String>,
+    /// The certificate authority (PEM) of its TLS certificate, when it serves TLS.
+    pub tls_ca: Option<Vec<u8>>,
     pub data: TempDir,
     shutdown: Option<oneshot::Sender<()>>,
     task: Option<JoinHandle<()>>,
@@ -85,7 +87,7 @@ impl TestServer {
     /// Starts a server that also serves the REST API on a free loopback port, requiring
     /// `token` (if any) there and over gRPC.
     pub async fn start_with_http(name: &str, token: Option<&str>) -> Self {
-        Self::serve_with(TempDir::new(name), None, true, token).await
+        Self::serve_with(TempDir::new(name), None, true, token, None).await
     }
 
     /// A server that serves Zenoh (as [`Self::start_with_zenoh`]) and the REST API.
@@ -96,7 +98,14 @@ impl TestServer {
             ..Default::default()
         };
         let config = options.config().expect("zenoh config");
-        Self::serve_with(TempDir::new(name), Some((endpoint, config)), true, None).await
+        Self::serve_with(
+            TempDir::new(name),
+            Some((endpoint, config)),
+            true,
+            None,
+            None,
+        )
+        .await
     }
 
     /// A server that serves Zenoh and the REST API and requires `token` on every transport.
@@ -112,17 +121,39 @@ impl TestServer {
             Some((endpoint, config)),
             true,
             Some(token),
+            None,
         )
         .await
     }
 
     /// As [`Self::start_with_http`], on an existing data directory (a restart).
     pub async fn start_in_with_http(data: TempDir, token: Option<&str>) -> Self {
-        Self::serve_with(data, None, true, token).await
+        Self::serve_with(data, None, true, token, None).await
     }
 
     async fn serve(data: TempDir, zenoh: Option<(String, zenoh::Config)>) -> Self {
-        Self::serve_with(data, zenoh, false, None).await
+        Self::serve_with(data, zenoh, false, None, None).await
+    }
+
+    /// A server on TLS everywhere (certificates from [`TestCertificates`]), with `token`, Zenoh on
+    /// a `tls/127.0.0.1` endpoint and the REST API.
+    pub async fn start_with_tls(name: &str, token: &str, certificates: &TestCertificates) -> Self {
+        let endpoint = free_zenoh_endpoint().replacen("tcp/", "tls/", 1);
+        let options = motion_server::zenoh::ZenohOptions {
+            listen: vec![endpoint.clone()],
+            ..Default::default()
+        };
+        let config = options.config().expect("zenoh config");
+        let tls = motion_server::tls::TlsFiles::read(&certificates.cert, &certificates.key)
+            .expect("the test certificate");
+        Self::serve_with(
+            TempDir::new(name),
+            Some((endpoint, config)),
+            true,
+            Some(token),
+            Some((tls, certificates.ca_pem.clone())),
+        )
+        .await
     }
 
     async fn serve_with(
@@ -130,6 +161,7 @@ impl TestServer {
         zenoh: Option<(String, zenoh::Config)>,
         with_http: bool,
         token: Option<&str>,
+        tls: Option<(motion_server::tls::TlsFiles, Vec<u8>)>,
     ) -> Self {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await
@@ -155,6 +187,7 @@ impl TestServer {
             auth_token: token
                 .map(|t| motion_server::auth::AuthToken::new(t).expect("a valid token")),
             allowed_hosts: Vec::new(),
+            tls: tls.as_ref().map(|(files, _)| files.clone()),
         };
         let task = tokio::spawn(async move {
             motion_server::server::run_with(&dir, options, async {
@@ -168,13 +201,15 @@ impl TestServer {
             http: http_addr,
             token: token.map(str::to_owned),
             zenoh: endpoint,
+            tls_ca: tls.map(|(_, ca)| ca),
             data,
             shutdown: Some(tx),
             task: Some(task),
         };
         // Readiness: poll until a call succeeds (a NOT_FOUND answer means it serves).
         for _ in 0..200 {
-            if let Ok(mut c) = Client::connect_with_token(server.url(), token).await
+            if let Ok(mut c) =
+                Client::connect_tls(server.url(), token, server.tls_ca.as_deref()).await
                 && c.get("readiness")
                     .await
                     .err()
@@ -189,11 +224,16 @@ impl TestServer {
     }
 
     pub fn url(&self) -> String {
-        format!("http://{}", self.addr)
+        let scheme = if self.tls_ca.is_some() {
+            "https"
+        } else {
+            "http"
+        };
+        format!("{scheme}://{}", self.addr)
     }
 
     pub async fn client(&self) -> Client {
-        Client::connect_with_token(self.url(), self.token.as_deref())
+        Client::connect_tls(self.url(), self.token.as_deref(), self.tls_ca.as_deref())
             .await
             .expect("connects")
     }
@@ -201,7 +241,12 @@ impl TestServer {
     /// A Zenoh client (client mode, multicast scouting off) connected to this server.
     pub async fn zenoh_client(&self) -> ZenohClient {
         let endpoint = self.zenoh.as_deref().expect("the server serves Zenoh");
-        ZenohClient::connect_with_token(endpoint, self.token.as_deref())
+        let ca = self.tls_ca.as_ref().map(|_| {
+            let ca = self.data.0.join("test-ca.pem");
+            std::fs::write(&ca, self.tls_ca.as_deref().unwrap_or_default()).expect("writes");
+            ca
+        });
+        ZenohClient::connect_tls(endpoint, self.token.as_deref(), ca.as_deref())
             .await
             .expect("connects over Zenoh")
     }
@@ -237,6 +282,47 @@ impl Drop for TestServer {
         if let Some(tx) = self.shutdown.take() {
             let _ = tx.send(());
         }
+    }
+}
+
+/// A certificate authority and a server certificate it signed for `127.0.0.1` and `localhost`,
+/// made for one test (rcgen), as PEM files in `dir`.
+pub struct TestCertificates {
+    /// The authority's certificate, PEM.
+    pub ca_pem: Vec<u8>,
+    /// The authority's certificate file.
+    pub ca: PathBuf,
+    /// The server's certificate file.
+    pub cert: PathBuf,
+    /// The server's key file.
+    pub key: PathBuf,
+}
+
+impl TestCertificates {
+    /// New certificates in `dir`.
+    pub fn new(dir: &Path) -> Self {
+        let ca_key = rcgen::KeyPair::generate().expect("a key");
+        let mut ca_params = rcgen::CertificateParams::new(Vec::<String>::new()).expect("params");
+        ca_params.is_ca = rcgen::IsCa::Ca(rcgen::BasicConstraints::Unconstrained);
+        ca_params
+            .distinguished_name
+            .push(rcgen::DnType::CommonName, "motion test authority");
+        let ca_cert = ca_params.self_signed(&ca_key).expect("the authority");
+        let issuer = rcgen::Issuer::new(ca_params, ca_key);
+        let key = rcgen::KeyPair::generate().expect("a key");
+        let params = rcgen::CertificateParams::new(vec!["127.0.0.1".into(), "localhost".into()])
+            .expect("params");
+        let cert = params.signed_by(&key, &issuer).expect("the server's");
+        let files = Self {
+            ca_pem: ca_cert.pem().into_bytes(),
+            ca: dir.join("ca.pem"),
+            cert: dir.join("server.pem"),
+            key: dir.join("server-key.pem"),
+        };
+        std::fs::write(&files.ca, &files.ca_pem).expect("writes");
+        std::fs::write(&files.cert, cert.pem()).expect("writes");
+        std::fs::write(&files.key, key.serialize_pem()).expect("writes");
+        files
     }
 }
 

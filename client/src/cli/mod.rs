@@ -7,6 +7,7 @@ pub mod session;
 pub mod sessions;
 pub mod stream;
 
+use anyhow::Context as _;
 use motion_client::zenoh::ZenohClient;
 use motion_client::{Client, Connection};
 
@@ -30,17 +31,29 @@ pub struct Target {
     pub zenoh_connect: String,
     /// The token a server started with `--auth-token` requires.
     pub auth_token: Option<String>,
+    /// The certificate authority (PEM) that signed a TLS server's certificate.
+    pub tls_ca: Option<std::path::PathBuf>,
 }
 
 impl Target {
     /// Connects over the chosen transport.
     pub async fn connect(&self) -> anyhow::Result<Connection> {
+        let token = self.auth_token.as_deref();
         Ok(match self.transport {
-            Transport::Grpc => Connection::Grpc(
-                Client::connect_with_token(self.server.clone(), self.auth_token.as_deref()).await?,
-            ),
+            Transport::Grpc => {
+                let ca = match &self.tls_ca {
+                    Some(path) => Some(
+                        std::fs::read(path)
+                            .with_context(|| format!("reading {}", path.display()))?,
+                    ),
+                    None => None,
+                };
+                Connection::Grpc(
+                    Client::connect_tls(self.server.clone(), token, ca.as_deref()).await?,
+                )
+            }
             Transport::Zenoh => Connection::Zenoh(
-                ZenohClient::connect_with_token(&self.zenoh_connect, self.auth_token.as_deref())
+                ZenohClient::connect_tls(&self.zenoh_connect, token, self.tls_ca.as_deref())
                     .await?,
             ),
         })
