@@ -53,7 +53,7 @@ struct Cli {
     /// The server's REST API, for `sessions` and `plot SESSION_ID`.
     #[arg(long, global = true, env = "MOTION_REST", default_value = motion_client::rest::DEFAULT_URL)]
     rest: String,
-    /// The token of a server started with `--auth-token` (REST and gRPC).
+    /// The token of a server started with `--auth-token` (REST, gRPC and Zenoh).
     #[arg(long, global = true, env = "MOTION_AUTH_TOKEN", hide_env_values = true)]
     auth_token: Option<String>,
     /// The certificate authority (PEM) that signed a TLS server's certificate: for `https://`

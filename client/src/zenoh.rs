@@ -69,6 +69,9 @@ fn zenoh_error(what: impl Into<String>) -> impl FnOnce(zenoh::Error) -> ClientEr
 /// The Zenoh user a client authenticates as with a server's token.
 pub const ZENOH_USER: &str = "motion";
 
+/// How long a query that no queryable took waits before it is asked again.
+const REASK_AFTER: Duration = Duration::from_millis(20);
+
 /// A Zenoh connection to a motion-cueing server.
 #[derive(Clone)]
 pub struct ZenohClient {
@@ -174,6 +177,9 @@ impl ZenohClient {
         &self.session
     }
 
+    /// Asks `key` and decodes the first reply; a query that no queryable takes at once (the
+    /// server's declarations not yet known to a client that has just connected) is asked again,
+    /// every [`REASK_AFTER`], until `timeout`.
     async fn query<M: prost::Message + Default>(
         &self,
         call: &'static str,
@@ -186,49 +192,65 @@ impl ZenohClient {
             Asked::AnyServer => (QueryTarget::BestMatching, OPEN_TIMEOUT),
             Asked::EveryServer(timeout) => (QueryTarget::All, timeout),
         };
-        let mut query = self.session.get(key).payload(payload);
-        if let Some(proof) = proof {
-            query = query.attachment(proof);
-        }
-        let replies = query
-            .target(target)
-            // Every reply, even several on one key (several servers): the owner's must not be
-            // folded away.
-            .consolidation(ConsolidationMode::None)
-            .timeout(timeout)
-            .await
-            .map_err(zenoh_error(format!("querying {key}")))?;
-        let mut refused = None;
-        while let Ok(reply) = replies.recv_async().await {
-            match reply.result() {
-                Ok(sample) => {
-                    return M::decode(sample.payload().to_bytes().as_ref()).map_err(|e| {
-                        ClientError::Decode {
-                            what: call,
-                            error: e.to_string(),
-                        }
-                    });
-                }
-                Err(error) => {
-                    let error = v1::ServiceError::decode(error.payload().to_bytes().as_ref())
-                        .map_err(|e| ClientError::Decode {
+        let deadline = tokio::time::Instant::now() + timeout;
+        loop {
+            let left = deadline.saturating_duration_since(tokio::time::Instant::now());
+            let mut query = self.session.get(key).payload(payload.clone());
+            if let Some(proof) = &proof {
+                query = query.attachment(proof.clone());
+            }
+            let replies = query
+                .target(target)
+                // Every reply, even several on one key (several servers): the owner's must not
+                // be folded away.
+                .consolidation(ConsolidationMode::None)
+                .timeout(left)
+                .await
+                .map_err(zenoh_error(format!("querying {key}")))?;
+            let mut refused = None;
+            let mut answered = false;
+            while let Ok(reply) = replies.recv_async().await {
+                answered = true;
+                match reply.result() {
+                    Ok(sample) => {
+                        return M::decode(sample.payload().to_bytes().as_ref()).map_err(|e| {
+                            ClientError::Decode {
+                                what: call,
+                                error: e.to_string(),
+                            }
+                        });
+                    }
+                    Err(error) => {
+                        let error = v1::ServiceError::decode(error.payload().to_bytes().as_ref())
+                            .map_err(|e| ClientError::Decode {
                             what: "ServiceError",
                             error: e.to_string(),
                         })?;
-                    refused.get_or_insert(ClientError::Rpc {
-                        call,
-                        status: tonic::Status::new(tonic::Code::from(error.code), error.message),
-                    });
-                    if asked == Asked::AnyServer {
-                        break;
+                        refused.get_or_insert(ClientError::Rpc {
+                            call,
+                            status: tonic::Status::new(
+                                tonic::Code::from(error.code),
+                                error.message,
+                            ),
+                        });
+                        if asked == Asked::AnyServer {
+                            break;
+                        }
                     }
                 }
             }
+            if let Some(refused) = refused {
+                return Err(refused);
+            }
+            let now = tokio::time::Instant::now();
+            if answered || now + REASK_AFTER >= deadline {
+                return Err(ClientError::NoReply {
+                    key: key.to_owned(),
+                    timeout_s: timeout.as_secs_f64(),
+                });
+            }
+            tokio::time::sleep(REASK_AFTER).await;
         }
-        Err(refused.unwrap_or_else(|| ClientError::NoReply {
-            key: key.to_owned(),
-            timeout_s: timeout.as_secs_f64(),
-        }))
     }
 
     /// Opens a session; it starts at once, waiting for its first state.

@@ -9,7 +9,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::recording::Recording;
+use std::collections::VecDeque;
+
+use crate::recording::{MessageReader, ReadError, Recording, SessionMessage};
 use crate::v1 as pb;
 
 /// What the engine says of a message that was not a vehicle state (its `reject_reason` starts
@@ -100,6 +102,35 @@ pub fn phase_name(phase: i32) -> &'static str {
     }
 }
 
+/// The sample of command `c`, which answered `state` (if any), the previous command sent at
+/// `simulated_time_s`.
+fn sample_of(
+    c: &pb::PlatformCommand,
+    state: Option<&pb::VehicleState>,
+    simulated_time_s: f64,
+) -> Sample {
+    let pose = c.pose.unwrap_or_default();
+    Sample {
+        time_s: c.time_s,
+        seq: c.seq,
+        phase: phase_name(c.phase).to_owned(),
+        rejected: c.rejected,
+        vehicle: state.map(|s| Cues {
+            specific_force_mps2: xyz(s.specific_force.as_ref()),
+            angular_velocity_radps: xyz(s.angular_velocity.as_ref()),
+        }),
+        simulated: Cues {
+            specific_force_mps2: xyz(c.simulated_specific_force.as_ref()),
+            angular_velocity_radps: xyz(c.simulated_angular_velocity.as_ref()),
+        },
+        simulated_time_s,
+        pose: Pose::of(&pose),
+        servo_pose: c.servo_pose.as_ref().map(Pose::of),
+        legs_m: c.actuator_lengths_m.clone(),
+        joint_positions: c.joint_positions.clone(),
+    }
+}
+
 /// The samples of a recording, in order.
 pub fn samples(recording: &Recording) -> Vec<Sample> {
     let mut states = recording.states.iter();
@@ -114,28 +145,62 @@ pub fn samples(recording: &Recording) -> Vec<Sample> {
             } else {
                 None
             };
-            let pose = c.pose.unwrap_or_default();
-            Sample {
-                time_s: c.time_s,
-                seq: c.seq,
-                phase: phase_name(c.phase).to_owned(),
-                rejected: c.rejected,
-                vehicle: state.map(|s| Cues {
-                    specific_force_mps2: xyz(s.specific_force.as_ref()),
-                    angular_velocity_radps: xyz(s.angular_velocity.as_ref()),
-                }),
-                simulated: Cues {
-                    specific_force_mps2: xyz(c.simulated_specific_force.as_ref()),
-                    angular_velocity_radps: xyz(c.simulated_angular_velocity.as_ref()),
-                },
-                simulated_time_s,
-                pose: Pose::of(&pose),
-                servo_pose: c.servo_pose.as_ref().map(Pose::of),
-                legs_m: c.actuator_lengths_m.clone(),
-                joint_positions: c.joint_positions.clone(),
-            }
+            sample_of(c, state, simulated_time_s)
         })
         .collect()
+}
+
+/// The samples of a recording read as a stream ([`MessageReader`]): the same samples as
+/// [`samples`], in the same order, holding only the states and commands not yet paired (a state
+/// is written just before the command that answers it), so memory stays small whatever the
+/// recording's length.
+pub struct SampleStream<R> {
+    messages: MessageReader<R>,
+    states: VecDeque<pb::VehicleState>,
+    commands: VecDeque<pb::PlatformCommand>,
+    previous_time_s: Option<f64>,
+    ended: bool,
+}
+
+impl<R: std::io::Read> SampleStream<R> {
+    /// The samples of the messages `messages` reads.
+    pub fn new(messages: MessageReader<R>) -> Self {
+        Self {
+            messages,
+            states: VecDeque::new(),
+            commands: VecDeque::new(),
+            previous_time_s: None,
+            ended: false,
+        }
+    }
+
+    /// The next sample, `None` after the last.
+    pub fn next_sample(&mut self) -> Result<Option<Sample>, ReadError> {
+        loop {
+            if let Some(c) = self.commands.front() {
+                let needs_state = answers_a_state(c);
+                // Paired as `samples` pairs: the next state in order, none once there are none.
+                if !needs_state || !self.states.is_empty() || self.ended {
+                    let c = self.commands.pop_front().unwrap_or_default();
+                    let state = if needs_state {
+                        self.states.pop_front()
+                    } else {
+                        None
+                    };
+                    let simulated_time_s =
+                        self.previous_time_s.replace(c.time_s).unwrap_or(c.time_s);
+                    return Ok(Some(sample_of(&c, state.as_ref(), simulated_time_s)));
+                }
+            } else if self.ended {
+                return Ok(None);
+            }
+            match self.messages.next_message()? {
+                Some(SessionMessage::State(s)) => self.states.push_back(s),
+                Some(SessionMessage::Command(c)) => self.commands.push_back(*c),
+                None => self.ended = true,
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -151,6 +216,60 @@ mod tests {
             reject_reason: reject_reason.into(),
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn the_stream_gives_the_samples_of_the_whole_read() {
+        let state = |seq: u64| pb::VehicleState {
+            seq,
+            time_s: seq as f64,
+            specific_force: Some(pb::Vector3 {
+                x: seq as f64,
+                y: 0.0,
+                z: -9.81,
+            }),
+            ..Default::default()
+        };
+        let unreadable = format!("{UNREADABLE_PREFIX}: not protobuf");
+        // As a session writes them: each state just before the command that answers it.
+        let written = [
+            (Some(state(1)), command(1, pb::Phase::Engaging, "")),
+            (None, command(1, pb::Phase::Engaging, &unreadable)),
+            (
+                Some(state(2)),
+                command(2, pb::Phase::Active, "time_s = 2 does not increase"),
+            ),
+            (Some(state(3)), command(3, pb::Phase::Active, "")),
+            (None, command(3, pb::Phase::Parking, "")),
+            (None, command(3, pb::Phase::Parked, "")),
+        ];
+        let mut bytes = Vec::new();
+        {
+            let mut writer = crate::recording::RecordingWriter::new(
+                std::io::Cursor::new(&mut bytes),
+                Default::default(),
+            )
+            .expect("writer");
+            for (k, (state, command)) in written.iter().enumerate() {
+                if let Some(state) = state {
+                    writer.state(k as u64, state).expect("state");
+                }
+                writer.command(k as u64, command).expect("command");
+            }
+            writer.finish().expect("finishes");
+        }
+        let whole = samples(&crate::recording::read_bytes(&bytes, "t").expect("reads"));
+        let mut stream = SampleStream::new(MessageReader::new(
+            std::io::Cursor::new(&bytes),
+            bytes.len() as u64,
+            "t",
+        ));
+        let mut streamed = Vec::new();
+        while let Some(sample) = stream.next_sample().expect("reads") {
+            streamed.push(sample);
+        }
+        assert_eq!(streamed, whole);
+        assert_eq!(streamed.len(), 6);
     }
 
     #[test]

@@ -382,7 +382,9 @@ fn check_exposure(
         Some(_) => {
             // The user said so: say loudly what that means, on stderr and in the log.
             for what in &exposed {
+                // What is exposed, without the advice on how to avoid it.
                 let what = what.replacen("refusing to", "UNPROTECTED:", 1);
+                let what = what.split(" (").next().unwrap_or(&what);
                 eprintln!("WARNING --allow-remote-without-auth: {what}");
                 tracing::warn!("--allow-remote-without-auth: {what}");
             }

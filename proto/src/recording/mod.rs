@@ -9,10 +9,12 @@
 //! configurations, parameters, labels) comes first, [`SUMMARY_METADATA`] (end reason, counts,
 //! fidelity report) last. Chunks are zstd-compressed.
 
+mod messages;
 mod read;
 mod stream;
 mod write;
 
+pub use messages::{MessageReader, SessionMessage};
 pub use read::{Recording, read, read_bytes};
 pub use stream::{StateBatch, StateReader, Tail};
 pub use write::RecordingWriter;
@@ -44,6 +46,15 @@ pub enum ReadError {
         path: String,
         /// Why.
         error: mcap::McapError,
+    },
+    /// A message comes before the record of its channel (MCAP forbids it; the streaming reader
+    /// refuses it rather than hold the rest of the file).
+    #[error("{path}: message {index} comes before its channel record")]
+    Unchannelled {
+        /// The recording.
+        path: String,
+        /// Its position among the file's messages, from 0.
+        index: usize,
     },
     /// A message on one of the session topics is not the message its topic holds.
     #[error("{path}: message {index} on {topic} does not decode: {error}")]

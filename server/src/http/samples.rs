@@ -1,9 +1,13 @@
-//! Selecting a session's samples (`from`, `to`, `every`) and writing them as CSV, for
-//! `GET /api/v1/sessions/{id}/samples`.
+//! Selecting a session's samples (`from`, `to`, `every`) and streaming them as JSON or CSV, for
+//! `GET /api/v1/sessions/{id}/samples`: read from the recording a chunk at a time and written to
+//! the client as it reads them, so a response costs the same memory whatever the session's
+//! length.
 
 use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
 
-use motion_proto::samples::Sample;
+use motion_proto::recording::{MessageReader, ReadError};
+use motion_proto::samples::{Sample, SampleStream};
 use serde::Deserialize;
 use utoipa::IntoParams;
 
@@ -80,14 +84,182 @@ impl SamplesQuery {
     }
 }
 
-/// The samples in range, every N-th of them.
-pub fn select(samples: Vec<Sample>, selection: &Selection) -> Vec<Sample> {
-    samples
-        .into_iter()
-        .filter(|s| (selection.from_s..=selection.to_s).contains(&s.time_s))
-        .step_by(selection.every)
-        .take(MAX_SAMPLES)
-        .collect()
+impl Selection {
+    /// A fresh pass over a session's samples with this selection.
+    fn selector(&self) -> Selector {
+        Selector {
+            selection: *self,
+            in_range: 0,
+            kept: 0,
+        }
+    }
+}
+
+/// Which samples of a pass a [`Selection`] keeps: those in range, every N-th of them, at most
+/// [`MAX_SAMPLES`].
+struct Selector {
+    selection: Selection,
+    in_range: usize,
+    kept: usize,
+}
+
+impl Selector {
+    fn keeps(&mut self, sample: &Sample) -> bool {
+        let s = &self.selection;
+        if !(s.from_s..=s.to_s).contains(&sample.time_s) {
+            return false;
+        }
+        let index = self.in_range;
+        self.in_range += 1;
+        if !index.is_multiple_of(s.every) || self.kept >= MAX_SAMPLES {
+            return false;
+        }
+        self.kept += 1;
+        true
+    }
+
+    /// True once no later sample can be kept.
+    fn done(&self) -> bool {
+        self.kept >= MAX_SAMPLES
+    }
+}
+
+/// Bytes of body gathered before they go out.
+const CHUNK_BYTES: usize = 64 * 1024;
+
+/// Chunks queued toward a client before the reader waits for it.
+const CHUNKS_AHEAD: usize = 4;
+
+/// A chunk of a streamed body, or why the stream broke.
+type Chunk = Result<axum::body::Bytes, std::io::Error>;
+
+/// Writes the selected samples of the recording at `path` to `chunks`, in `format`: the reader
+/// holds a chunk of the file and one of the body at a time, and waits for a slow client, so a
+/// response costs the same memory whatever the session's length. A CSV takes two passes (its
+/// columns first). Returns once the body is written, the client is gone or the file failed
+/// (then the body is cut short, and the error goes to the log).
+fn write_samples(
+    path: &Path,
+    session_id: &str,
+    selection: Selection,
+    opened: tokio::sync::oneshot::Sender<Result<(), ReadError>>,
+    chunks: &tokio::sync::mpsc::Sender<Chunk>,
+) {
+    let open = || MessageReader::open(path).map(SampleStream::new);
+    let columns = match selection.format {
+        SampleFormat::Csv => {
+            let columns = (|| {
+                let (mut columns, mut selector, mut stream) =
+                    (Columns::default(), selection.selector(), open()?);
+                while let Some(sample) = stream.next_sample()? {
+                    if selector.keeps(&sample) {
+                        columns.take(&sample);
+                    }
+                }
+                Ok::<_, ReadError>(columns)
+            })();
+            match columns {
+                Ok(columns) => Some(columns),
+                Err(e) => {
+                    let _ = opened.send(Err(e));
+                    return;
+                }
+            }
+        }
+        SampleFormat::Json => None,
+    };
+    let mut stream = match open() {
+        Ok(stream) => {
+            let _ = opened.send(Ok(()));
+            stream
+        }
+        Err(e) => {
+            let _ = opened.send(Err(e));
+            return;
+        }
+    };
+    let mut out = String::with_capacity(2 * CHUNK_BYTES);
+    let mut first = true;
+    match &columns {
+        Some(columns) => out.push_str(&columns.header()),
+        None => {
+            out.push_str("{\"session_id\":");
+            out.push_str(&serde_json::to_string(session_id).unwrap_or_default());
+            out.push_str(",\"samples\":[");
+        }
+    }
+    let send = |out: &mut String| {
+        let chunk = axum::body::Bytes::from(std::mem::take(out));
+        out.reserve(2 * CHUNK_BYTES);
+        chunks.blocking_send(Ok(chunk)).is_ok()
+    };
+    let mut selector = selection.selector();
+    loop {
+        let sample = match stream.next_sample() {
+            Ok(Some(sample)) => sample,
+            Ok(None) => break,
+            Err(e) => {
+                tracing::error!(path = %path.display(), "streaming samples: {e}");
+                let _ = chunks.blocking_send(Err(std::io::Error::other(e.to_string())));
+                return;
+            }
+        };
+        if selector.done() {
+            break;
+        }
+        if !selector.keeps(&sample) {
+            continue;
+        }
+        match &columns {
+            Some(columns) => columns.row(&mut out, &sample),
+            None => {
+                if !first {
+                    out.push(',');
+                }
+                first = false;
+                out.push_str(&serde_json::to_string(&sample).unwrap_or_default());
+            }
+        }
+        if out.len() >= CHUNK_BYTES && !send(&mut out) {
+            return;
+        }
+    }
+    if columns.is_none() {
+        out.push_str("]}");
+    }
+    send(&mut out);
+}
+
+/// `GET /sessions/{id}/samples`: the selected samples of the recording at `path` as a streamed
+/// body (JSON or CSV); a recording that cannot be opened is a problem before anything is sent.
+pub async fn streamed(
+    path: PathBuf,
+    session_id: String,
+    selection: Selection,
+) -> Result<axum::response::Response, Problem> {
+    use axum::response::IntoResponse as _;
+    let (opened_tx, opened) = tokio::sync::oneshot::channel();
+    let (chunks, body) = tokio::sync::mpsc::channel(CHUNKS_AHEAD);
+    tokio::task::spawn_blocking(move || {
+        write_samples(&path, &session_id, selection, opened_tx, &chunks);
+    });
+    opened
+        .await
+        .map_err(|e| Problem::internal("reading the recording", e))?
+        .map_err(|e| Problem::internal("reading the recording", e))?;
+    let content_type = match selection.format {
+        SampleFormat::Json => "application/json",
+        SampleFormat::Csv => "text/csv",
+    };
+    let body = axum::body::Body::from_stream(tokio_stream::wrappers::ReceiverStream::new(body));
+    Ok((
+        [(
+            axum::http::header::CONTENT_TYPE,
+            axum::http::HeaderValue::from_static(content_type),
+        )],
+        body,
+    )
+        .into_response())
 }
 
 /// The CSV header for samples with `legs` leg lengths and `joints` other joint positions, and
@@ -112,19 +284,36 @@ fn header(servo: bool, legs: usize, joints: usize) -> String {
     h
 }
 
-/// Samples as CSV: vehicle columns are empty where the command answered no state (parking);
-/// the servo pose's columns (lead compensation) come after the pose when any sample has one, and
-/// the legs or joints are those sent (of the servo pose where there is one).
-pub fn to_csv(samples: &[Sample]) -> String {
-    let servo = samples.iter().any(|s| s.servo_pose.is_some());
-    let legs = samples.iter().map(|s| s.legs_m.len()).max().unwrap_or(0);
-    let joints = samples
-        .iter()
-        .map(|s| s.joint_positions.len())
-        .max()
-        .unwrap_or(0);
-    let mut out = header(servo, legs, joints);
-    for s in samples {
+/// The CSV columns of a session's samples: the servo pose's when any sample has one, and as
+/// many leg and joint columns as the longest sample has.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Columns {
+    servo: bool,
+    legs: usize,
+    joints: usize,
+}
+
+impl Columns {
+    /// Widens the columns to take `s`.
+    pub fn take(&mut self, s: &Sample) {
+        self.servo |= s.servo_pose.is_some();
+        self.legs = self.legs.max(s.legs_m.len());
+        self.joints = self.joints.max(s.joint_positions.len());
+    }
+
+    /// The header line.
+    pub fn header(&self) -> String {
+        header(self.servo, self.legs, self.joints)
+    }
+
+    /// Appends the row of `s`: vehicle columns are empty where the command answered no state
+    /// (parking); the legs or joints are those sent (of the servo pose where there is one).
+    pub fn row(&self, out: &mut String, s: &Sample) {
+        let Self {
+            servo,
+            legs,
+            joints,
+        } = *self;
         let _ = write!(
             out,
             "{},{},{},{}",
@@ -178,6 +367,16 @@ pub fn to_csv(samples: &[Sample]) -> String {
             }
         }
         out.push('\n');
+    }
+}
+
+/// Samples as CSV, header first ([`Columns`]).
+pub fn to_csv(samples: &[Sample]) -> String {
+    let mut columns = Columns::default();
+    samples.iter().for_each(|s| columns.take(s));
+    let mut out = columns.header();
+    for s in samples {
+        columns.row(&mut out, s);
     }
     out
 }

@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
 use super::problem::{ApiPath, ApiQuery, Problem};
-use super::samples::{SampleFormat, SamplesQuery, select, to_csv};
+use super::samples::SamplesQuery;
 use crate::session::Phase;
 use crate::sessions::{Registry, replay};
 use crate::storage::{Labels, SessionFilter, SessionRow, rfc3339};
@@ -353,29 +353,7 @@ pub async fn samples(
 ) -> Result<Response, Problem> {
     let selection = query.selection()?;
     let path = recording_of(&registry, &id).await?;
-    let format = selection.format;
-    let decoded = tokio::task::spawn_blocking(move || {
-        let recording = crate::recording::read(&path)?;
-        Ok::<_, crate::recording::ReadError>(select(
-            motion_proto::samples::samples(&recording),
-            &selection,
-        ))
-    })
-    .await
-    .map_err(|e| Problem::internal("decoding the recording", e))?
-    .map_err(|e| Problem::internal("reading the recording", e))?;
-    Ok(match format {
-        SampleFormat::Json => Json(SamplesJson {
-            session_id: id,
-            samples: decoded,
-        })
-        .into_response(),
-        SampleFormat::Csv => (
-            [(header::CONTENT_TYPE, HeaderValue::from_static("text/csv"))],
-            to_csv(&decoded),
-        )
-            .into_response(),
-    })
+    super::samples::streamed(path, id, selection).await
 }
 
 /// A configuration by preset name or as a TOML document.
