@@ -1,6 +1,7 @@
 //! A second, hostile client on the same network, against real servers on 127.0.0.1: it floods
 //! wildcard keys, learns session ids from the command keys, injects, replays and forges states,
-//! ends streams, closes sessions and withdraws copies of liveliness tokens. None of it may touch a
+//! ends streams, closes sessions, forges commands and ends toward the clients and withdraws
+//! copies of liveliness tokens (the clients' and the server's). None of it may touch a
 //! session it did not open: the sessions' commands stay bit-identical to the offline replay, they
 //! count no rejection, and the server counts what it refused.
 
@@ -128,7 +129,42 @@ async fn a_hostile_zenoh_client_cannot_park_steer_end_or_close_sessions_it_did_n
             replayed.await.expect("puts");
             attacker.delete(keys::state(id)).await.expect("deletes");
             sent_on_exact_keys += 4;
+            // The clients' side: a forged command and a forged end on the command key, which a
+            // client must not take for the server's.
+            let forged_command = v1::PlatformCommand {
+                seq: 1,
+                time_s: 0.005,
+                phase: v1::Phase::Active as i32,
+                pose: Some(v1::Dof6 {
+                    x: 0.5,
+                    ..Default::default()
+                }),
+                ..Default::default()
+            };
+            attacker
+                .put(keys::command(id), forged_command.encode_to_vec())
+                .await
+                .expect("puts");
+            let fake_end = v1::SessionEnded::default().encode_to_vec();
+            let mut attachment = vec![0u8; motion_proto::proof::PROOF_LEN];
+            attachment.extend_from_slice(&fake_end);
+            attacker
+                .delete(keys::command(id))
+                .attachment(attachment)
+                .await
+                .expect("deletes");
         }
+    }
+    // A copy of each server liveliness token, declared and withdrawn: the clients must not take
+    // the session for lost.
+    for id in &ids {
+        let copy = attacker
+            .liveliness()
+            .declare_token(keys::live_session(id))
+            .await
+            .expect("declares");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        copy.undeclare().await.expect("withdraws");
     }
     // Close without a proof: refused, and named.
     let replies = attacker
@@ -449,16 +485,13 @@ async fn with_a_token_an_unauthenticated_zenoh_client_can_neither_open_nor_put()
     const TOKEN: &str = "zenoh-token-0123456789";
     let server = TestServer::start_with_zenoh_and_token("hostile-zenoh-auth", TOKEN).await;
     let endpoint = server.zenoh.clone().expect("zenoh");
-    let credentials = std::fs::metadata(
-        server
+    // The user dictionary Zenoh read when it opened (owner-only while it existed) is gone.
+    assert!(
+        !server
             .data_dir()
-            .join(motion_server::zenoh::CREDENTIALS_FILE),
-    )
-    .expect("the dictionary is written");
-    assert_eq!(
-        std::os::unix::fs::PermissionsExt::mode(&credentials.permissions()) & 0o777,
-        0o600,
-        "readable by its owner only"
+            .join(motion_server::zenoh::CREDENTIALS_FILE)
+            .exists(),
+        "the token does not stay on disk"
     );
     // The authenticated client works.
     let mut client = server.connection("zenoh").await;

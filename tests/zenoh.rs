@@ -80,14 +80,10 @@ async fn a_maneuver_over_zenoh_equals_grpc_and_the_offline_replay_and_monitors_s
                 v1::PlatformCommand::decode(sample.payload().to_bytes().as_ref()).expect("decodes"),
             ),
             SampleKind::Delete => {
-                break v1::SessionEnded::decode(
-                    sample
-                        .attachment()
-                        .expect("the end is attached")
-                        .to_bytes()
-                        .as_ref(),
-                )
-                .expect("decodes");
+                // The server's proof, then the `SessionEnded`.
+                let attachment = sample.attachment().expect("the end is attached").to_bytes();
+                break v1::SessionEnded::decode(&attachment[motion_proto::proof::PROOF_LEN..])
+                    .expect("decodes");
             }
         }
     };

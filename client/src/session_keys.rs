@@ -16,12 +16,23 @@ pub struct Held {
     session_id: String,
     key: SessionKey,
     counter: AtomicU64,
+    /// The counter of the last proof taken from the server.
+    received: AtomicU64,
 }
 
 impl Held {
     /// The key.
     pub fn key(&self) -> &SessionKey {
         &self.key
+    }
+
+    /// True when `proof` proves `payload` as the server's `what`, fresher than any taken before.
+    pub fn from_server(&self, what: What, payload: &[u8], proof: Option<&[u8]>) -> bool {
+        let Some(counter) = proof.and_then(|p| self.key.check(what, &self.session_id, payload, p))
+        else {
+            return false;
+        };
+        self.received.fetch_max(counter, Ordering::AcqRel) < counter
     }
 
     /// The proof for the next message: `what` with `payload` (the counter moves on).
@@ -46,6 +57,7 @@ impl SessionKeys {
             session_id: session_id.to_owned(),
             key,
             counter: AtomicU64::new(0),
+            received: AtomicU64::new(0),
         });
         if let Ok(mut keys) = self.0.lock() {
             keys.insert(session_id.to_owned(), held);

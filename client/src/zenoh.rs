@@ -14,7 +14,7 @@
 use std::time::Duration;
 
 use motion_proto::keys;
-use motion_proto::proof::What;
+use motion_proto::proof::{PROOF_LEN, What};
 use prost::Message as _;
 use tokio::sync::mpsc;
 use zenoh::Wait as _;
@@ -376,10 +376,14 @@ impl ZenohClient {
         Ok(ZenohCommands {
             commands,
             session_live,
+            zenoh: self.session.clone(),
             session_key: keys::live_session(session_id),
+            held: key,
             _token: token,
             lost_at: None,
+            confirming: None,
             ended: false,
+            refused: 0,
         })
     }
 
@@ -440,6 +444,27 @@ impl ZenohClient {
     }
 }
 
+/// How long a liveliness query confirming a withdrawn token waits for replies.
+const TOKEN_CONFIRM_WAIT: Duration = Duration::from_millis(500);
+
+/// True when a liveliness query finds a token on `key` (a failed query counts as one).
+async fn token_left(zenoh: &zenoh::Session, key: &str) -> bool {
+    let Ok(replies) = zenoh
+        .liveliness()
+        .get(key)
+        .timeout(TOKEN_CONFIRM_WAIT)
+        .await
+    else {
+        return true;
+    };
+    while let Ok(reply) = replies.recv_async().await {
+        if reply.result().is_ok_and(|s| s.kind() == SampleKind::Put) {
+            return true;
+        }
+    }
+    false
+}
+
 /// `id` if it names one session (no Zenoh wildcard or separator).
 fn checked(id: &str) -> Result<&str, ClientError> {
     if keys::is_session_id(id) {
@@ -450,37 +475,78 @@ fn checked(id: &str) -> Result<&str, ClientError> {
 }
 
 /// A session's commands over Zenoh, until the server's end (a DELETE carrying `SessionEnded`).
+/// Only what the server proved with the session key is taken ([`motion_proto::proof`]): a
+/// command or an end put on the key by anyone else is dropped and counted
+/// ([`ZenohCommands::refused`]), and the server's liveliness token is believed gone only once a
+/// liveliness query finds none left.
 pub struct ZenohCommands {
     commands: Fifo,
     session_live: Fifo,
+    zenoh: zenoh::Session,
     session_key: String,
+    held: std::sync::Arc<crate::session_keys::Held>,
     /// Held while the commands are read: the server parks the session if it disappears.
     _token: LivelinessToken,
     lost_at: Option<tokio::time::Instant>,
+    /// A liveliness query asking whether the server's token is really gone.
+    confirming: Option<tokio::task::JoinHandle<bool>>,
     ended: bool,
+    refused: u64,
 }
 
 impl ZenohCommands {
-    fn read(&mut self, sample: &Sample) -> Result<Option<v1::PlatformCommand>, tonic::Status> {
+    /// Samples on the command key that were not the server's, dropped so far.
+    pub fn refused(&self) -> u64 {
+        self.refused
+    }
+
+    /// The command or end in `sample` (`None`: not the server's, dropped).
+    fn read(
+        &mut self,
+        sample: &Sample,
+    ) -> Option<Result<Option<v1::PlatformCommand>, tonic::Status>> {
         let bytes = sample.payload().to_bytes();
         if sample.kind() == SampleKind::Put {
-            return v1::PlatformCommand::decode(bytes.as_ref())
-                .map(Some)
-                .map_err(|e| tonic::Status::data_loss(format!("a command did not decode: {e}")));
+            let proof = sample.attachment().map(|a| a.to_bytes());
+            if !self
+                .held
+                .from_server(What::Command, &bytes, proof.as_deref())
+            {
+                return None;
+            }
+            return Some(
+                v1::PlatformCommand::decode(bytes.as_ref())
+                    .map(Some)
+                    .map_err(|e| {
+                        tonic::Status::data_loss(format!("a command did not decode: {e}"))
+                    }),
+            );
+        }
+        // The end: the proof, then the `SessionEnded` it proves.
+        let attachment = sample
+            .attachment()
+            .map(|a| a.to_bytes().into_owned())
+            .unwrap_or_default();
+        if attachment.len() < PROOF_LEN {
+            return None;
+        }
+        let (proof, ended) = attachment.split_at(PROOF_LEN);
+        if !self.held.from_server(What::Ended, ended, Some(proof)) {
+            return None;
         }
         self.ended = true;
-        let end = sample
-            .attachment()
-            .map(|a| v1::SessionEnded::decode(a.to_bytes().as_ref()))
-            .transpose()
-            .map_err(|e| {
-                tonic::Status::data_loss(format!("the session's end did not decode: {e}"))
-            })?
-            .unwrap_or_default();
-        match end.code {
+        let end = match v1::SessionEnded::decode(ended) {
+            Ok(end) => end,
+            Err(e) => {
+                return Some(Err(tonic::Status::data_loss(format!(
+                    "the session's end did not decode: {e}"
+                ))));
+            }
+        };
+        Some(match end.code {
             0 => Ok(None),
             code => Err(tonic::Status::new(tonic::Code::from(code), end.message)),
-        }
+        })
     }
 
     /// The next command; `Ok(None)` once the session ended normally, `Err` with the status that
@@ -493,17 +559,31 @@ impl ZenohCommands {
             let grace = self.lost_at.map(|at| at + END_GRACE);
             tokio::select! {
                 biased;
-                sample = self.commands.recv_async() => return match sample {
-                    Ok(sample) => self.read(&sample),
-                    Err(_) => Err(tonic::Status::unavailable("the Zenoh session closed")),
+                sample = self.commands.recv_async() => match sample {
+                    Ok(sample) => match self.read(&sample) {
+                        Some(taken) => return taken,
+                        None => self.refused += 1,
+                    },
+                    Err(_) => return Err(tonic::Status::unavailable("the Zenoh session closed")),
                 },
-                live = self.session_live.recv_async(), if self.lost_at.is_none() => match live {
+                live = self.session_live.recv_async(), if self.lost_at.is_none() && self.confirming.is_none() => match live {
                     Ok(s) if s.kind() == SampleKind::Delete => {
-                        self.lost_at = Some(tokio::time::Instant::now());
+                        // Believed only once no token is left on the key (a copy declared and
+                        // withdrawn by someone else ends nothing), asked off this loop.
+                        let (zenoh, key) = (self.zenoh.clone(), self.session_key.clone());
+                        self.confirming = Some(tokio::spawn(async move {
+                            token_left(&zenoh, &key).await
+                        }));
                     }
                     Ok(_) => {}
                     Err(_) => return Err(tonic::Status::unavailable("the Zenoh session closed")),
                 },
+                left = async { self.confirming.as_mut().expect("guarded").await }, if self.confirming.is_some() => {
+                    self.confirming = None;
+                    if !left.unwrap_or(true) {
+                        self.lost_at = Some(tokio::time::Instant::now());
+                    }
+                }
                 () = async { tokio::time::sleep_until(grace.unwrap_or_else(tokio::time::Instant::now)).await }, if grace.is_some() => {
                     self.ended = true;
                     return Err(tonic::Status::unavailable(format!(

@@ -16,6 +16,11 @@
 //!   network cannot be sent again. A subscriber learns the
 //!   proofs it sees and nothing it could sign a new message with.
 //!
+//! The server proves what it sends the same way — each command (`motion/v1/command`) and the
+//! final `SessionEnded` (`motion/v1/ended`, the proof ahead of the message in the DELETE's
+//! attachment), with counters of its own — so a client (or a platform driver given the key)
+//! takes commands and the end from the server only, never from another publisher on the key.
+//!
 //! A message without a valid, fresh proof is no message of the session's client: the server drops
 //! it and counts it server-wide (`refused_foreign` in `GET /api/v1/health`), and it never counts
 //! toward the session's consecutive rejections, so nobody else can park, steer or end a session.
@@ -44,6 +49,10 @@ pub enum What {
     Close,
     /// The client's liveliness token (its key's last segment; no counter).
     Liveliness,
+    /// A `PlatformCommand` the server puts on the command key.
+    Command,
+    /// The `SessionEnded` of the server's final DELETE on the command key.
+    Ended,
 }
 
 impl What {
@@ -53,6 +62,8 @@ impl What {
             What::End => b"motion/v1/end",
             What::Close => b"motion/v1/close",
             What::Liveliness => b"motion/v1/live",
+            What::Command => b"motion/v1/command",
+            What::Ended => b"motion/v1/ended",
         }
     }
 }
@@ -90,7 +101,8 @@ impl SessionKey {
     /// A key from its 64 hex digits (as `OpenSessionResponse.session_key` carries it).
     pub fn from_hex(text: &str) -> Result<Self, BadKey> {
         let bad = BadKey { len: text.len() };
-        if text.len() != 2 * KEY_LEN {
+        // Hex digits only (`from_str_radix` alone would take a `+`).
+        if text.len() != 2 * KEY_LEN || !text.bytes().all(|b| b.is_ascii_hexdigit()) {
             return Err(bad);
         }
         let mut bytes = [0u8; KEY_LEN];
@@ -215,6 +227,7 @@ mod tests {
             "a session key is 64 hex digits (this one has 2 characters)"
         );
         assert!(SessionKey::from_hex(&"g".repeat(64)).is_err());
+        assert!(SessionKey::from_hex(&format!("+f{}", "0".repeat(62))).is_err());
         // Multi-byte characters of the right byte length are refused, not split.
         assert!(SessionKey::from_hex(&"é".repeat(32)).is_err());
     }

@@ -212,7 +212,14 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info"))
+                // Zenoh logs its whole configuration at debug level, the token (its user
+                // password) included: never below info there.
+                .add_directive(
+                    "zenoh::api::session=info"
+                        .parse()
+                        .context("the log filter for Zenoh")?,
+                ),
         )
         .init();
     let file: ServeFile = match &args.config {

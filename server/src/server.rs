@@ -142,7 +142,13 @@ pub async fn run_with(
     };
     let zenoh = match zenoh {
         Some(config) => match ZenohTransport::start(config, Arc::clone(&registry)).await {
-            Ok(z) => Some(z),
+            Ok(z) => {
+                // Zenoh read the user dictionary when it opened: the token need not stay on disk.
+                if auth_token.is_some() {
+                    let _ = std::fs::remove_file(data_dir.join(crate::zenoh::CREDENTIALS_FILE));
+                }
+                Some(z)
+            }
             Err(e) => {
                 store.close().await;
                 return Err(e.into());

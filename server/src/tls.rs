@@ -14,10 +14,11 @@ use tokio_rustls::rustls::pki_types::pem::PemObject as _;
 use tokio_rustls::rustls::pki_types::{CertificateDer, PrivateKeyDer};
 
 /// How long a REST client has to finish its TLS handshake.
-const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(10);
+const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(5);
 
-/// Handshakes in progress at most; past it new connections wait.
-const HANDSHAKES: usize = 64;
+/// Handshakes in progress at most; past it new connections wait (so stalled handshakes cost a
+/// bounded number of tasks, and it takes that many to hold the API up for a timeout).
+const HANDSHAKES: usize = 1024;
 
 /// TLS could not be set up.
 #[derive(Debug, thiserror::Error)]

@@ -53,6 +53,14 @@ with zenoh.open(config) as session:
         message = domain + b"\0" + sid.encode() + b"\0" + counter.to_bytes(8, "big") + payload
         return counter.to_bytes(8, "big") + hmac.new(key, message, hashlib.sha256).digest()
 
+    def from_server(domain, payload, attachment):
+        """Whether the server proved this command or end (its counters are its own)."""
+        if attachment is None or len(attachment) != 40:
+            return False
+        message = domain + b"\0" + sid.encode() + b"\0" + attachment[:8] + payload
+        expected = hmac.new(key, message, hashlib.sha256).digest()
+        return hmac.compare_digest(expected, attachment[8:])
+
     live_tag = hmac.new(key, b"motion/v1/live\0" + sid.encode() + b"\0" + bytes(8),
                         hashlib.sha256).digest()[:16].hex()
 
@@ -78,14 +86,20 @@ with zenoh.open(config) as session:
         payload = state.SerializeToString()
         states.put(payload, attachment=proof(b"motion/v1/state", payload))
         sample = inbox.get(timeout=10)
-        answers.append(types_pb2.PlatformCommand.FromString(sample.payload.to_bytes()))
+        command = sample.payload.to_bytes()
+        if not from_server(b"motion/v1/command", command, sample.attachment.to_bytes()):
+            sys.exit("a command on the key that the server did not prove")
+        answers.append(types_pb2.PlatformCommand.FromString(command))
     states.delete(attachment=proof(b"motion/v1/end"))  # the end of the stream: the session parks
 
     parking = 0
     while True:
         sample = inbox.get(timeout=30)
         if sample.kind == zenoh.SampleKind.DELETE:
-            ended = zenoh_pb2.SessionEnded.FromString(sample.attachment.to_bytes())
+            attachment = sample.attachment.to_bytes()   # the server's proof, then the end
+            if not from_server(b"motion/v1/ended", attachment[40:], attachment[:40]):
+                sys.exit("an end on the key that the server did not prove")
+            ended = zenoh_pb2.SessionEnded.FromString(attachment[40:])
             break
         parking += 1
     token.undeclare()

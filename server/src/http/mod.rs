@@ -142,7 +142,7 @@ pub fn router(
                 format!(
                     "{} is not a method of {} (GET {BASE}/openapi.json lists them)",
                     request.method(),
-                    request.uri().path()
+                    crate::text::shown(request.uri().path())
                 ),
             )
         })
@@ -150,7 +150,7 @@ pub fn router(
             Problem::not_found(format!(
                 "no route {} {} (GET {BASE}/openapi.json lists them)",
                 request.method(),
-                request.uri().path()
+                crate::text::shown(request.uri().path())
             ))
         })
         .layer(axum::middleware::from_fn_with_state(token, authorize))

@@ -124,6 +124,15 @@ impl Selector {
     }
 }
 
+/// Sample streams served at once (each holds a blocking thread while it reads); past it a
+/// request is answered 503, to be retried.
+pub const MAX_STREAMS: usize = 8;
+
+/// How long a stream waits for a client that reads nothing before it drops the response.
+const CLIENT_PATIENCE: std::time::Duration = std::time::Duration::from_secs(30);
+
+static STREAMS: tokio::sync::Semaphore = tokio::sync::Semaphore::const_new(MAX_STREAMS);
+
 /// Bytes of body gathered before they go out.
 const CHUNK_BYTES: usize = 64 * 1024;
 
@@ -144,7 +153,14 @@ fn write_samples(
     selection: Selection,
     opened: tokio::sync::oneshot::Sender<Result<(), ReadError>>,
     chunks: &tokio::sync::mpsc::Sender<Chunk>,
+    runtime: &tokio::runtime::Handle,
 ) {
+    // A chunk goes out, or the client that read nothing for the whole patience is dropped.
+    let deliver = |chunk: Chunk| {
+        runtime
+            .block_on(tokio::time::timeout(CLIENT_PATIENCE, chunks.send(chunk)))
+            .is_ok_and(|sent| sent.is_ok())
+    };
     let open = || MessageReader::open(path).map(SampleStream::new);
     let columns = match selection.format {
         SampleFormat::Csv => {
@@ -191,7 +207,7 @@ fn write_samples(
     let send = |out: &mut String| {
         let chunk = axum::body::Bytes::from(std::mem::take(out));
         out.reserve(2 * CHUNK_BYTES);
-        chunks.blocking_send(Ok(chunk)).is_ok()
+        deliver(Ok(chunk))
     };
     let mut selector = selection.selector();
     loop {
@@ -200,7 +216,7 @@ fn write_samples(
             Ok(None) => break,
             Err(e) => {
                 tracing::error!(path = %path.display(), "streaming samples: {e}");
-                let _ = chunks.blocking_send(Err(std::io::Error::other(e.to_string())));
+                deliver(Err(std::io::Error::other(e.to_string())));
                 return;
             }
         };
@@ -238,10 +254,18 @@ pub async fn streamed(
     selection: Selection,
 ) -> Result<axum::response::Response, Problem> {
     use axum::response::IntoResponse as _;
+    let permit = STREAMS.try_acquire().map_err(|_| {
+        Problem::new(
+            axum::http::StatusCode::SERVICE_UNAVAILABLE,
+            format!("{MAX_STREAMS} sample streams are being served, the most at once: retry soon"),
+        )
+    })?;
     let (opened_tx, opened) = tokio::sync::oneshot::channel();
     let (chunks, body) = tokio::sync::mpsc::channel(CHUNKS_AHEAD);
+    let runtime = tokio::runtime::Handle::current();
     tokio::task::spawn_blocking(move || {
-        write_samples(&path, &session_id, selection, opened_tx, &chunks);
+        let _permit = permit;
+        write_samples(&path, &session_id, selection, opened_tx, &chunks, &runtime);
     });
     opened
         .await

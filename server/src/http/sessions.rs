@@ -293,7 +293,7 @@ async fn recording_of(registry: &Registry, id: &str) -> Result<std::path::PathBu
         .get(id)
         .await
         .map_err(|e| Problem::internal("reading the session", e))?
-        .ok_or_else(|| Problem::not_found(format!("no session {id}")))?;
+        .ok_or_else(|| Problem::not_found(format!("no session {}", crate::text::shown(id))))?;
     let relative = row.recording_path.ok_or_else(|| {
         Problem::not_found(format!(
             "session {id} was not recorded (it was opened with record = false)"

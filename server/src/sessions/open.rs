@@ -35,13 +35,18 @@ pub(super) fn text_of(
                     .map(|p| p.name)
                     .collect();
                 ServiceError::invalid_argument(format!(
-                    "{field}.preset = `{name}` is not a {} preset (known: {})",
+                    "{field}.preset = `{}` is not a {} preset (known: {})",
+                    crate::text::shown(&name),
                     kind.name(),
                     known.join(", ")
                 ))
             })
             .map(Some),
-        Some(pb::config_source::Source::Toml(text)) => Ok(Some(text)),
+        Some(pb::config_source::Source::Toml(text)) => {
+            crate::text::check(&format!("{field}.toml"), &text, crate::text::MAX_TOML_CHARS)
+                .map_err(ServiceError::invalid_argument)?;
+            Ok(Some(text))
+        }
     }
 }
 

@@ -23,6 +23,8 @@ pub struct Owner {
     last_stream: AtomicU64,
     /// The last accepted counter of a close query.
     last_close: AtomicU64,
+    /// The counter of the last proof the server made (commands and the end).
+    last_sent: AtomicU64,
 }
 
 impl Owner {
@@ -36,6 +38,7 @@ impl Owner {
             key: SessionKey::from_bytes(bytes),
             last_stream: AtomicU64::new(0),
             last_close: AtomicU64::new(0),
+            last_sent: AtomicU64::new(0),
         })
     }
 
@@ -85,6 +88,14 @@ impl Owner {
             _ => &self.last_stream,
         };
         last.fetch_max(counter, Ordering::AcqRel) < counter
+    }
+}
+
+impl Owner {
+    /// The proof of what the server sends: a command or the end, `payload` as sent.
+    pub fn prove_sent(&self, what: What, payload: &[u8]) -> [u8; motion_proto::proof::PROOF_LEN] {
+        let counter = self.last_sent.fetch_add(1, Ordering::AcqRel) + 1;
+        self.key.prove(what, &self.session_id, counter, payload)
     }
 }
 

@@ -12,7 +12,7 @@ pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
 pub const ZENOH_USER: &str = "motion";
 
 /// The file, in the data directory, holding the Zenoh user dictionary (`motion:TOKEN`,
-/// readable by its owner only) of a server with a token.
+/// readable by its owner only) of a server with a token while Zenoh opens; removed once it has.
 pub const CREDENTIALS_FILE: &str = "zenoh-credentials";
 
 /// How the server joins Zenoh.
@@ -212,6 +212,25 @@ mod tests {
         std::fs::write(&file, "{ mode: \"peer\", bogus_key: 1 }").expect("writes");
         let err = options.config().expect_err("unknown key");
         assert!(err.to_string().starts_with("Zenoh configuration "), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn the_token_goes_into_an_owner_only_dictionary_and_the_credentials() {
+        let dir = std::env::temp_dir().join(format!("zenoh-token-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("dir");
+        let mut c = ZenohOptions::default().config().expect("valid");
+        require_token(&mut c, &dir, "a-token-of-sixteen-plus").expect("set");
+        let file = dir.join(CREDENTIALS_FILE);
+        assert_eq!(
+            std::fs::read_to_string(&file).expect("written"),
+            "motion:a-token-of-sixteen-plus\n"
+        );
+        let mode = std::os::unix::fs::PermissionsExt::mode(
+            &std::fs::metadata(&file).expect("meta").permissions(),
+        );
+        assert_eq!(mode & 0o777, 0o600);
+        assert_eq!(get(&c, "transport/auth/usrpwd/user"), "\"motion\"");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -307,7 +307,7 @@ async fn replay_session(
         if query.key_expr().as_str() != keys::REPLAY {
             return Err(ServiceError::invalid_argument(format!(
                 "`{}` is not {}: a replay starts only on that key",
-                query.key_expr(),
+                crate::text::shown(query.key_expr().as_str()),
                 keys::REPLAY
             )));
         }
@@ -319,8 +319,19 @@ async fn replay_session(
         })?;
         let opened = replay::open(&registry, request).await?;
         let id = opened.response.session_id.clone();
-        match session::CommandSide::declare(&zenoh, &id, zenoh::qos::CongestionControl::Block).await
-        {
+        let declared = match registry.owner(&id) {
+            Ok(owner) => {
+                session::CommandSide::declare(
+                    &zenoh,
+                    owner,
+                    &id,
+                    zenoh::qos::CongestionControl::Block,
+                )
+                .await
+            }
+            Err(e) => Err(e),
+        };
+        match declared {
             Ok(commands) => Ok((opened, commands)),
             Err(e) => {
                 let _ = registry.close(&id).await;

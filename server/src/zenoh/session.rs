@@ -272,6 +272,8 @@ async fn token_left(zenoh: &zenoh::Session, key: &str) -> bool {
 /// The command key.
 pub struct ZenohCommands {
     publisher: Publisher<'static>,
+    /// Proves each command is the server's.
+    owner: Arc<Owner>,
     failed: bool,
     /// Where the end status goes, for the `SessionEnded` published once the session is finished.
     status: tokio::sync::oneshot::Sender<Option<ServiceError>>,
@@ -282,7 +284,9 @@ impl CommandSink for ZenohCommands {
         // A live session's (Drop): returns at once (after at most Zenoh's `wait_before_drop`
         // when a link's queue has just filled) whether or not every subscriber got it. A
         // replay's (Block) waits for room; it runs on a thread of its own.
-        if let Err(e) = self.publisher.put(command.encode_to_vec()).await
+        let payload = command.encode_to_vec();
+        let proof = self.owner.prove_sent(What::Command, &payload).to_vec();
+        if let Err(e) = self.publisher.put(payload).attachment(proof).await
             && !self.failed
         {
             self.failed = true;
@@ -322,6 +326,7 @@ pub struct CommandSide {
 /// What publishes a session's end once it is finished.
 struct Ending {
     end_publisher: Publisher<'static>,
+    owner: Arc<Owner>,
     token: zenoh::liveliness::LivelinessToken,
     status: tokio::sync::oneshot::Receiver<Option<ServiceError>>,
 }
@@ -338,6 +343,7 @@ impl CommandSide {
     /// takes them).
     pub async fn declare(
         zenoh: &zenoh::Session,
+        owner: Arc<Owner>,
         id: &str,
         commands: CongestionControl,
     ) -> Result<Self, ServiceError> {
@@ -368,11 +374,13 @@ impl CommandSide {
         Ok(Self {
             sink: ZenohCommands {
                 publisher,
+                owner: Arc::clone(&owner),
                 failed: false,
                 status: status_tx,
             },
             ending: Ending {
                 end_publisher,
+                owner,
                 token,
                 status: status_rx,
             },
@@ -409,6 +417,7 @@ impl CommandSide {
     ) -> ZenohCommands {
         let Ending {
             end_publisher,
+            owner,
             token,
             status,
         } = self.ending;
@@ -424,7 +433,10 @@ impl CommandSide {
             });
             match registry.ended(&id).await {
                 Ok(info) => {
-                    let end = ended_message(status, info).encode_to_vec();
+                    // The proof, then the `SessionEnded` it proves.
+                    let ended = ended_message(status, info).encode_to_vec();
+                    let mut end = owner.prove_sent(What::Ended, &ended).to_vec();
+                    end.extend_from_slice(&ended);
                     // A blocking put may wait for a congested subscriber: off the runtime's
                     // workers.
                     let sent = tokio::task::spawn_blocking(move || {
@@ -465,7 +477,7 @@ pub async fn attach(
     let (client_subscriber, client) = watch_client_token(zenoh, client_key.clone())
         .await
         .map_err(declare_failed(id, "the client liveliness subscriber"))?;
-    let commands = CommandSide::declare(zenoh, id, CongestionControl::Drop).await?;
+    let commands = CommandSide::declare(zenoh, owner, id, CongestionControl::Drop).await?;
     let source = ZenohStates {
         _subscriber: subscriber,
         states,
