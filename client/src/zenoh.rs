@@ -388,7 +388,7 @@ impl ZenohClient {
     }
 
     /// Replays an ended, recorded session as a new session and streams its commands; the
-    /// replay starts once this client has subscribed to them.
+    /// replay starts once this client has subscribed to them and declared its liveliness token.
     pub async fn replay(
         &self,
         request: v1::ReplaySessionRequest,

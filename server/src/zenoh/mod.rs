@@ -291,12 +291,12 @@ async fn open_session(
     Ok(opened)
 }
 
-/// How long a replay opened over Zenoh waits for a subscriber to its command key before it
+/// How long a replay opened over Zenoh waits for its client (its liveliness token) before it
 /// starts anyway (it is recorded either way).
 pub const REPLAY_SUBSCRIBER_WAIT: std::time::Duration = std::time::Duration::from_secs(10);
 
 /// Opens a replay from a query, replies with its id, then starts it once the client has
-/// subscribed to its command key.
+/// subscribed to its command key and said so with its liveliness token.
 async fn replay_session(
     zenoh: zenoh::Session,
     registry: Arc<Registry>,
@@ -346,8 +346,15 @@ async fn replay_session(
     };
     let id = opened.response.session_id.clone();
     reply(query, Ok(opened.response.clone())).await;
-    if !commands.wait_for_subscriber(REPLAY_SUBSCRIBER_WAIT).await {
-        tracing::info!(session = %id, "no subscriber to the replay's commands: replaying anyway");
+    let client_key = registry
+        .owner(&id)
+        .map(|owner| keys::live_client(&id, owner.key()));
+    let seen = match client_key {
+        Ok(key) => session::wait_for_client(&zenoh, &key, REPLAY_SUBSCRIBER_WAIT).await,
+        Err(_) => false,
+    };
+    if !seen {
+        tracing::info!(session = %id, "the replay's client did not show up: replaying anyway");
     }
     let sink = commands.publish_end_when_done(&registry, &tracker, &id);
     if let Err(e) = opened.start(&registry, sink) {

@@ -387,26 +387,6 @@ impl CommandSide {
         })
     }
 
-    /// Waits until a subscriber to the command key is seen, at most `wait`; true if one was.
-    pub async fn wait_for_subscriber(&self, wait: std::time::Duration) -> bool {
-        let deadline = tokio::time::Instant::now() + wait;
-        loop {
-            if self
-                .sink
-                .publisher
-                .matching_status()
-                .await
-                .is_ok_and(|m| m.matching())
-            {
-                return true;
-            }
-            if tokio::time::Instant::now() >= deadline {
-                return false;
-            }
-            tokio::time::sleep(std::time::Duration::from_millis(5)).await;
-        }
-    }
-
     /// Splits into the sink (for the session task) and a task, kept by `tracker`, that publishes
     /// the end once the session is finished.
     pub fn publish_end_when_done(
@@ -455,6 +435,32 @@ impl CommandSide {
         });
         self.sink
     }
+}
+
+/// Waits until the client's liveliness token `key` (which only the session key's holder can
+/// name, and which the client library declares once it has subscribed to the commands) is seen,
+/// at most `wait`; true if it was. A replay starts then, so its requester misses no command —
+/// any other subscriber to the command key (a monitor) does not start it.
+pub async fn wait_for_client(zenoh: &zenoh::Session, key: &str, wait: std::time::Duration) -> bool {
+    let Ok(tokens) = zenoh
+        .liveliness()
+        .declare_subscriber(key)
+        .history(true)
+        .with(zenoh::handlers::FifoChannel::new(4))
+        .await
+    else {
+        return false;
+    };
+    tokio::time::timeout(wait, async {
+        while let Ok(sample) = tokens.recv_async().await {
+            if sample.kind() == SampleKind::Put {
+                return true;
+            }
+        }
+        false
+    })
+    .await
+    .unwrap_or(false)
 }
 
 /// Declares a just-opened session's Zenoh side and starts it.
