@@ -394,21 +394,21 @@ impl Columns {
     }
 }
 
-/// Samples as CSV, header first ([`Columns`]).
-pub fn to_csv(samples: &[Sample]) -> String {
-    let mut columns = Columns::default();
-    samples.iter().for_each(|s| columns.take(s));
-    let mut out = columns.header();
-    for s in samples {
-        columns.row(&mut out, s);
-    }
-    out
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use motion_proto::samples::{Cues, Pose};
+
+    /// Samples as CSV, header first ([`Columns`]).
+    fn to_csv(samples: &[Sample]) -> String {
+        let mut columns = Columns::default();
+        samples.iter().for_each(|s| columns.take(s));
+        let mut out = columns.header();
+        for s in samples {
+            columns.row(&mut out, s);
+        }
+        out
+    }
 
     fn sample(legs_m: Vec<f64>, joint_positions: Vec<f64>) -> Sample {
         Sample {
