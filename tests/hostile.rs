@@ -364,7 +364,12 @@ async fn a_rebinding_page_can_neither_read_nor_change_anything() {
 async fn oversized_input_gets_problems_that_name_the_bound_and_echo_nothing_long() {
     let server = TestServer::start_with_http("hostile-bounds", None).await;
     let base = format!("http://{}/api/v1", server.http.expect("a REST API"));
-    let http = reqwest::Client::new();
+    // A connection per request: the server closes one on which it refused a body unread (413),
+    // and a pooled client would send its next request into the closed connection.
+    let http = reqwest::Client::builder()
+        .pool_max_idle_per_host(0)
+        .build()
+        .expect("a client");
     let problem = |response: reqwest::Response, status: reqwest::StatusCode| async move {
         assert_eq!(response.status(), status);
         assert_eq!(
