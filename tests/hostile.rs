@@ -554,3 +554,41 @@ async fn with_a_token_an_unauthenticated_zenoh_client_can_neither_open_nor_put()
     .expect("json");
     assert_eq!(health["sessions_running"], 0, "no session was opened");
 }
+
+/// A recording that does not decode near its start is answered with a problem naming the
+/// message, not with a 200 whose body stops short (the stream starts only once its first chunk
+/// is ready).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn samples_of_a_damaged_recording_are_a_problem_not_a_short_body() {
+    let data = common::TempDir::new("hostile-damaged-samples");
+    {
+        let mut writer = common::stored_session(&data.0, "damaged", 2).await;
+        let state = motion_client::vehicle_state(0, 0.0, [0.0, 0.0, -9.81], [0.0; 3]);
+        writer.state(0, &state).expect("state");
+        // Not a VehicleState: the wire type of field 1 is wrong.
+        writer
+            .encoded_state(1, 0.005, &[0x0d, 0xff])
+            .expect("state");
+        writer.finish().expect("finishes");
+    }
+    let server = TestServer::start_in_with_http(data, None).await;
+    for format in ["json", "csv"] {
+        let response = reqwest::get(format!(
+            "http://{}/api/v1/sessions/damaged/samples?format={format}",
+            server.http.expect("REST")
+        ))
+        .await
+        .expect("answers");
+        assert_eq!(
+            response.status(),
+            reqwest::StatusCode::INTERNAL_SERVER_ERROR,
+            "{format}"
+        );
+        let problem: serde_json::Value = response.json().await.expect("a problem");
+        let detail = problem["detail"].as_str().expect("detail");
+        assert!(
+            detail.contains("message 1 on /vehicle_state does not decode"),
+            "{format}: {detail}"
+        );
+    }
+}

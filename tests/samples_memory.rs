@@ -31,35 +31,7 @@ async fn large_samples_requests_in_parallel_keep_the_servers_memory_bounded() {
     let data = common::TempDir::new("hostile-samples-memory");
     let id = "long-session";
     {
-        let store = motion_server::storage::Store::open(&data.0)
-            .await
-            .expect("opens");
-        let row = motion_server::storage::SessionRow {
-            id: id.into(),
-            created_at: motion_server::storage::now_rfc3339(),
-            ended_at: Some(motion_server::storage::now_rfc3339()),
-            cueing_config: String::new(),
-            platform_config: String::new(),
-            labels: Default::default(),
-            phase: motion_server::session::Phase::Parked,
-            end_reason: Some("the client ended its stream".into()),
-            sample_count: STATES,
-            rejected_count: 0,
-            fidelity_report: None,
-            recording_path: Some(format!("recordings/{id}.mcap")),
-            parent_session_id: None,
-            run_id: None,
-        };
-        store.insert(&row).await.expect("inserted");
-        store.close().await;
-        std::fs::create_dir_all(data.0.join("recordings")).expect("dir");
-        let file =
-            std::fs::File::create(data.0.join(format!("recordings/{id}.mcap"))).expect("file");
-        let mut writer = motion_proto::recording::RecordingWriter::new(
-            std::io::BufWriter::new(file),
-            Default::default(),
-        )
-        .expect("writer");
+        let mut writer = common::stored_session(&data.0, id, STATES).await;
         for seq in 0..STATES {
             let t = seq as f64 * 0.005;
             let state = motion_client::vehicle_state(seq, t, [0.1 * t.sin(), 0.0, -9.81], [0.0; 3]);

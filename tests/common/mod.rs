@@ -556,6 +556,40 @@ pub fn raw_config(endpoint: &str) -> zenoh::Config {
     config
 }
 
+/// An ended session `id` of `samples` samples stored in the data directory `data` (as a server
+/// leaves one), with a recording whose messages the caller writes (finish it before serving).
+pub async fn stored_session(
+    data: &Path,
+    id: &str,
+    samples: u64,
+) -> motion_proto::recording::RecordingWriter<std::io::BufWriter<std::fs::File>> {
+    let store = motion_server::storage::Store::open(data)
+        .await
+        .expect("opens");
+    let row = motion_server::storage::SessionRow {
+        id: id.into(),
+        created_at: motion_server::storage::now_rfc3339(),
+        ended_at: Some(motion_server::storage::now_rfc3339()),
+        cueing_config: String::new(),
+        platform_config: String::new(),
+        labels: Default::default(),
+        phase: motion_server::session::Phase::Parked,
+        end_reason: Some("the client ended its stream".into()),
+        sample_count: samples,
+        rejected_count: 0,
+        fidelity_report: None,
+        recording_path: Some(format!("recordings/{id}.mcap")),
+        parent_session_id: None,
+        run_id: None,
+    };
+    store.insert(&row).await.expect("inserted");
+    store.close().await;
+    std::fs::create_dir_all(data.join("recordings")).expect("dir");
+    let file = std::fs::File::create(data.join(format!("recordings/{id}.mcap"))).expect("file");
+    motion_proto::recording::RecordingWriter::new(std::io::BufWriter::new(file), Default::default())
+        .expect("writer")
+}
+
 /// The key of a session opened elsewhere, to prove a raw client's messages with (as the session's
 /// own client does).
 pub fn session_key(

@@ -185,15 +185,15 @@ fn write_samples(
         SampleFormat::Json => None,
     };
     let mut stream = match open() {
-        Ok(stream) => {
-            let _ = opened.send(Ok(()));
-            stream
-        }
+        Ok(stream) => stream,
         Err(e) => {
             let _ = opened.send(Err(e));
             return;
         }
     };
+    // Told once the first chunk is ready (or the body is whole): a recording that fails before
+    // that is still answered with a problem, not a 200 cut short.
+    let mut opened = Some(opened);
     let mut out = String::with_capacity(2 * CHUNK_BYTES);
     let mut first = true;
     match &columns {
@@ -204,7 +204,10 @@ fn write_samples(
             out.push_str(",\"samples\":[");
         }
     }
-    let send = |out: &mut String| {
+    let mut send = |out: &mut String| {
+        if let Some(opened) = opened.take() {
+            let _ = opened.send(Ok(()));
+        }
         let chunk = axum::body::Bytes::from(std::mem::take(out));
         out.reserve(2 * CHUNK_BYTES);
         deliver(Ok(chunk))
@@ -216,7 +219,15 @@ fn write_samples(
             Ok(None) => break,
             Err(e) => {
                 tracing::error!(path = %path.display(), "streaming samples: {e}");
-                deliver(Err(std::io::Error::other(e.to_string())));
+                match opened.take() {
+                    // Nothing sent yet: the client gets the problem.
+                    Some(opened) => {
+                        let _ = opened.send(Err(e));
+                    }
+                    None => {
+                        deliver(Err(std::io::Error::other(e.to_string())));
+                    }
+                }
                 return;
             }
         };
