@@ -115,7 +115,7 @@ impl SessionKey {
 
     /// The 64 lowercase hex digits.
     pub fn to_hex(&self) -> String {
-        self.bytes.iter().map(|b| format!("{b:02x}")).collect()
+        hex(&self.bytes)
     }
 
     /// True when `text` is this key's hex form, compared in constant time (the key is the
@@ -183,8 +183,13 @@ impl SessionKey {
             .tag(What::Liveliness, session_id, 0, &[])
             .finalize()
             .into_bytes();
-        tag[..16].iter().map(|b| format!("{b:02x}")).collect()
+        hex(&tag[..16])
     }
+}
+
+/// Lowercase hex digits of `bytes`.
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 #[cfg(test)]

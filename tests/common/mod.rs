@@ -74,12 +74,7 @@ impl TestServer {
         name: &str,
         change: impl FnOnce(&mut zenoh::Config),
     ) -> Self {
-        let endpoint = free_zenoh_endpoint();
-        let options = motion_server::zenoh::ZenohOptions {
-            listen: vec![endpoint.clone()],
-            ..Default::default()
-        };
-        let mut config = options.config().expect("zenoh config");
+        let (endpoint, mut config) = zenoh_on("tcp");
         change(&mut config);
         Self::serve(TempDir::new(name), Some((endpoint, config))).await
     }
@@ -92,12 +87,7 @@ impl TestServer {
 
     /// A server that serves Zenoh (as [`Self::start_with_zenoh`]) and the REST API.
     pub async fn start_with_zenoh_and_http(name: &str) -> Self {
-        let endpoint = free_zenoh_endpoint();
-        let options = motion_server::zenoh::ZenohOptions {
-            listen: vec![endpoint.clone()],
-            ..Default::default()
-        };
-        let config = options.config().expect("zenoh config");
+        let (endpoint, config) = zenoh_on("tcp");
         Self::serve_with(
             TempDir::new(name),
             Some((endpoint, config)),
@@ -110,12 +100,7 @@ impl TestServer {
 
     /// A server that serves Zenoh and the REST API and requires `token` on every transport.
     pub async fn start_with_zenoh_and_token(name: &str, token: &str) -> Self {
-        let endpoint = free_zenoh_endpoint();
-        let options = motion_server::zenoh::ZenohOptions {
-            listen: vec![endpoint.clone()],
-            ..Default::default()
-        };
-        let config = options.config().expect("zenoh config");
+        let (endpoint, config) = zenoh_on("tcp");
         Self::serve_with(
             TempDir::new(name),
             Some((endpoint, config)),
@@ -138,12 +123,7 @@ impl TestServer {
     /// A server on TLS everywhere (certificates from [`TestCertificates`]), with `token`, Zenoh on
     /// a `tls/127.0.0.1` endpoint and the REST API.
     pub async fn start_with_tls(name: &str, token: &str, certificates: &TestCertificates) -> Self {
-        let endpoint = free_zenoh_endpoint().replacen("tcp/", "tls/", 1);
-        let options = motion_server::zenoh::ZenohOptions {
-            listen: vec![endpoint.clone()],
-            ..Default::default()
-        };
-        let config = options.config().expect("zenoh config");
+        let (endpoint, config) = zenoh_on("tls");
         let tls = motion_server::tls::TlsFiles::read(&certificates.cert, &certificates.key)
             .expect("the test certificate");
         Self::serve_with(
@@ -324,6 +304,17 @@ impl TestCertificates {
         std::fs::write(&files.key, key.serialize_pem()).expect("writes");
         files
     }
+}
+
+/// A server's Zenoh endpoint `PROTOCOL/127.0.0.1:PORT` on a free port, and its configuration
+/// listening there (peer mode, multicast scouting off).
+fn zenoh_on(protocol: &str) -> (String, zenoh::Config) {
+    let endpoint = free_zenoh_endpoint().replacen("tcp/", &format!("{protocol}/"), 1);
+    let options = motion_server::zenoh::ZenohOptions {
+        listen: vec![endpoint.clone()],
+        ..Default::default()
+    };
+    (endpoint, options.config().expect("zenoh config"))
 }
 
 /// `tcp/127.0.0.1:PORT` on a port that was free a moment ago.

@@ -45,15 +45,21 @@ const PARALLEL_FROM_BYTES: u64 = 4 << 20;
 /// Command payloads handed to the decoding thread at a time, bytes.
 const BATCH_BYTES: usize = 1 << 20;
 
-/// Reads a recording, tolerating a truncated tail.
-pub fn read(path: &Path) -> Result<Recording, ReadError> {
+/// Opens the recording at `path` for a reader: the file, its length and how errors name it.
+pub(super) fn open_file(path: &Path) -> Result<(std::fs::File, u64, String), ReadError> {
     let shown = path.display().to_string();
     let io_err = |error| ReadError::Io {
         path: shown.clone(),
         error,
     };
-    let mut file = std::fs::File::open(path).map_err(io_err)?;
+    let file = std::fs::File::open(path).map_err(io_err)?;
     let len = file.metadata().map_err(io_err)?.len();
+    Ok((file, len, shown))
+}
+
+/// Reads a recording, tolerating a truncated tail.
+pub fn read(path: &Path) -> Result<Recording, ReadError> {
+    let (mut file, len, shown) = open_file(path)?;
     read_from(&mut file, len, &shown)
 }
 

@@ -137,13 +137,7 @@ pub struct StateReader<R> {
 impl StateReader<std::fs::File> {
     /// Opens a recording and reads it up to its first state.
     pub fn open(path: &Path) -> Result<Self, ReadError> {
-        let shown = path.display().to_string();
-        let io_err = |error| ReadError::Io {
-            path: shown.clone(),
-            error,
-        };
-        let file = std::fs::File::open(path).map_err(io_err)?;
-        let len = file.metadata().map_err(io_err)?.len();
+        let (file, len, shown) = super::read::open_file(path)?;
         StateReader::new(file, len, &shown)
     }
 }

@@ -461,17 +461,22 @@ pub struct TaskErrorStats {
 mod tests {
     use super::*;
 
-    #[test]
-    fn every_refusal_kind_is_counted_under_its_name() {
+    /// An accumulator for a platform whose every limit is 1.
+    fn unit_accumulator() -> FidelityAccumulator {
         let ones: Dof6 = [1.0; 6];
-        let mut acc = FidelityAccumulator::new(
+        FidelityAccumulator::new(
             &Limits {
                 position: ones,
                 velocity: ones,
                 acceleration: ones,
             },
             &crate::dof::DOF_NAMES,
-        );
+        )
+    }
+
+    #[test]
+    fn every_refusal_kind_is_counted_under_its_name() {
+        let mut acc = unit_accumulator();
         let reasons = [
             RejectReason::NotFinite {
                 field: "time_s",
@@ -537,15 +542,7 @@ mod tests {
     /// and peaks under 0.2·K·τ1/τ2 = 0.198 m/s² on its lead.
     #[test]
     fn perceived_errors_follow_the_vestibular_models() {
-        let ones: Dof6 = [1.0; 6];
-        let mut acc = FidelityAccumulator::new(
-            &Limits {
-                position: ones,
-                velocity: ones,
-                acceleration: ones,
-            },
-            &crate::dof::DOF_NAMES,
-        );
+        let mut acc = unit_accumulator();
         let dt = 0.001;
         let vehicle_force = Vector3::new(0.0, 0.0, -9.8);
         let simulated_force = Vector3::new(0.2, 0.0, -9.8);

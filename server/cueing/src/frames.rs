@@ -133,18 +133,19 @@ pub fn wrapped(angle_rad: f64) -> f64 {
     if turned == -PI { PI } else { turned }
 }
 
+/// A rotation about axis 0 (x), 1 (y) or 2 (z) by `angle` rad.
+pub(crate) fn axis_rotation(axis: usize, angle: f64) -> Matrix3<f64> {
+    let (s, c) = angle.sin_cos();
+    match axis {
+        0 => Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c),
+        1 => Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
+        _ => Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn axis_rotation(axis: usize, angle: f64) -> Matrix3<f64> {
-        let (s, c) = angle.sin_cos();
-        match axis {
-            0 => Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c),
-            1 => Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
-            _ => Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0),
-        }
-    }
 
     #[test]
     fn rotation_is_z_y_x_product() {

@@ -19,7 +19,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::config::GimbalGeometry;
 use crate::dof::Dof6;
-use crate::frames::{Attitude, euler_from_matrix, nearest_turn};
+use crate::frames::{Attitude, axis_rotation, euler_from_matrix, nearest_turn};
 use crate::platform::{CoordinateLimits, JointPositions, Limits};
 
 /// Joint names in order: the three drives (m), then the gimbals outer to inner (rad).
@@ -107,16 +107,6 @@ impl Gimbal {
         let (p, q, r) = (body_rad_s.x, body_rad_s.y, body_rad_s.z);
         let qr = cf * q - sf * r;
         [qr / yaw.cos(), sf * q + cf * r, p - yaw.tan() * qr]
-    }
-}
-
-/// A rotation about axis 0 (x), 1 (y) or 2 (z).
-fn axis_rotation(axis: usize, angle: f64) -> Matrix3<f64> {
-    let (s, c) = angle.sin_cos();
-    match axis {
-        0 => Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c),
-        1 => Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
-        _ => Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0),
     }
 }
 
