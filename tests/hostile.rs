@@ -3,7 +3,9 @@
 //! ends streams, closes sessions, forges commands and ends toward the clients and withdraws
 //! copies of liveliness tokens (the clients' and the server's). None of it may touch a
 //! session it did not open: the sessions' commands stay bit-identical to the offline replay, they
-//! count no rejection, and the server counts what it refused.
+//! count no rejection, and the server counts what it refused. Two layers are tried: the session
+//! keys alone (Zenoh's access control left open, as behind a router that lets clients see each
+//! other), and the server's own access control on top (what a client cannot even send).
 
 mod common;
 
@@ -31,7 +33,7 @@ async fn refused_foreign(server: &TestServer) -> u64 {
 /// Everything an attacker on the Zenoh network can do to two sessions driven in lock step.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_hostile_zenoh_client_cannot_park_steer_end_or_close_sessions_it_did_not_open() {
-    let server = TestServer::start_with_zenoh_and_http("hostile-zenoh").await;
+    let server = TestServer::start_with_open_zenoh_and_http("hostile-zenoh").await;
     let endpoint = server.zenoh.clone().expect("zenoh");
     let attacker = raw_session(&endpoint).await;
     // What an observer of the network sees: every session's commands, states and tokens.
@@ -230,6 +232,184 @@ async fn a_hostile_zenoh_client_cannot_park_steer_end_or_close_sessions_it_did_n
         "refused {refused} of at least {expected} foreign messages"
     );
     attacker.close().await.expect("closes");
+}
+
+/// With the server's own access control, a client on the Zenoh network sees no other client's
+/// states or tokens, cannot serve as the server (its queryables get no query, its replies reach
+/// no one), and what it puts on command keys or declares as a session's token reaches no one,
+/// while a monitor still reads every session's commands.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_servers_access_control_keeps_a_zenoh_client_to_its_own_part() {
+    let server = TestServer::start_with_zenoh_and_http("hostile-zenoh-acl").await;
+    let endpoint = server.zenoh.clone().expect("zenoh");
+    let attacker = raw_session(&endpoint).await;
+    // Its eyes in a session of their own (a session gets its own puts whatever the network).
+    let spy = raw_session(&endpoint).await;
+    let everything = spy
+        .declare_subscriber("**")
+        .with(FifoChannel::new(100_000))
+        .await
+        .expect("subscribes");
+    let states_seen = spy
+        .declare_subscriber("motion/v1/session/*/state")
+        .with(FifoChannel::new(100_000))
+        .await
+        .expect("subscribes");
+    let tokens_seen = spy
+        .liveliness()
+        .declare_subscriber("motion/v1/live/**")
+        .history(true)
+        .with(FifoChannel::new(1024))
+        .await
+        .expect("subscribes");
+    // Queryables that would answer opens and infos as a server would.
+    let served = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let mut fakes = Vec::new();
+    for key in [keys::OPEN, keys::ANY_INFO, keys::ANY_CLOSE] {
+        let served = std::sync::Arc::clone(&served);
+        fakes.push(
+            attacker
+                .declare_queryable(key)
+                .complete(true)
+                .callback(move |query| {
+                    served.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let _ = zenoh::Wait::wait(query.reply(query.key_expr().clone(), "forged"));
+                })
+                .await
+                .expect("declares"),
+        );
+    }
+    // A monitor (no key) reads every session's commands.
+    let observer = raw_session(&endpoint).await;
+    let monitored = observer
+        .declare_subscriber(keys::ALL_COMMANDS)
+        .with(FifoChannel::new(100_000))
+        .await
+        .expect("subscribes");
+    tokio::time::sleep(Duration::from_millis(200)).await;
+
+    let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
+    let mut client = server.connection("zenoh").await;
+    let opened = open_default(&mut client).await;
+    let id = opened.session_id.clone();
+    let key = SessionKey::from_hex(&opened.session_key).expect("a key");
+    // What the attacker sends toward the client: a command, an end, a session token.
+    let forged_command = v1::PlatformCommand {
+        seq: 1,
+        time_s: 0.005,
+        phase: v1::Phase::Active as i32,
+        ..Default::default()
+    };
+    for _ in 0..20 {
+        attacker
+            .put(keys::command(&id), forged_command.encode_to_vec())
+            .await
+            .expect("puts");
+    }
+    let fake_token = attacker
+        .liveliness()
+        .declare_token(keys::live_session("a-session-of-the-attackers"))
+        .await
+        .expect("declares");
+    let streamed = drive_lockstep(&mut client, &id, &states[..400]).await;
+    assert!(streamed.end.is_ok(), "{:?}", streamed.end);
+    // The server's, and only the server's, answer to a query every queryable gets.
+    let replies = observer
+        .get(keys::info(&id))
+        .target(zenoh::query::QueryTarget::All)
+        .timeout(Duration::from_secs(5))
+        .await
+        .expect("queries");
+    let mut answers = 0;
+    while let Ok(reply) = replies.recv_async().await {
+        let sample = reply.result().expect("the server answers with the session");
+        v1::SessionInfo::decode(sample.payload().to_bytes().as_ref())
+            .expect("a SessionInfo, not the attacker's reply");
+        answers += 1;
+    }
+    assert_eq!(answers, 1, "one server, one answer");
+    let sessions = observer
+        .liveliness()
+        .get(keys::LIVE_SESSIONS)
+        .timeout(Duration::from_secs(2))
+        .await
+        .expect("asks");
+    while let Ok(reply) = sessions.recv_async().await {
+        let token = reply.result().expect("a token");
+        assert_eq!(
+            token.key_expr().as_str(),
+            keys::live_session(&id),
+            "only the server holds session tokens"
+        );
+    }
+    fake_token.undeclare().await.expect("withdraws");
+    let info = client.close(&id).await.expect("its own client closes it");
+    assert_eq!(info.sample_count, 400);
+    assert_eq!(info.rejected_count, 0);
+    tokio::time::sleep(Duration::from_millis(200)).await;
+
+    assert_eq!(
+        served.load(std::sync::atomic::Ordering::Relaxed),
+        0,
+        "no query reached the attacker's queryables"
+    );
+    assert!(
+        states_seen.try_recv().ok().flatten().is_none(),
+        "no state reached the attacker"
+    );
+    assert!(
+        everything.try_recv().ok().flatten().is_none(),
+        "`**` reaches nothing"
+    );
+    while let Ok(Some(token)) = tokens_seen.try_recv() {
+        assert!(
+            !token
+                .key_expr()
+                .as_str()
+                .starts_with("motion/v1/live/client/"),
+            "a client's token reached the attacker: {}",
+            token.key_expr()
+        );
+    }
+    // Every command the monitor saw is the server's, proven with the session's key: none of the
+    // attacker's reached it (nor, then, the client).
+    let mut commands = 0;
+    while let Ok(Some(sample)) = monitored.try_recv() {
+        let attachment = sample
+            .attachment()
+            .map(|a| a.to_bytes().to_vec())
+            .unwrap_or_default();
+        let proven = match sample.kind() {
+            zenoh::sample::SampleKind::Put => key
+                .check(
+                    What::Command,
+                    &id,
+                    &sample.payload().to_bytes(),
+                    &attachment,
+                )
+                .is_some(),
+            zenoh::sample::SampleKind::Delete => {
+                let (proof, ended) =
+                    attachment.split_at(motion_proto::proof::PROOF_LEN.min(attachment.len()));
+                key.check(What::Ended, &id, ended, proof).is_some()
+            }
+        };
+        assert!(
+            proven,
+            "a command the server did not send reached a monitor"
+        );
+        commands += 1;
+    }
+    assert!(
+        commands > 400,
+        "the monitor read every answer and the parking ({commands})"
+    );
+    for fake in fakes {
+        fake.undeclare().await.expect("withdraws");
+    }
+    attacker.close().await.expect("closes");
+    spy.close().await.expect("closes");
+    observer.close().await.expect("closes");
 }
 
 /// Over gRPC, a session's id (listed by the REST API to anyone) is not enough to stream or close

@@ -37,6 +37,12 @@ pub fn info(session_id: &str) -> String {
     format!("motion/v1/session/{session_id}/info")
 }
 
+/// Every session's server liveliness token ([`live_session`]).
+pub const LIVE_SESSIONS: &str = "motion/v1/live/session/*";
+
+/// Every client liveliness token ([`live_client`]).
+pub const LIVE_CLIENTS: &str = "motion/v1/live/client/*/*";
+
 /// The liveliness token the server holds while the session runs.
 pub fn live_session(session_id: &str) -> String {
     format!("motion/v1/live/session/{session_id}")

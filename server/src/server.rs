@@ -40,6 +40,15 @@ pub enum ServeError {
     /// TLS could not be set up.
     #[error("TLS: {0}")]
     Tls(#[from] crate::tls::TlsError),
+    /// A server token without a token for the clients.
+    #[error(
+        "--server-token needs --auth-token: the lab's servers are told from its clients by their \
+         Zenoh credentials, which only a server with a token checks"
+    )]
+    ServerTokenAlone,
+    /// A server token equal to the clients' token.
+    #[error("--server-token must differ from --auth-token, or every client could act as a server")]
+    ServerTokenIsTheToken,
 }
 
 /// Serves gRPC on `listener` (and Zenoh with `zenoh`, unless `None`) with data in `data_dir`
@@ -55,6 +64,7 @@ pub async fn run(
         http: None,
         zenoh,
         auth_token: None,
+        server_token: None,
         allowed_hosts: Vec::new(),
         tls: None,
     };
@@ -71,6 +81,10 @@ pub struct Options {
     pub zenoh: Option<zenoh::Config>,
     /// The token the REST API and the gRPC service require, if any.
     pub auth_token: Option<AuthToken>,
+    /// The token the lab's other servers present over Zenoh (as
+    /// [`crate::zenoh::SERVER_USER`]), so they may serve as this one does; only with
+    /// `auth_token`, and never equal to it.
+    pub server_token: Option<AuthToken>,
     /// Host names the REST API answers besides the loopback names and its own address
     /// ([`crate::http::host`]).
     pub allowed_hosts: Vec<String>,
@@ -89,9 +103,19 @@ pub async fn run_with(
         http,
         zenoh,
         auth_token,
+        server_token,
         allowed_hosts,
         tls,
     } = options;
+    if let Some(server_token) = &server_token {
+        match &auth_token {
+            None => return Err(ServeError::ServerTokenAlone),
+            Some(token) if token.secret() == server_token.secret() => {
+                return Err(ServeError::ServerTokenIsTheToken);
+            }
+            Some(_) => {}
+        }
+    }
     // TLS is set up before anything starts: a bad certificate stops the server at once.
     let mut grpc_server = tonic::transport::Server::builder();
     let mut rest_tls = None;
@@ -132,13 +156,34 @@ pub async fn run_with(
     // With a token, every Zenoh link authenticates with it too.
     let zenoh = match (zenoh, &auth_token) {
         (Some(mut config), Some(token)) => {
-            if let Err(e) = crate::zenoh::require_token(&mut config, data_dir, token.secret()) {
+            let server_token = server_token.as_ref().map(AuthToken::secret);
+            if let Err(e) =
+                crate::zenoh::require_token(&mut config, data_dir, token.secret(), server_token)
+            {
                 store.close().await;
                 return Err(ServeError::ZenohConfig(e));
             }
             Some(config)
         }
         (zenoh, _) => zenoh,
+    };
+    // Every link is a client's, but for the lab's servers (crate::zenoh::access).
+    let zenoh = match zenoh {
+        Some(config) if crate::zenoh::has_own_access_control(&config) => {
+            tracing::warn!(
+                "WARNING: the Zenoh configuration has its own `access_control`: the server's \
+                 rules for clients are not installed, so what a Zenoh client may do is up to it"
+            );
+            Some(config)
+        }
+        Some(mut config) => {
+            if let Err(e) = crate::zenoh::restrict_links(&mut config, server_token.is_some()) {
+                store.close().await;
+                return Err(ServeError::ZenohConfig(e));
+            }
+            Some(config)
+        }
+        None => None,
     };
     let zenoh = match zenoh {
         Some(config) => match ZenohTransport::start(config, Arc::clone(&registry)).await {
