@@ -654,6 +654,156 @@ async fn the_openapi_document_lists_every_route_and_each_one_is_served() {
     );
 }
 
+/// Every `$ref` under `value`, with the JSON pointer of the object that holds it.
+fn refs_in<'a>(value: &'a Value, at: &str, out: &mut Vec<(String, &'a str)>) {
+    match value {
+        Value::Object(map) => {
+            for (key, v) in map {
+                match (key.as_str(), v) {
+                    ("$ref", Value::String(target)) => out.push((at.to_owned(), target)),
+                    _ => refs_in(
+                        v,
+                        &format!("{at}/{}", key.replace('~', "~0").replace('/', "~1")),
+                        out,
+                    ),
+                }
+            }
+        }
+        Value::Array(items) => {
+            for (i, v) in items.iter().enumerate() {
+                refs_in(v, &format!("{at}/{i}"), out);
+            }
+        }
+        _ => {}
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_ref_of_the_openapi_document_resolves_and_its_operation_ids_are_unique() {
+    let dir = common::TempDir::new("rest-openapi-refs");
+    let store = Store::open(&dir.0).await.expect("opens");
+    let registry = Arc::new(Registry::new(store, &dir.0));
+    let router = motion_server::http::router(registry, None, loopback());
+    let doc = get(&router, "/api/v1/openapi.json").await.json();
+
+    // Every reference is to a component of this document that exists.
+    let mut refs = Vec::new();
+    refs_in(&doc, "", &mut refs);
+    assert!(refs.len() > 50, "the document refers to its schemas");
+    let dangling: Vec<String> = refs
+        .iter()
+        .filter(|(_, target)| {
+            !target.starts_with("#/components/")
+                || doc.pointer(target.trim_start_matches('#')).is_none()
+        })
+        .map(|(at, target)| format!("{at}: {target}"))
+        .collect();
+    assert!(dangling.is_empty(), "unresolved $ref: {dangling:#?}");
+
+    // Every operation has an operationId, none used twice, all lowerCamelCase.
+    let methods = [
+        "get", "put", "post", "delete", "options", "head", "patch", "trace",
+    ];
+    let mut ids: std::collections::BTreeMap<&str, Vec<String>> = Default::default();
+    let mut operations = 0;
+    for (path, item) in doc["paths"].as_object().expect("paths") {
+        for (method, operation) in item.as_object().expect("path item") {
+            if !methods.contains(&method.as_str()) {
+                continue;
+            }
+            operations += 1;
+            let id = operation["operationId"]
+                .as_str()
+                .unwrap_or_else(|| panic!("{method} {path} has no operationId"));
+            ids.entry(id)
+                .or_default()
+                .push(format!("{} {path}", method.to_uppercase()));
+        }
+    }
+    assert_eq!(operations, 36, "every route is an operation");
+    let twice: Vec<_> = ids.iter().filter(|(_, ops)| ops.len() > 1).collect();
+    assert!(
+        twice.is_empty(),
+        "operationIds used more than once: {twice:?}"
+    );
+    let styled_otherwise: Vec<_> = ids
+        .keys()
+        .filter(|id| {
+            !(id.starts_with(|c: char| c.is_ascii_lowercase())
+                && id.chars().all(|c| c.is_ascii_alphanumeric()))
+        })
+        .collect();
+    assert!(
+        styled_otherwise.is_empty(),
+        "operationIds not in lowerCamelCase: {styled_otherwise:?}"
+    );
+    assert_eq!(ids["listSessions"], ["GET /api/v1/sessions"]);
+    assert_eq!(ids["listPresets"], ["GET /api/v1/presets"]);
+
+    // `?format=` of the samples and the results: `json` or `csv`, as the handlers take it.
+    for path in [
+        "/api/v1/sessions/{id}/samples",
+        "/api/v1/campaigns/{id}/results",
+    ] {
+        let operation = &doc["paths"][path]["get"];
+        let format = operation["parameters"]
+            .as_array()
+            .expect("parameters")
+            .iter()
+            .find(|p| p["name"] == "format")
+            .unwrap_or_else(|| panic!("{path} has a format parameter"));
+        let schema = &format["schema"];
+        let schema = match schema["$ref"].as_str() {
+            Some(target) => doc
+                .pointer(target.trim_start_matches('#'))
+                .expect("resolves"),
+            None => schema,
+        };
+        assert_eq!(schema["enum"], json!(["json", "csv"]), "{path}");
+        // Both answers are documented under 200.
+        let content = operation["responses"]["200"]["content"]
+            .as_object()
+            .expect("content");
+        assert_eq!(
+            content.keys().collect::<Vec<_>>(),
+            ["application/json", "text/csv"],
+            "{path}"
+        );
+    }
+}
+
+/// The document a real server serves passes a real OpenAPI validator (Python's
+/// `openapi-spec-validator`, as a client generator's users would run it). CI installs it
+/// (`.ci/run`); elsewhere the test says it cannot run rather than pass silently.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_openapi_document_a_server_serves_passes_an_openapi_validator() {
+    if !common::python_has("openapi_spec_validator", "openapi-spec-validator") {
+        return;
+    }
+    let server = TestServer::start_with_http("rest-openapi-validator", None).await;
+    let url = format!("http://{}/api/v1/openapi.json", server.http.expect("REST"));
+    let answer = reqwest::get(&url).await.expect("answers");
+    assert_eq!(answer.status(), StatusCode::OK);
+    let text = answer.text().await.expect("a body");
+    let file = server.data_dir().join("openapi.json");
+    std::fs::write(&file, &text).expect("writes");
+    let script =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/validate_openapi.py");
+    let output = std::process::Command::new("python3")
+        .arg(script)
+        .arg(&file)
+        .output()
+        .expect("runs python3");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "the served document is not valid OpenAPI:\n{stdout}{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert_eq!(stdout.trim(), "valid OpenAPI 3.1.0");
+    server.stop().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn pages_walk_a_long_list_with_no_duplicates_or_gaps() {
     let dir = common::TempDir::new("rest-pages");

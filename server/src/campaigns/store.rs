@@ -1505,4 +1505,108 @@ mod tests {
         store.close().await;
         std::fs::remove_dir_all(&dir).expect("cleanup");
     }
+
+    /// What a raw `UPDATE` on the database file tries (sqlite3, a script): the database's message.
+    async fn raw_update(db: &mut sqlx::SqliteConnection, sql: &'static str) -> Result<u64, String> {
+        sqlx::query(sql)
+            .execute(&mut *db)
+            .await
+            .map(|done| done.rows_affected())
+            .map_err(|e| match e.as_database_error() {
+                Some(d) => d.message().to_owned(),
+                None => panic!("{sql}: not refused by the database: {e}"),
+            })
+    }
+
+    #[tokio::test]
+    async fn a_stored_rating_cannot_be_changed_off_its_scale_or_its_questionnaire() {
+        use sqlx::Connection as _;
+
+        let dir =
+            std::env::temp_dir().join(format!("motion-campaigns-update-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let store = Store::open(&dir).await.expect("opens");
+        let campaigns = CampaignStore::new(&store);
+        let platform = preset(PresetKind::Platform, "stewart-utias");
+        // Template 1: the Langley motion-cue items 1-5 on the nine-step scale [1, 9].
+        let c = campaigns
+            .create_campaign("updates", "", Some(1))
+            .await
+            .expect("campaign");
+        let condition = campaigns
+            .add_condition(c, "fixed", "A", &ConditionKind::FixedBase, &platform)
+            .await
+            .expect("condition");
+        let p = campaigns.add_pilot("P1", "").await.expect("pilot");
+        campaigns.enroll(c, p).await.expect("enrolled");
+        campaigns.add_task(c, "t", "").await.expect("task");
+        let run = campaigns.plan_runs(c, 1).await.expect("planned")[0].id;
+        campaigns
+            .rate(run, 1, &Answer::Value(3), "")
+            .await
+            .expect("rated");
+
+        // Another connection to the same file, as sqlite3 or a script would open it.
+        let options = sqlx::sqlite::SqliteConnectOptions::new()
+            .filename(dir.join(crate::storage::DATABASE_FILE))
+            .foreign_keys(true);
+        let mut db = sqlx::SqliteConnection::connect_with(&options)
+            .await
+            .expect("connects");
+        let off_the_scale = "rating: the value is not on the item's scale";
+        let off_the_questionnaire =
+            "rating: the item is not on the questionnaire of the run's campaign";
+        for (sql, refused) in [
+            ("UPDATE ratings SET value = 42", off_the_scale),
+            ("UPDATE ratings SET value = 0", off_the_scale),
+            (
+                "UPDATE ratings SET value = NULL, text = 'fine'",
+                off_the_scale,
+            ),
+            // Item 6 is on the Schmidt & Conrad template, not this campaign's questionnaire.
+            ("UPDATE ratings SET item_id = 6", off_the_questionnaire),
+            // What the checks read elsewhere: the item's scale, the scale's bounds, the
+            // campaign's questionnaire, the item's questionnaire.
+            (
+                "UPDATE questionnaire_items SET scale = 'free-text' WHERE id = 1",
+                off_the_scale,
+            ),
+            (
+                "UPDATE scales SET min_value = 5 WHERE name = 'nine-step'",
+                off_the_scale,
+            ),
+            (
+                "UPDATE campaigns SET questionnaire_id = 2",
+                off_the_questionnaire,
+            ),
+            (
+                "UPDATE questionnaire_items SET questionnaire_id = 2, position = 99 WHERE id = 1",
+                off_the_questionnaire,
+            ),
+        ] {
+            assert_eq!(
+                raw_update(&mut db, sql).await,
+                Err(refused.to_owned()),
+                "{sql}"
+            );
+        }
+        assert_eq!(
+            campaigns.values(condition, 1).await.expect("values"),
+            [3],
+            "the rating as stored"
+        );
+
+        // A change that keeps it on its scale and questionnaire is kept.
+        for sql in [
+            "UPDATE ratings SET value = 9, comment = 'on second thought'",
+            "UPDATE ratings SET item_id = 2",
+            "UPDATE questionnaire_items SET scale = 'cooper-harper' WHERE id = 2",
+        ] {
+            assert_eq!(raw_update(&mut db, sql).await, Ok(1), "{sql}");
+        }
+        assert_eq!(campaigns.values(condition, 2).await.expect("values"), [9]);
+        db.close().await.expect("closes");
+        store.close().await;
+        std::fs::remove_dir_all(&dir).expect("cleanup");
+    }
 }

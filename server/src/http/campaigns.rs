@@ -69,7 +69,7 @@ pub struct NewCampaign {
 }
 
 /// Creates a campaign.
-#[utoipa::path(post, path = "/campaigns", tag = "campaigns", request_body = NewCampaign,
+#[utoipa::path(post, path = "/campaigns", operation_id = "createCampaign", tag = "campaigns", request_body = NewCampaign,
     responses((status = 201, body = Campaign), (status = 400, body = Problem, content_type = "application/problem+json"),
         (status = 409, body = Problem, content_type = "application/problem+json")))]
 pub async fn create_campaign(
@@ -108,7 +108,7 @@ pub struct CampaignPage {
 }
 
 /// Lists campaigns.
-#[utoipa::path(get, path = "/campaigns", tag = "campaigns", params(CampaignsQuery),
+#[utoipa::path(get, path = "/campaigns", operation_id = "listCampaigns", tag = "campaigns", params(CampaignsQuery),
     responses((status = 200, body = CampaignPage), (status = 400, body = Problem, content_type = "application/problem+json")))]
 pub async fn list_campaigns(
     State(registry): State<Arc<Registry>>,
@@ -163,7 +163,7 @@ pub struct CampaignDetail {
 }
 
 /// One campaign: conditions, pilots, tasks, questionnaire.
-#[utoipa::path(get, path = "/campaigns/{id}", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id")),
+#[utoipa::path(get, path = "/campaigns/{id}", operation_id = "showCampaign", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id")),
     responses((status = 200, body = CampaignDetail), (status = 404, body = Problem, content_type = "application/problem+json")))]
 pub async fn show_campaign(
     State(registry): State<Arc<Registry>>,
@@ -215,7 +215,7 @@ pub struct NewCondition {
 }
 
 /// Adds a condition.
-#[utoipa::path(post, path = "/campaigns/{id}/conditions", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id")),
+#[utoipa::path(post, path = "/campaigns/{id}/conditions", operation_id = "addCondition", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id")),
     request_body = NewCondition,
     responses((status = 201, body = ConditionJson), (status = 400, body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json"), (status = 409, body = Problem, content_type = "application/problem+json")))]
@@ -271,7 +271,7 @@ pub struct NewPilot {
 }
 
 /// Adds a pilot.
-#[utoipa::path(post, path = "/pilots", tag = "campaigns", request_body = NewPilot,
+#[utoipa::path(post, path = "/pilots", operation_id = "addPilot", tag = "campaigns", request_body = NewPilot,
     responses((status = 201, body = Pilot), (status = 400, body = Problem, content_type = "application/problem+json"),
         (status = 409, body = Problem, content_type = "application/problem+json")))]
 pub async fn add_pilot(
@@ -293,7 +293,7 @@ pub async fn add_pilot(
 }
 
 /// Every pilot.
-#[utoipa::path(get, path = "/pilots", tag = "campaigns", responses((status = 200, body = Vec<Pilot>)))]
+#[utoipa::path(get, path = "/pilots", operation_id = "listPilots", tag = "campaigns", responses((status = 200, body = Vec<Pilot>)))]
 pub async fn list_pilots(
     State(registry): State<Arc<Registry>>,
 ) -> Result<Json<Vec<Pilot>>, Problem> {
@@ -309,7 +309,7 @@ pub struct Enrolment {
 }
 
 /// Enrols a pilot in the campaign.
-#[utoipa::path(post, path = "/campaigns/{id}/pilots", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id")),
+#[utoipa::path(post, path = "/campaigns/{id}/pilots", operation_id = "enrollPilot", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id")),
     request_body = Enrolment,
     responses((status = 204, description = "Enrolled"), (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 409, body = Problem, content_type = "application/problem+json")))]
@@ -335,7 +335,7 @@ pub struct NewTask {
 }
 
 /// Adds a task.
-#[utoipa::path(post, path = "/campaigns/{id}/tasks", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id")),
+#[utoipa::path(post, path = "/campaigns/{id}/tasks", operation_id = "addTask", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id")),
     request_body = NewTask,
     responses((status = 201, body = Task), (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 409, body = Problem, content_type = "application/problem+json")))]
@@ -359,7 +359,7 @@ pub async fn add_task(
 }
 
 /// Every questionnaire (the templates first), with items and scales.
-#[utoipa::path(get, path = "/questionnaires", tag = "campaigns", responses((status = 200, body = Vec<Questionnaire>)))]
+#[utoipa::path(get, path = "/questionnaires", operation_id = "listQuestionnaires", tag = "campaigns", responses((status = 200, body = Vec<Questionnaire>)))]
 pub async fn list_questionnaires(
     State(registry): State<Arc<Registry>>,
 ) -> Result<Json<Vec<Questionnaire>>, Problem> {
@@ -376,7 +376,7 @@ pub struct PlanBody {
 
 /// Plans the campaign's runs: every pilot flies every condition of every task, in a
 /// counterbalanced order (Williams designs).
-#[utoipa::path(post, path = "/campaigns/{id}/plan", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id")),
+#[utoipa::path(post, path = "/campaigns/{id}/plan", operation_id = "planRuns", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id")),
     request_body = PlanBody,
     responses((status = 201, body = Vec<Run>), (status = 400, body = Problem, content_type = "application/problem+json"),
         (status = 409, body = Problem, content_type = "application/problem+json")))]
@@ -400,7 +400,7 @@ pub struct RunsQuery {
 }
 
 /// The campaign's runs, in each pilot's order.
-#[utoipa::path(get, path = "/campaigns/{id}/runs", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id"), RunsQuery),
+#[utoipa::path(get, path = "/campaigns/{id}/runs", operation_id = "listRuns", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id"), RunsQuery),
     responses((status = 200, body = Vec<Run>), (status = 404, body = Problem, content_type = "application/problem+json")))]
 pub async fn runs(
     State(registry): State<Arc<Registry>>,
@@ -433,7 +433,7 @@ pub struct NextRun {
 
 /// The pilot's next run: one being flown, or flown and not yet rated, first; else the next to
 /// fly (open its session with OpenSession `run_id`); 404 when every run is rated.
-#[utoipa::path(get, path = "/campaigns/{id}/pilots/{pilot}/next", tag = "campaigns",
+#[utoipa::path(get, path = "/campaigns/{id}/pilots/{pilot}/next", operation_id = "showNextRun", tag = "campaigns",
     params(("id" = i64, Path, description = "Campaign id"), ("pilot" = i64, Path, description = "Pilot id")),
     responses((status = 200, body = NextRun), (status = 404, body = Problem, content_type = "application/problem+json")))]
 pub async fn next_run(
@@ -473,7 +473,7 @@ pub async fn next_run(
 }
 
 /// One run.
-#[utoipa::path(get, path = "/runs/{id}", tag = "campaigns", params(("id" = i64, Path, description = "Run id")),
+#[utoipa::path(get, path = "/runs/{id}", operation_id = "showRun", tag = "campaigns", params(("id" = i64, Path, description = "Run id")),
     responses((status = 200, body = Run), (status = 404, body = Problem, content_type = "application/problem+json")))]
 pub async fn show_run(
     State(registry): State<Arc<Registry>>,
@@ -506,7 +506,7 @@ pub struct RatingsBody {
 }
 
 /// Rates a flown run: all the answers are kept, or none (the first refused one is named).
-#[utoipa::path(post, path = "/runs/{id}/ratings", tag = "campaigns", params(("id" = i64, Path, description = "Run id")),
+#[utoipa::path(post, path = "/runs/{id}/ratings", operation_id = "rateRun", tag = "campaigns", params(("id" = i64, Path, description = "Run id")),
     request_body = RatingsBody,
     responses((status = 201, body = Vec<Rating>), (status = 400, body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json"), (status = 409, body = Problem, content_type = "application/problem+json")))]
@@ -548,7 +548,7 @@ pub async fn rate(
 }
 
 /// A run's ratings.
-#[utoipa::path(get, path = "/runs/{id}/ratings", tag = "campaigns", params(("id" = i64, Path, description = "Run id")),
+#[utoipa::path(get, path = "/runs/{id}/ratings", operation_id = "listRatings", tag = "campaigns", params(("id" = i64, Path, description = "Run id")),
     responses((status = 200, body = Vec<Rating>), (status = 404, body = Problem, content_type = "application/problem+json")))]
 pub async fn ratings(
     State(registry): State<Arc<Registry>>,
@@ -750,8 +750,9 @@ fn results_csv(rows: &[ResultRow]) -> String {
 
 /// The campaign's results: per condition and item, the count, median and quartiles of the
 /// ratings with the sessions' PI1, PI2 and task error (JSON); or one row per run and item (CSV).
-#[utoipa::path(get, path = "/campaigns/{id}/results", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id"), ResultsQuery),
-    responses((status = 200, body = Results), (status = 200, description = "One row per run and item", content_type = "text/csv"),
+#[utoipa::path(get, path = "/campaigns/{id}/results", operation_id = "showResults", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id"), ResultsQuery),
+    responses((status = 200, description = "Per condition and item (`format=json`, the default) or one row per run and item (`format=csv`)",
+            content((Results = "application/json"), (String = "text/csv"))),
         (status = 404, body = Problem, content_type = "application/problem+json")))]
 pub async fn results(
     State(registry): State<Arc<Registry>>,
@@ -780,7 +781,7 @@ pub struct CampaignChange {
 }
 
 /// Renames a campaign or changes its description.
-#[utoipa::path(patch, path = "/campaigns/{id}", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id")),
+#[utoipa::path(patch, path = "/campaigns/{id}", operation_id = "updateCampaign", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id")),
     request_body = CampaignChange,
     responses((status = 200, body = Campaign), (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 409, body = Problem, content_type = "application/problem+json")))]
@@ -798,7 +799,7 @@ pub async fn update_campaign(
 }
 
 /// Deletes a campaign and everything in it; refused (409) once a run has been flown.
-#[utoipa::path(delete, path = "/campaigns/{id}", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id")),
+#[utoipa::path(delete, path = "/campaigns/{id}", operation_id = "deleteCampaign", tag = "campaigns", params(("id" = i64, Path, description = "Campaign id")),
     responses((status = 204, description = "Deleted"), (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 409, body = Problem, content_type = "application/problem+json")))]
 pub async fn delete_campaign(
@@ -810,7 +811,7 @@ pub async fn delete_campaign(
 }
 
 /// Removes a condition before the runs are planned.
-#[utoipa::path(delete, path = "/campaigns/{id}/conditions/{condition}", tag = "campaigns",
+#[utoipa::path(delete, path = "/campaigns/{id}/conditions/{condition}", operation_id = "removeCondition", tag = "campaigns",
     params(("id" = i64, Path, description = "Campaign id"), ("condition" = i64, Path, description = "Condition id")),
     responses((status = 204, description = "Removed"), (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 409, body = Problem, content_type = "application/problem+json")))]
@@ -825,7 +826,7 @@ pub async fn remove_condition(
 }
 
 /// Removes a task before the runs are planned.
-#[utoipa::path(delete, path = "/campaigns/{id}/tasks/{task}", tag = "campaigns",
+#[utoipa::path(delete, path = "/campaigns/{id}/tasks/{task}", operation_id = "removeTask", tag = "campaigns",
     params(("id" = i64, Path, description = "Campaign id"), ("task" = i64, Path, description = "Task id")),
     responses((status = 204, description = "Removed"), (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 409, body = Problem, content_type = "application/problem+json")))]
@@ -840,7 +841,7 @@ pub async fn remove_task(
 }
 
 /// Takes a pilot out of the campaign before the runs are planned.
-#[utoipa::path(delete, path = "/campaigns/{id}/pilots/{pilot}", tag = "campaigns",
+#[utoipa::path(delete, path = "/campaigns/{id}/pilots/{pilot}", operation_id = "removePilot", tag = "campaigns",
     params(("id" = i64, Path, description = "Campaign id"), ("pilot" = i64, Path, description = "Pilot id")),
     responses((status = 204, description = "Removed"), (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 409, body = Problem, content_type = "application/problem+json")))]
@@ -863,7 +864,7 @@ pub struct PilotChange {
 }
 
 /// Changes a pilot's experience notes.
-#[utoipa::path(patch, path = "/pilots/{id}", tag = "campaigns", params(("id" = i64, Path, description = "Pilot id")),
+#[utoipa::path(patch, path = "/pilots/{id}", operation_id = "updatePilot", tag = "campaigns", params(("id" = i64, Path, description = "Pilot id")),
     request_body = PilotChange,
     responses((status = 200, body = Pilot), (status = 404, body = Problem, content_type = "application/problem+json")))]
 pub async fn update_pilot(
@@ -904,7 +905,7 @@ pub struct NewQuestionnaire {
 }
 
 /// Creates a questionnaire of items on the known scales.
-#[utoipa::path(post, path = "/questionnaires", tag = "campaigns", request_body = NewQuestionnaire,
+#[utoipa::path(post, path = "/questionnaires", operation_id = "createQuestionnaire", tag = "campaigns", request_body = NewQuestionnaire,
     responses((status = 201, body = Questionnaire), (status = 400, body = Problem, content_type = "application/problem+json"),
         (status = 409, body = Problem, content_type = "application/problem+json")))]
 pub async fn create_questionnaire(
@@ -924,7 +925,7 @@ pub async fn create_questionnaire(
 }
 
 /// Deletes a pilot who is in no campaign.
-#[utoipa::path(delete, path = "/pilots/{id}", tag = "campaigns", params(("id" = i64, Path, description = "Pilot id")),
+#[utoipa::path(delete, path = "/pilots/{id}", operation_id = "deletePilot", tag = "campaigns", params(("id" = i64, Path, description = "Pilot id")),
     responses((status = 204, description = "Deleted"), (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 409, body = Problem, content_type = "application/problem+json")))]
 pub async fn delete_pilot(
@@ -936,7 +937,7 @@ pub async fn delete_pilot(
 }
 
 /// One questionnaire with its items and scales.
-#[utoipa::path(get, path = "/questionnaires/{id}", tag = "campaigns", params(("id" = i64, Path, description = "Questionnaire id")),
+#[utoipa::path(get, path = "/questionnaires/{id}", operation_id = "showQuestionnaire", tag = "campaigns", params(("id" = i64, Path, description = "Questionnaire id")),
     responses((status = 200, body = Questionnaire), (status = 404, body = Problem, content_type = "application/problem+json")))]
 pub async fn show_questionnaire(
     State(registry): State<Arc<Registry>>,
@@ -946,7 +947,7 @@ pub async fn show_questionnaire(
 }
 
 /// Deletes a questionnaire of one's own that no campaign uses.
-#[utoipa::path(delete, path = "/questionnaires/{id}", tag = "campaigns", params(("id" = i64, Path, description = "Questionnaire id")),
+#[utoipa::path(delete, path = "/questionnaires/{id}", operation_id = "deleteQuestionnaire", tag = "campaigns", params(("id" = i64, Path, description = "Questionnaire id")),
     responses((status = 204, description = "Deleted"), (status = 404, body = Problem, content_type = "application/problem+json"),
         (status = 409, body = Problem, content_type = "application/problem+json")))]
 pub async fn delete_questionnaire(

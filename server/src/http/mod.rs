@@ -42,12 +42,15 @@ pub const BASE: &str = "/api/v1";
         (name = "presets", description = "Washout and platform presets"),
         (name = "campaigns", description = "Experiment campaigns: conditions, pilots, tasks, run plans, ratings, results"),
         (name = "server", description = "The server itself")
-    )
+    ),
+    // Schemas only a query parameter names (`?format=`): utoipa collects those of bodies and
+    // responses by itself, not these, and a `$ref` to a schema not listed here resolves nowhere.
+    components(schemas(samples::SampleFormat))
 )]
 struct ApiDoc;
 
 /// The OpenAPI document of this API.
-#[utoipa::path(get, path = "/openapi.json", tag = "server",
+#[utoipa::path(get, path = "/openapi.json", operation_id = "showOpenApi", tag = "server",
     responses((status = 200, description = "This document", content_type = "application/json")))]
 async fn openapi_json(
     State(doc): State<Arc<utoipa::openapi::OpenApi>>,

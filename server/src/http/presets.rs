@@ -41,13 +41,13 @@ fn json(p: &presets::Preset) -> PresetJson {
 }
 
 /// Every preset.
-#[utoipa::path(get, path = "/presets", tag = "presets", responses((status = 200, body = Vec<PresetJson>)))]
+#[utoipa::path(get, path = "/presets", operation_id = "listPresets", tag = "presets", responses((status = 200, body = Vec<PresetJson>)))]
 pub async fn list() -> Json<Vec<PresetJson>> {
     Json(presets::all().iter().map(json).collect())
 }
 
 /// One preset, with its TOML.
-#[utoipa::path(get, path = "/presets/{kind}/{name}", tag = "presets",
+#[utoipa::path(get, path = "/presets/{kind}/{name}", operation_id = "showPreset", tag = "presets",
     params(("kind" = String, Path, description = "`cueing` or `platform`"), ("name" = String, Path, description = "Preset name")),
     responses((status = 200, body = PresetDetail), (status = 400, body = Problem, content_type = "application/problem+json"),
         (status = 404, body = Problem, content_type = "application/problem+json")))]
@@ -90,7 +90,7 @@ pub struct Health {
 }
 
 /// Whether the server serves (open without a token, for probes).
-#[utoipa::path(get, path = "/health", tag = "server", responses((status = 200, body = Health)))]
+#[utoipa::path(get, path = "/health", operation_id = "showHealth", tag = "server", responses((status = 200, body = Health)))]
 pub async fn health(State(registry): State<Arc<Registry>>) -> Json<Health> {
     Json(Health {
         status: "ok".into(),

@@ -257,7 +257,7 @@ impl ListQuery {
 }
 
 /// Lists sessions, newest first.
-#[utoipa::path(get, path = "/sessions", tag = "sessions", params(ListQuery),
+#[utoipa::path(get, path = "/sessions", operation_id = "listSessions", tag = "sessions", params(ListQuery),
     responses((status = 200, body = SessionPage), (status = 400, body = Problem, content_type = "application/problem+json")))]
 pub async fn list(
     State(registry): State<Arc<Registry>>,
@@ -276,7 +276,7 @@ pub async fn list(
 }
 
 /// One session: configurations, labels, counts, end reason and fidelity report.
-#[utoipa::path(get, path = "/sessions/{id}", tag = "sessions",
+#[utoipa::path(get, path = "/sessions/{id}", operation_id = "showSession", tag = "sessions",
     params(("id" = String, Path, description = "Session id")),
     responses((status = 200, body = SessionDetail), (status = 404, body = Problem, content_type = "application/problem+json")))]
 pub async fn show(
@@ -303,7 +303,7 @@ async fn recording_of(registry: &Registry, id: &str) -> Result<std::path::PathBu
 }
 
 /// The session's MCAP recording (open it in Foxglove, or with Python's `mcap`).
-#[utoipa::path(get, path = "/sessions/{id}/recording", tag = "sessions",
+#[utoipa::path(get, path = "/sessions/{id}/recording", operation_id = "downloadRecording", tag = "sessions",
     params(("id" = String, Path, description = "Session id")),
     responses((status = 200, description = "The MCAP file", content_type = "application/octet-stream"),
         (status = 404, body = Problem, content_type = "application/problem+json")))]
@@ -342,9 +342,10 @@ pub struct SamplesJson {
 
 /// A session's time series decoded from its recording: per command, the vehicle's cues (of the
 /// state it answered), the simulated cues, the pose and the legs.
-#[utoipa::path(get, path = "/sessions/{id}/samples", tag = "sessions",
+#[utoipa::path(get, path = "/sessions/{id}/samples", operation_id = "listSamples", tag = "sessions",
     params(("id" = String, Path, description = "Session id"), SamplesQuery),
-    responses((status = 200, body = SamplesJson), (status = 200, description = "CSV, one row per sample", content_type = "text/csv"),
+    responses((status = 200, description = "The samples: JSON (`format=json`, the default) or CSV, one row per sample (`format=csv`)",
+            content((SamplesJson = "application/json"), (String = "text/csv"))),
         (status = 400, body = Problem, content_type = "application/problem+json"), (status = 404, body = Problem, content_type = "application/problem+json")))]
 pub async fn samples(
     State(registry): State<Arc<Registry>>,
@@ -414,7 +415,7 @@ fn body<T: serde::de::DeserializeOwned + Default>(bytes: &Bytes) -> Result<T, Pr
 
 /// Replays the session as a new session linked to it, as fast as the server can; answers at once
 /// (202) with the new session, which runs until it has parked.
-#[utoipa::path(post, path = "/sessions/{id}/replay", tag = "sessions",
+#[utoipa::path(post, path = "/sessions/{id}/replay", operation_id = "replaySession", tag = "sessions",
     params(("id" = String, Path, description = "The session to replay")),
     request_body(content = Option<ReplayBody>, content_type = "application/json"),
     responses((status = 202, body = ReplayStarted), (status = 400, body = Problem, content_type = "application/problem+json"),
@@ -510,7 +511,7 @@ pub(super) fn config_text(
 
 /// Replays the session's recording through its own washout and each one given, and returns
 /// their fidelity side by side (nothing is stored).
-#[utoipa::path(post, path = "/sessions/{id}/compare", tag = "sessions",
+#[utoipa::path(post, path = "/sessions/{id}/compare", operation_id = "compareSession", tag = "sessions",
     params(("id" = String, Path, description = "The session to compare on")),
     request_body = CompareBody,
     responses((status = 200, body = Comparison), (status = 400, body = Problem, content_type = "application/problem+json"),
