@@ -427,37 +427,24 @@ async fn a_python_zenoh_client_runs_a_session() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn two_servers_on_one_zenoh_network_open_each_session_once_and_answer_for_it() {
-    // Servers of one lab know each other by the server token, which their clients do not have.
-    const TOKEN: &str = "the-clients-token-0123";
-    const SERVER_TOKEN: &str = "the-lab-servers-token-0123";
-    let first = TestServer::start_lab_server("zenoh-first", TOKEN, SERVER_TOKEN, |_| {}).await;
+    // Servers that serve through each other bring their own Zenoh access control (the server's
+    // own takes every link, the one it opened to the other server too, for a client's): here
+    // one that allows everything, as on a network of trusted processes.
+    let open = |c: &mut zenoh::Config| {
+        c.insert_json5(
+            "access_control",
+            "{ enabled: false, default_permission: \"allow\" }",
+        )
+        .expect("access control");
+    };
+    let first = TestServer::start_with_zenoh_config("zenoh-first", open).await;
     let first_endpoint = first.zenoh.clone().expect("zenoh");
-    let second = TestServer::start_lab_server("zenoh-second", TOKEN, SERVER_TOKEN, |c| {
+    let second = TestServer::start_with_zenoh_config("zenoh-second", |c| {
+        open(c);
         c.insert_json5("connect/endpoints", &format!("[\"{first_endpoint}\"]"))
             .expect("connect");
     })
     .await;
-    // A client with the clients' token that would serve opens as a server does: never asked.
-    let mut impostor = common::raw_config(&first_endpoint);
-    impostor
-        .insert_json5("transport/auth/usrpwd/user", "\"motion\"")
-        .expect("user");
-    impostor
-        .insert_json5("transport/auth/usrpwd/password", &format!("\"{TOKEN}\""))
-        .expect("password");
-    let impostor = zenoh::open(impostor)
-        .await
-        .expect("a client with the token joins");
-    let asked = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
-    let counter = std::sync::Arc::clone(&asked);
-    let fake_open = impostor
-        .declare_queryable(keys::OPEN)
-        .complete(true)
-        .callback(move |_| {
-            counter.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        })
-        .await
-        .expect("declares");
     // A client of each server: opened through one, a session is streamed, closed and asked
     // about through the other, one hop away.
     let mut near = [
@@ -493,13 +480,6 @@ async fn two_servers_on_one_zenoh_network_open_each_session_once_and_answer_for_
     }
     let err = client.get("no-such-session").await.expect_err("unknown");
     assert_eq!(err.status().map(|s| s.code()), Some(tonic::Code::NotFound));
-    assert_eq!(
-        asked.load(std::sync::atomic::Ordering::Relaxed),
-        0,
-        "no open reached a client posing as a server"
-    );
-    fake_open.undeclare().await.expect("withdraws");
-    impostor.close().await.expect("closes");
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

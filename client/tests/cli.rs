@@ -122,7 +122,6 @@ impl Server {
             http: Some(http_listener),
             zenoh: Some(config),
             auth_token: token.map(|t| motion_server::auth::AuthToken::new(t).expect("valid")),
-            server_token: None,
             allowed_hosts: Vec::new(),
             tls: None,
         };

@@ -86,10 +86,6 @@ struct ServeArgs {
     /// Require `Authorization: Bearer TOKEN` on the REST API and the gRPC service.
     #[arg(long, env = "MOTION_AUTH_TOKEN", hide_env_values = true)]
     auth_token: Option<String>,
-    /// The token the lab's other servers present over Zenoh, so they may serve sessions to
-    /// this server's clients and this one to theirs (clients never have it); needs --auth-token.
-    #[arg(long, env = "MOTION_SERVER_TOKEN", hide_env_values = true)]
-    server_token: Option<String>,
     /// Serve on addresses other than loopback without a token (or Zenoh on them at all).
     #[arg(long, env = "MOTION_ALLOW_REMOTE_WITHOUT_AUTH")]
     allow_remote_without_auth: bool,
@@ -123,8 +119,8 @@ struct ServeArgs {
     #[arg(long, env = "MOTION_NO_ZENOH", conflicts_with_all = ["zenoh_listen", "zenoh_connect", "zenoh_config"])]
     no_zenoh: bool,
     /// A TOML file with `grpc_addr`, `http_addr`, `data_dir`, `zenoh_listen`, `zenoh_connect`,
-    /// `zenoh_config`, `no_zenoh`, `auth_token`, `server_token`, `allow_remote_without_auth`,
-    /// `allowed_hosts`, `tls_cert` and `tls_key`; flags and the environment win.
+    /// `zenoh_config`, `no_zenoh`, `auth_token`, `allow_remote_without_auth`, `allowed_hosts`,
+    /// `tls_cert` and `tls_key`; flags and the environment win.
     #[arg(long, env = "MOTION_CONFIG")]
     config: Option<PathBuf>,
 }
@@ -141,7 +137,6 @@ struct ServeFile {
     zenoh_config: Option<PathBuf>,
     no_zenoh: Option<bool>,
     auth_token: Option<String>,
-    server_token: Option<String>,
     allow_remote_without_auth: Option<bool>,
     allowed_hosts: Option<Vec<String>>,
     tls_cert: Option<PathBuf>,
@@ -257,17 +252,6 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         .or(file.auth_token)
         .map(|t| motion_server::auth::AuthToken::new(&t))
         .transpose()?;
-    let server_token = args
-        .server_token
-        .or(file.server_token)
-        .map(|t| motion_server::auth::AuthToken::new(&t))
-        .transpose()
-        .map_err(|e| {
-            anyhow::anyhow!(
-                "--server-token must be 16 to 512 visible ASCII characters (it is {} characters)",
-                e.len
-            )
-        })?;
     let allow_remote =
         args.allow_remote_without_auth || file.allow_remote_without_auth.unwrap_or(false);
     let allowed_hosts = or_file(args.allowed_hosts, file.allowed_hosts);
@@ -312,7 +296,6 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
             http: Some(http),
             zenoh,
             auth_token,
-            server_token,
             allowed_hosts,
             tls,
         };

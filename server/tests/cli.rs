@@ -354,35 +354,6 @@ fn serve_names_a_bad_zenoh_endpoint_a_taken_port_and_conflicting_flags() {
     let o = serve(&["--no-zenoh", "--zenoh-connect", "tcp/127.0.0.1:7447"]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
-    // A server token tells the lab's servers from its clients only beside the clients' token.
-    let o = serve(&["--no-zenoh", "--server-token", "the-lab-servers-token"]);
-    assert!(!o.status.success());
-    assert!(
-        stderr(&o).contains("--server-token needs --auth-token"),
-        "{}",
-        stderr(&o)
-    );
-    let same = "one-token-for-everyone";
-    let o = serve(&["--no-zenoh", "--auth-token", same, "--server-token", same]);
-    assert!(!o.status.success());
-    assert!(
-        stderr(&o).contains("--server-token must differ from --auth-token"),
-        "{}",
-        stderr(&o)
-    );
-    let o = serve(&[
-        "--no-zenoh",
-        "--auth-token",
-        same,
-        "--server-token",
-        "short",
-    ]);
-    assert!(!o.status.success());
-    assert!(
-        stderr(&o).contains("--server-token must be 16 to 512 visible ASCII characters (it is 5"),
-        "{}",
-        stderr(&o)
-    );
 }
 
 #[test]

@@ -111,26 +111,6 @@ impl TestServer {
         .await
     }
 
-    /// A server of a lab: Zenoh (its configuration changed by `change`) with `token` for
-    /// clients and `server_token` for the lab's other servers, and the REST API.
-    pub async fn start_lab_server(
-        name: &str,
-        token: &str,
-        server_token: &str,
-        change: impl FnOnce(&mut zenoh::Config),
-    ) -> Self {
-        let (endpoint, mut config) = zenoh_on("tcp");
-        change(&mut config);
-        Self::serve_as(
-            TempDir::new(name),
-            Some((endpoint, config)),
-            true,
-            (Some(token), Some(server_token)),
-            None,
-        )
-        .await
-    }
-
     /// A server that serves Zenoh and the REST API with Zenoh's access control left open (a
     /// configuration with its own `access_control` section that allows everything): what a
     /// session's keys alone must withstand, as behind a router whose rules let clients see
@@ -185,17 +165,6 @@ impl TestServer {
         token: Option<&str>,
         tls: Option<(motion_server::tls::TlsFiles, Vec<u8>)>,
     ) -> Self {
-        Self::serve_as(data, zenoh, with_http, (token, None), tls).await
-    }
-
-    /// Serves with the clients' token and the server token `tokens`.
-    async fn serve_as(
-        data: TempDir,
-        zenoh: Option<(String, zenoh::Config)>,
-        with_http: bool,
-        (token, server_token): (Option<&str>, Option<&str>),
-        tls: Option<(motion_server::tls::TlsFiles, Vec<u8>)>,
-    ) -> Self {
         let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
             .await
             .expect("binds");
@@ -218,8 +187,6 @@ impl TestServer {
             http,
             zenoh: config,
             auth_token: token
-                .map(|t| motion_server::auth::AuthToken::new(t).expect("a valid token")),
-            server_token: server_token
                 .map(|t| motion_server::auth::AuthToken::new(t).expect("a valid token")),
             allowed_hosts: Vec::new(),
             tls: tls.as_ref().map(|(files, _)| files.clone()),

@@ -2,8 +2,7 @@
 //! every message denied unless a rule below allows it.
 //!
 //! Everything that reaches the server over a link is a *client* (a simulator, a monitor, a
-//! script), unless it authenticated as [`SERVER_USER`] — another server of the same lab, which
-//! only the holders of the server token can. A client may
+//! script), and a client may
 //!
 //! - put and delete on state keys (`motion/v1/session/*/state`), which the session checks
 //!   against its key ([`motion_proto::proof`]);
@@ -21,17 +20,18 @@
 //! to clients are allowed by name, for the same keys.
 //!
 //! Zenoh applies these rules to links only; what the server does in its own process is not
-//! filtered. A Zenoh configuration file with its own `access_control` section keeps it: a
-//! deployment behind a Zenoh router sets the router's rules itself (the session keys still stand
-//! between the router's other clients and a session).
+//! filtered. They hold for every link, the ones the server opens too, so a server does not serve
+//! through another (it takes the other for a client): Zenoh's user/password authentication is
+//! one-way (the connecting side proves who it is, the accepting side does not), so a rule cannot
+//! tell a server it connected to from a client. Several servers on one network therefore take a
+//! Zenoh configuration file with their own `access_control` section, which the server keeps
+//! (e.g. subjects by TLS certificate common names, which mutual TLS authenticates both ways);
+//! a deployment behind a Zenoh router sets the router's rules itself (the session keys still
+//! stand between the router's other clients and a session).
 
 use motion_proto::keys;
 
 use super::config::ZenohConfigError;
-
-/// The Zenoh user other servers of one lab authenticate as (password: the server token), so
-/// that they may serve, and be served, as the server itself.
-pub const SERVER_USER: &str = "motion-server";
 
 /// What a rule allows, on which keys, in which direction.
 struct Allow {
@@ -117,25 +117,10 @@ fn client_rules() -> Vec<Allow> {
     ]
 }
 
-/// Everything, both ways: for the lab's other servers.
-const SERVER_RULE: &str = "lab-server-does-anything";
-const EVERY_MESSAGE: &[&str] = &[
-    "put",
-    "delete",
-    "declare_subscriber",
-    "query",
-    "declare_queryable",
-    "reply",
-    "liveliness_token",
-    "declare_liveliness_subscriber",
-    "liveliness_query",
-];
-
-/// The `access_control` section: clients as the module says, and (with `lab_servers`) the
-/// servers that authenticate as [`SERVER_USER`] unrestricted.
-fn section(lab_servers: bool) -> serde_json::Value {
+/// The `access_control` section: every link a client, as the module says.
+fn section() -> serde_json::Value {
     let clients = client_rules();
-    let mut rules: Vec<serde_json::Value> = clients
+    let rules: Vec<serde_json::Value> = clients
         .iter()
         .map(|rule| {
             serde_json::json!({
@@ -147,33 +132,16 @@ fn section(lab_servers: bool) -> serde_json::Value {
             })
         })
         .collect();
-    let mut subjects = vec![serde_json::json!({ "id": "every-link" })];
-    let mut policies = vec![serde_json::json!({
-        "id": "clients",
-        "rules": clients.iter().map(|r| r.id).collect::<Vec<_>>(),
-        "subjects": ["every-link"],
-    })];
-    if lab_servers {
-        rules.push(serde_json::json!({
-            "id": SERVER_RULE,
-            "permission": "allow",
-            "flows": ["ingress", "egress"],
-            "messages": EVERY_MESSAGE,
-            "key_exprs": ["**"],
-        }));
-        subjects.push(serde_json::json!({ "id": "lab-servers", "usernames": [SERVER_USER] }));
-        policies.push(serde_json::json!({
-            "id": "lab-servers",
-            "rules": [SERVER_RULE],
-            "subjects": ["lab-servers"],
-        }));
-    }
     serde_json::json!({
         "enabled": true,
         "default_permission": "deny",
         "rules": rules,
-        "subjects": subjects,
-        "policies": policies,
+        "subjects": [{ "id": "every-link" }],
+        "policies": [{
+            "id": "clients",
+            "rules": clients.iter().map(|r| r.id).collect::<Vec<_>>(),
+            "subjects": ["every-link"],
+        }],
     })
 }
 
@@ -184,13 +152,9 @@ pub fn has_own_access_control(config: &zenoh::Config) -> bool {
     config.get_json("access_control").ok() != default
 }
 
-/// Puts the server's rules into `config` (see the module): every link a client, except those
-/// authenticated as [`SERVER_USER`] when `lab_servers`.
-pub fn restrict_links(
-    config: &mut zenoh::Config,
-    lab_servers: bool,
-) -> Result<(), ZenohConfigError> {
-    let value = section(lab_servers).to_string();
+/// Puts the server's rules into `config` (see the module): every link a client.
+pub fn restrict_links(config: &mut zenoh::Config) -> Result<(), ZenohConfigError> {
+    let value = section().to_string();
     config
         .insert_json5("access_control", &value)
         .map_err(|e| ZenohConfigError::Key {
@@ -206,22 +170,15 @@ mod tests {
 
     #[test]
     fn the_rules_go_in_and_zenoh_takes_them() {
-        for lab in [false, true] {
-            let mut config = zenoh::Config::default();
-            assert!(!has_own_access_control(&config));
-            restrict_links(&mut config, lab).expect("valid rules");
-            assert!(has_own_access_control(&config));
-            let section: serde_json::Value =
-                serde_json::from_str(&config.get_json("access_control").expect("the section"))
-                    .expect("json");
-            assert_eq!(section["default_permission"], "deny");
-            let servers = section["subjects"]
-                .as_array()
-                .expect("subjects")
-                .iter()
-                .any(|s| s["usernames"][0] == SERVER_USER);
-            assert_eq!(servers, lab, "lab servers only with a server token");
-        }
+        let mut config = zenoh::Config::default();
+        assert!(!has_own_access_control(&config));
+        restrict_links(&mut config).expect("valid rules");
+        assert!(has_own_access_control(&config));
+        let section: serde_json::Value =
+            serde_json::from_str(&config.get_json("access_control").expect("the section"))
+                .expect("json");
+        assert_eq!(section["enabled"], true);
+        assert_eq!(section["default_permission"], "deny");
     }
 
     #[test]

@@ -60,40 +60,30 @@ pub enum ZenohConfigError {
 /// Requires every Zenoh link to the server to authenticate with `token`: Zenoh's user/password
 /// authentication, a challenge answered with an HMAC of the password, so the token never
 /// crosses the link. Writes the dictionary `motion:TOKEN` to [`CREDENTIALS_FILE`] in `dir`
-/// (owner-only). With a `server_token`, the dictionary also holds
-/// [`super::access::SERVER_USER`]`:SERVER_TOKEN`, for the lab's other servers, and the links the
-/// server opens itself (to a router or another server) present those credentials; else they
-/// present the client's.
+/// (owner-only) and presents the same credentials on the links the server opens itself (to a
+/// router or another server).
 pub fn require_token(
     config: &mut zenoh::Config,
     dir: &Path,
     token: &str,
-    server_token: Option<&str>,
 ) -> Result<(), ZenohConfigError> {
     let path = dir.join(CREDENTIALS_FILE);
     let failed = |error: String| ZenohConfigError::Credentials {
         path: path.clone(),
         error,
     };
-    let mut dictionary = format!("{ZENOH_USER}:{token}\n");
-    if let Some(server_token) = server_token {
-        dictionary.push_str(&format!("{}:{server_token}\n", super::access::SERVER_USER));
-    }
-    write_owner_only(&path, dictionary.as_bytes()).map_err(|e| failed(e.to_string()))?;
-    let (user, password) = match server_token {
-        Some(server_token) => (super::access::SERVER_USER, server_token),
-        None => (ZENOH_USER, token),
-    };
+    write_owner_only(&path, format!("{ZENOH_USER}:{token}\n").as_bytes())
+        .map_err(|e| failed(e.to_string()))?;
     let dictionary = serde_json::to_string(&path.display().to_string()).unwrap_or_default();
     for (key, value) in [
         ("transport/auth/usrpwd/dictionary_file", dictionary),
         (
             "transport/auth/usrpwd/user",
-            serde_json::to_string(user).unwrap_or_default(),
+            serde_json::to_string(ZENOH_USER).unwrap_or_default(),
         ),
         (
             "transport/auth/usrpwd/password",
-            serde_json::to_string(password).unwrap_or_default(),
+            serde_json::to_string(token).unwrap_or_default(),
         ),
     ] {
         // The error names the key only: the value may be the token.
@@ -230,7 +220,7 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("zenoh-token-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("dir");
         let mut c = ZenohOptions::default().config().expect("valid");
-        require_token(&mut c, &dir, "a-token-of-sixteen-plus", None).expect("set");
+        require_token(&mut c, &dir, "a-token-of-sixteen-plus").expect("set");
         let file = dir.join(CREDENTIALS_FILE);
         assert_eq!(
             std::fs::read_to_string(&file).expect("written"),
@@ -241,19 +231,6 @@ mod tests {
         );
         assert_eq!(mode & 0o777, 0o600);
         assert_eq!(get(&c, "transport/auth/usrpwd/user"), "\"motion\"");
-        // A lab server also admits the other servers, and presents itself as one of them.
-        require_token(
-            &mut c,
-            &dir,
-            "a-token-of-sixteen-plus",
-            Some("the-lab-servers-own-token"),
-        )
-        .expect("set");
-        assert_eq!(
-            std::fs::read_to_string(&file).expect("written"),
-            "motion:a-token-of-sixteen-plus\nmotion-server:the-lab-servers-own-token\n"
-        );
-        assert_eq!(get(&c, "transport/auth/usrpwd/user"), "\"motion-server\"");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -10,8 +10,8 @@
 //! Several servers may share a Zenoh network: the open queryable is *complete*, so a client's
 //! best-matching query opens the session on exactly one of them; close and info are asked of
 //! every server, and the one that has the session answers with it (the others `NOT_FOUND`).
-//! They know each other by the server token; every other link is a client's, held by Zenoh's
-//! access control to what a client does ([`access`]).
+//! They need a Zenoh configuration with access control of their own: by default every link is a
+//! client's, held by Zenoh's access control to what a client does ([`access`]).
 //!
 //! Each query is served in a task of its own, so a slow close never holds up an open.
 
@@ -31,7 +31,7 @@ use zenoh::Wait as _;
 use zenoh::handlers::FifoChannel;
 use zenoh::query::Query;
 
-pub use access::{SERVER_USER, has_own_access_control, restrict_links};
+pub use access::{has_own_access_control, restrict_links};
 pub use config::{
     CREDENTIALS_FILE, DEFAULT_LISTEN, ZENOH_USER, ZenohConfigError, ZenohOptions, require_token,
 };
