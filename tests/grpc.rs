@@ -412,14 +412,16 @@ async fn consecutive_bad_states_park_the_session_with_aborted() {
             .await;
     }
     let mut answered = 0;
+    let mut times_s = Vec::new();
     let status = loop {
         match commands.message().await {
             Ok(Some(c))
                 if c.phase != v1::Phase::Parking as i32 && c.phase != v1::Phase::Parked as i32 =>
             {
-                answered += 1
+                answered += 1;
+                times_s.push(c.time_s);
             }
-            Ok(Some(_)) => {}
+            Ok(Some(c)) => times_s.push(c.time_s),
             Ok(None) => panic!("ends with a status"),
             Err(status) => break status,
         }
@@ -428,6 +430,23 @@ async fn consecutive_bad_states_park_the_session_with_aborted() {
         answered, 15,
         "5 good and 10 bad states answered, then parked"
     );
+    // Time never goes back: the answers follow the simulator's clock, and parking goes on from
+    // the last command sent, one tick of the nominal rate each (rounding: 1e-9 s).
+    assert!(
+        times_s[..15].windows(2).all(|w| w[1] >= w[0]),
+        "answers in time order: {:?}",
+        &times_s[..15]
+    );
+    let tick_s = times_s[16] - times_s[15];
+    assert!(tick_s > 0.0, "parking moves forward");
+    for (k, w) in times_s[14..].windows(2).enumerate() {
+        assert!(
+            (w[1] - w[0] - tick_s).abs() < 1e-9,
+            "parking command {k} at {} s after {} s",
+            w[1],
+            w[0]
+        );
+    }
     assert_eq!(status.code(), tonic::Code::Aborted);
     assert_eq!(
         status.message(),
@@ -692,4 +711,195 @@ async fn a_whole_session_from_engage_to_parked_passes_the_outside_check() {
         all.extend(streamed.parking);
         common::audit(platform, &all);
     }
+}
+
+/// Two streams on one HTTP/2 connection: one in lock step, one flooding states without reading a
+/// command. The flooder is parked and told so (`ABORTED`, even when it reads only long after);
+/// its neighbour never notices (every command, the end it asked for).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_flooding_stream_never_ends_its_neighbour_on_the_same_connection() {
+    let server = TestServer::start("grpc-neighbours").await;
+    let client = server.client().await;
+    // Clones share the connection.
+    let mut neighbour = motion_client::Connection::Grpc(client.clone());
+    let mut flooder = client.clone();
+    let mut request = open_request("moog-mb-e", "stewart-utias");
+    request.watchdog_timeout_ms = 200;
+    let flooded = flooder.open(request).await.expect("opens");
+    let opened = open_default(&mut neighbour).await;
+    let (tx, mut flood_commands) = flooder.stream(&flooded.session_id).await.expect("streams");
+    let flood = tokio::spawn(async move {
+        let mut sent = 0u64;
+        for k in 0..30_000u64 {
+            let state =
+                motion_client::vehicle_state(k, k as f64 * 0.001, [0.5, 0.0, -9.81], [0.0; 3]);
+            if tx.send(state).await.is_err() {
+                break;
+            }
+            sent += 1;
+            // One message per DATA frame, as a simulator sending state by state does (h2
+            // budgets small frames that nobody reads).
+            tokio::task::yield_now().await;
+        }
+        sent
+    });
+    let states = read_maneuver::read(&maneuver("b747_turn_entries.csv")).expect("reads");
+    let states = &states[..2000];
+    let streamed = drive_lockstep(&mut neighbour, &opened.session_id, states).await;
+    assert!(
+        streamed.end.is_ok(),
+        "the neighbour ends as it asked: {:?}",
+        streamed.end
+    );
+    assert_eq!(streamed.answers.len(), states.len(), "every state answered");
+    let flood_sent = tokio::time::timeout(std::time::Duration::from_secs(60), flood)
+        .await
+        .expect("the parked stream is read to its end, not left full")
+        .expect("flood");
+    assert_eq!(flood_sent, 30_000, "the parked stream is read to its end");
+    // The flooder reads only now, long after its session ended: it is still told why.
+    let mut watcher = server.connection("grpc").await;
+    let info = ended(&mut watcher, &flooded.session_id).await;
+    assert_eq!(
+        info.end_reason,
+        "the stream broke: the client read no command for 200 ms"
+    );
+    tokio::time::sleep(std::time::Duration::from_millis(2500)).await;
+    let status = loop {
+        match flood_commands.message().await {
+            Ok(Some(_)) => {}
+            Ok(None) => panic!("a parked stream ends with its status, not OK"),
+            Err(status) => break status,
+        }
+    };
+    assert_eq!(status.code(), tonic::Code::Aborted, "{}", status.message());
+    assert_eq!(
+        status.message(),
+        "parked: the stream broke: the client read no command for 200 ms"
+    );
+}
+
+/// Raw bytes as gRPC messages, for what the client library would never send.
+#[derive(Clone, Copy, Default)]
+struct RawCodec;
+
+impl tonic::codec::Codec for RawCodec {
+    type Encode = Vec<u8>;
+    type Decode = Vec<u8>;
+    type Encoder = RawCodec;
+    type Decoder = RawCodec;
+    fn encoder(&mut self) -> Self::Encoder {
+        RawCodec
+    }
+    fn decoder(&mut self) -> Self::Decoder {
+        RawCodec
+    }
+}
+
+impl tonic::codec::Encoder for RawCodec {
+    type Item = Vec<u8>;
+    type Error = tonic::Status;
+    fn encode(
+        &mut self,
+        item: Vec<u8>,
+        dst: &mut tonic::codec::EncodeBuf<'_>,
+    ) -> Result<(), tonic::Status> {
+        prost::bytes::BufMut::put_slice(dst, &item);
+        Ok(())
+    }
+}
+
+impl tonic::codec::Decoder for RawCodec {
+    type Item = Vec<u8>;
+    type Error = tonic::Status;
+    fn decode(
+        &mut self,
+        src: &mut tonic::codec::DecodeBuf<'_>,
+    ) -> Result<Option<Vec<u8>>, tonic::Status> {
+        let n = prost::bytes::Buf::remaining(src);
+        Ok(Some(prost::bytes::Buf::copy_to_bytes(src, n).to_vec()))
+    }
+}
+
+/// A stream whose messages are `messages` (raw bytes) on a session opened for it; the status
+/// it ends with.
+async fn stream_raw(server: &TestServer, messages: Vec<Vec<u8>>) -> tonic::Status {
+    let mut client = server.connection("grpc").await;
+    let opened = open_default(&mut client).await;
+    let channel = tonic::transport::Channel::from_shared(server.url())
+        .expect("url")
+        .connect()
+        .await
+        .expect("connects");
+    let mut grpc = tonic::client::Grpc::new(channel);
+    grpc.ready().await.expect("ready");
+    let mut request = tonic::Request::new(futures::stream::iter(messages));
+    let metadata = request.metadata_mut();
+    metadata.insert(
+        motion_server::grpc::SESSION_ID_METADATA,
+        opened.session_id.parse().expect("metadata"),
+    );
+    metadata.insert(
+        motion_proto::proof::SESSION_KEY_METADATA,
+        opened.session_key.parse().expect("metadata"),
+    );
+    let path = tonic::codegen::http::uri::PathAndQuery::from_static(
+        "/motion.v1.MotionCueing/StreamSession",
+    );
+    let mut commands = grpc
+        .streaming(request, path, RawCodec)
+        .await
+        .expect("the stream starts")
+        .into_inner();
+    loop {
+        match commands.message().await {
+            Ok(Some(_)) => {}
+            Ok(None) => panic!("ends with a status, not OK"),
+            Err(status) => break status,
+        }
+    }
+}
+
+/// A message the stream cannot go on after parks the session and says why with its own code:
+/// over the 4 MiB limit `RESOURCE_EXHAUSTED`, not a protobuf message `INVALID_ARGUMENT`.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_message_the_stream_cannot_go_on_after_ends_it_with_its_code() {
+    use prost::Message as _;
+    let server = TestServer::start("grpc-bad-messages").await;
+    let good = |k: u64| {
+        motion_client::vehicle_state(k, k as f64 * 0.005, [0.5, 0.0, -9.81], [0.0; 3])
+            .encode_to_vec()
+    };
+    let mut too_large: Vec<Vec<u8>> = (0..5).map(good).collect();
+    too_large.push(vec![0u8; 5 << 20]);
+    let status = stream_raw(&server, too_large).await;
+    assert_eq!(
+        status.code(),
+        tonic::Code::ResourceExhausted,
+        "{}",
+        status.message()
+    );
+    assert!(
+        status
+            .message()
+            .starts_with("parked: a message the stream cannot go on after: Error, decoded message length too large"),
+        "{}",
+        status.message()
+    );
+    let mut not_protobuf: Vec<Vec<u8>> = (0..5).map(good).collect();
+    not_protobuf.push(vec![0xff; 16]);
+    let status = stream_raw(&server, not_protobuf).await;
+    assert_eq!(
+        status.code(),
+        tonic::Code::InvalidArgument,
+        "{}",
+        status.message()
+    );
+    assert!(
+        status
+            .message()
+            .starts_with("parked: a message the stream cannot go on after: failed to decode"),
+        "{}",
+        status.message()
+    );
 }

@@ -40,16 +40,20 @@ pub enum ServeError {
     /// TLS could not be set up.
     #[error("TLS: {0}")]
     Tls(#[from] crate::tls::TlsError),
-    /// A server token without a token for the clients.
-    #[error(
-        "--server-token needs --auth-token: the lab's servers are told from its clients by their \
-         Zenoh credentials, which only a server with a token checks"
-    )]
-    ServerTokenAlone,
-    /// A server token equal to the clients' token.
-    #[error("--server-token must differ from --auth-token, or every client could act as a server")]
-    ServerTokenIsTheToken,
 }
+
+/// The HTTP/2 flow-control window of one gRPC stream, bytes: what a client may send ahead of
+/// what its session has read. A session that does not read for a while (blocked on a client
+/// that reads no command, or parking) holds at most this much of its stream unread.
+const STREAM_WINDOW_BYTES: u32 = 8 * 1024;
+
+/// The window of a whole connection, bytes. h2 ends a connection (GOAWAY `ENHANCE_YOUR_CALM`,
+/// every stream on it) once the small DATA frames it holds unread cost more than half of it (at
+/// most 249 bytes of budget per frame). One stream's window of the smallest state messages
+/// (7 bytes a frame: 1170 frames, 291 KB of budget) then takes 1/110 of the budget: more
+/// streams than the server runs sessions must stall at once before any of them is ended. Only
+/// the streams' windows are ever held, so this is a budget, not memory.
+const CONNECTION_WINDOW_BYTES: u32 = 64 * 1024 * 1024;
 
 /// Serves gRPC on `listener` (and Zenoh with `zenoh`, unless `None`) with data in `data_dir`
 /// until `shutdown` resolves; no REST API, no token.
@@ -64,7 +68,6 @@ pub async fn run(
         http: None,
         zenoh,
         auth_token: None,
-        server_token: None,
         allowed_hosts: Vec::new(),
         tls: None,
     };
@@ -81,10 +84,6 @@ pub struct Options {
     pub zenoh: Option<zenoh::Config>,
     /// The token the REST API and the gRPC service require, if any.
     pub auth_token: Option<AuthToken>,
-    /// The token the lab's other servers present over Zenoh (as
-    /// [`crate::zenoh::SERVER_USER`]), so they may serve as this one does; only with
-    /// `auth_token`, and never equal to it.
-    pub server_token: Option<AuthToken>,
     /// Host names the REST API answers besides the loopback names and its own address
     /// ([`crate::http::host`]).
     pub allowed_hosts: Vec<String>,
@@ -103,21 +102,13 @@ pub async fn run_with(
         http,
         zenoh,
         auth_token,
-        server_token,
         allowed_hosts,
         tls,
     } = options;
-    if let Some(server_token) = &server_token {
-        match &auth_token {
-            None => return Err(ServeError::ServerTokenAlone),
-            Some(token) if token.secret() == server_token.secret() => {
-                return Err(ServeError::ServerTokenIsTheToken);
-            }
-            Some(_) => {}
-        }
-    }
     // TLS is set up before anything starts: a bad certificate stops the server at once.
-    let mut grpc_server = tonic::transport::Server::builder();
+    let mut grpc_server = tonic::transport::Server::builder()
+        .initial_stream_window_size(Some(STREAM_WINDOW_BYTES))
+        .initial_connection_window_size(Some(CONNECTION_WINDOW_BYTES));
     let mut rest_tls = None;
     if let Some(tls) = &tls {
         grpc_server = grpc_server
@@ -156,10 +147,7 @@ pub async fn run_with(
     // With a token, every Zenoh link authenticates with it too.
     let zenoh = match (zenoh, &auth_token) {
         (Some(mut config), Some(token)) => {
-            let server_token = server_token.as_ref().map(AuthToken::secret);
-            if let Err(e) =
-                crate::zenoh::require_token(&mut config, data_dir, token.secret(), server_token)
-            {
+            if let Err(e) = crate::zenoh::require_token(&mut config, data_dir, token.secret()) {
                 store.close().await;
                 return Err(ServeError::ZenohConfig(e));
             }
@@ -167,7 +155,7 @@ pub async fn run_with(
         }
         (zenoh, _) => zenoh,
     };
-    // Every link is a client's, but for the lab's servers (crate::zenoh::access).
+    // Every link is a client's (crate::zenoh::access).
     let zenoh = match zenoh {
         Some(config) if crate::zenoh::has_own_access_control(&config) => {
             tracing::warn!(
@@ -177,7 +165,7 @@ pub async fn run_with(
             Some(config)
         }
         Some(mut config) => {
-            if let Err(e) = crate::zenoh::restrict_links(&mut config, server_token.is_some()) {
+            if let Err(e) = crate::zenoh::restrict_links(&mut config) {
                 store.close().await;
                 return Err(ServeError::ZenohConfig(e));
             }

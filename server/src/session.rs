@@ -123,6 +123,14 @@ pub enum ParkReason {
     },
     /// The recording lost data.
     RecordingFailed(String),
+    /// The stream carried a message it cannot go on after (gRPC: over the message size limit,
+    /// or not a protobuf message).
+    BadMessage {
+        /// Over the size limit (else: not a message of the contract).
+        too_large: bool,
+        /// The decoder's words.
+        why: String,
+    },
 }
 
 impl std::fmt::Display for ParkReason {
@@ -147,6 +155,9 @@ impl std::fmt::Display for ParkReason {
                 write!(f, "no stream started within {idle_s:.0} s")
             }
             ParkReason::RecordingFailed(why) => write!(f, "recording failed: {why}"),
+            ParkReason::BadMessage { why, .. } => {
+                write!(f, "a message the stream cannot go on after: {why}")
+            }
         }
     }
 }
@@ -483,6 +494,44 @@ mod tests {
         }
         assert_eq!(s.phase(), Phase::Parked);
         assert_eq!(s.counts(), (55, 4));
+    }
+
+    #[test]
+    fn parking_after_bad_states_goes_on_from_the_last_command_sent() {
+        let mut s = core(SessionParams::default());
+        let mut last_sent = f64::NEG_INFINITY;
+        for k in 0..200 {
+            let o = s
+                .on_sample(Ok(pushed(f64::from(k) * 0.005)))
+                .expect("running");
+            last_sent = o.command.command.time_s;
+        }
+        // Ten states with a NaN, on the simulator's clock: answered, refused, then parked.
+        for k in 200..210 {
+            let mut bad = pushed(f64::from(k) * 0.005);
+            bad.specific_force.x = f64::NAN;
+            let o = s.on_sample(Ok(bad)).expect("running");
+            assert!(!o.valid);
+            assert!(
+                o.command.command.time_s >= last_sent,
+                "answers never go back in time"
+            );
+            last_sent = o.command.command.time_s;
+        }
+        assert!(s.park_reason().is_some(), "ten in a row park");
+        let dt = 1.0 / s.params().nominal_rate_hz;
+        let mut ticks = 0;
+        while let Some(c) = s.park_tick() {
+            ticks += 1;
+            assert!(ticks < 10_000, "parks in finite time");
+            let step = c.command.time_s - last_sent;
+            assert!(
+                (step - dt).abs() < 1e-9,
+                "parking tick {ticks} at {} s after a command at {last_sent} s",
+                c.command.time_s
+            );
+            last_sent = c.command.time_s;
+        }
     }
 
     #[test]

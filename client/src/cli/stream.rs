@@ -154,9 +154,6 @@ pub async fn run(target: &super::Target, args: StreamArgs) -> anyhow::Result<()>
         driven.answers.len(),
         driven.parking.len()
     );
-    if let Err(status) = &driven.end {
-        println!("stream ended: {:?}: {}", status.code(), status.message());
-    }
     println!(
         "round trip p50 {:.0} µs  p99 {:.0} µs  max {:.0} µs",
         driven.round_trip_percentile_us(50.0),
@@ -164,5 +161,13 @@ pub async fn run(target: &super::Target, args: StreamArgs) -> anyhow::Result<()>
         driven.round_trip_percentile_us(100.0)
     );
     print!("{}", super::report::session(&info));
+    // The session ended as the client asked only when its stream ended `OK`.
+    if let Err(status) = &driven.end {
+        bail!(
+            "the session did not end as asked: the stream ended {:?}: {}",
+            status.code(),
+            status.message()
+        );
+    }
     Ok(())
 }

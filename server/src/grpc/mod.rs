@@ -6,19 +6,16 @@
 
 pub mod stream;
 
-use std::pin::Pin;
 use std::sync::Arc;
 use std::time::Duration;
 
-use futures::Stream;
 use motion_proto::proof::SESSION_KEY_METADATA;
 use motion_proto::v1 as pb;
 use motion_proto::v1::motion_cueing_server::MotionCueing;
-use tokio_stream::wrappers::ReceiverStream;
 use tonic::{Request, Response, Status, Streaming};
 
 use crate::sessions::{FirstState, Registry, open, replay};
-use stream::{COMMAND_QUEUE, GrpcCommands, GrpcStates};
+use stream::{CommandStream, GrpcCommands, GrpcStates};
 
 /// Request metadata key carrying the session id on `StreamSession`, and response metadata key
 /// naming the new session of `ReplaySession`.
@@ -43,9 +40,6 @@ impl Service {
         Self { registry }
     }
 }
-
-type CommandStream =
-    Pin<Box<dyn Stream<Item = Result<pb::PlatformCommand, Status>> + Send + 'static>>;
 
 #[tonic::async_trait]
 impl MotionCueing for Service {
@@ -82,16 +76,22 @@ impl MotionCueing for Service {
         if let Ok(owner) = self.registry.owner(&id) {
             owner.check_key(key)?;
         }
-        let (tx, rx) = tokio::sync::mpsc::channel(COMMAND_QUEUE);
+        let mut commands = None;
         self.registry
             .start_stream(
                 &id,
                 GrpcStates(request.into_inner()),
-                |params| GrpcCommands::new(tx, Duration::from_secs_f64(params.watchdog_timeout_s)),
+                |params| {
+                    let (sink, stream) =
+                        GrpcCommands::new(Duration::from_secs_f64(params.watchdog_timeout_s));
+                    commands = Some(stream);
+                    sink
+                },
                 FirstState::Watchdog,
             )
             .await?;
-        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+        let commands = commands.ok_or_else(|| Status::internal("the session made no stream"))?;
+        Ok(Response::new(commands))
     }
 
     async fn close_session(
@@ -116,12 +116,12 @@ impl MotionCueing for Service {
         let opened = replay::open(&self.registry, request.into_inner()).await?;
         let id = opened.response.session_id.clone();
         let opened_response = opened.response.clone();
-        let (tx, rx) = tokio::sync::mpsc::channel(COMMAND_QUEUE);
-        if let Err(e) = opened.start(&self.registry, GrpcCommands::new(tx, REPLAY_READ_TIMEOUT)) {
+        let (sink, commands) = GrpcCommands::new(REPLAY_READ_TIMEOUT);
+        if let Err(e) = opened.start(&self.registry, sink) {
             let _ = self.registry.close(&id).await;
             return Err(e.into());
         }
-        let mut response = Response::new(Box::pin(ReceiverStream::new(rx)) as CommandStream);
+        let mut response = Response::new(commands);
         let value = id
             .parse()
             .map_err(|_| Status::internal(format!("session id {id} is not metadata")))?;

@@ -2,14 +2,20 @@
 //! commands into a bounded queue that becomes the response stream.
 //!
 //! A client that stops reading for longer than the watchdog timeout, or vanishes, breaks the
-//! stream, and the session parks on its own; the stream ends with the status of
-//! [`crate::sessions::end_status`].
+//! stream, and the session parks on its own. The response stream always ends with the status of
+//! [`crate::sessions::end_status`]: it is handed over beside the queue, not through it, so a
+//! full queue never turns it into `OK`. The request stream is read to its end even after the
+//! session has parked ([`StateSource::DRAIN_AFTER_END`]): h2 keeps the frames nobody reads, and
+//! past its budget it ends the whole connection (`ENHANCE_YOUR_CALM`), every other session on it
+//! included.
 
 use std::time::Duration;
 
+use futures::StreamExt as _;
 use motion_proto::v1 as pb;
-use tokio::sync::mpsc;
-use tonic::{Status, Streaming};
+use tokio::sync::{mpsc, oneshot};
+use tokio_stream::wrappers::ReceiverStream;
+use tonic::{Code, Status, Streaming};
 
 use crate::session::ParkReason;
 use crate::sessions::{CommandSink, Inbound, ServiceError, StateSource};
@@ -18,17 +24,37 @@ use crate::sessions::{CommandSink, Inbound, ServiceError, StateSource};
 /// timeout, then the session parks).
 pub const COMMAND_QUEUE: usize = 256;
 
-/// How long the session waits to hand its final status to a slow client.
-const FINAL_STATUS_WAIT: Duration = Duration::from_secs(2);
+/// A response stream of commands.
+pub type CommandStream =
+    std::pin::Pin<Box<dyn futures::Stream<Item = Result<pb::PlatformCommand, Status>> + Send>>;
 
 /// The request stream of states.
 pub struct GrpcStates(pub Streaming<pb::VehicleState>);
 
 impl StateSource for GrpcStates {
+    const DRAIN_AFTER_END: bool = true;
+
     async fn next(&mut self) -> Inbound {
         match self.0.message().await {
             Ok(Some(state)) => Inbound::State(state),
             Ok(None) => Inbound::Ended,
+            // tonic's decoder: over the message size limit, or not a protobuf message. The
+            // request stream cannot go on after either, but the client is there to be told.
+            Err(status) if status.code() == Code::OutOfRange => {
+                Inbound::Broken(ParkReason::BadMessage {
+                    too_large: true,
+                    why: status.message().to_owned(),
+                })
+            }
+            Err(status)
+                if status.code() == Code::Internal
+                    && status.message().starts_with("failed to decode") =>
+            {
+                Inbound::Broken(ParkReason::BadMessage {
+                    too_large: false,
+                    why: status.message().to_owned(),
+                })
+            }
             Err(status) => Inbound::Lost(status.message().to_owned()),
         }
     }
@@ -45,21 +71,29 @@ enum Client {
     Gone,
 }
 
-/// The response stream of commands, through a bounded queue.
+/// The response stream of commands, through a bounded queue, and its final status.
 pub struct GrpcCommands {
     tx: mpsc::Sender<Result<pb::PlatformCommand, Status>>,
+    status: oneshot::Sender<Status>,
     patience: Duration,
     client: Client,
 }
 
 impl GrpcCommands {
-    /// A sink into `tx` that waits at most `patience` (the watchdog timeout) for a full queue.
-    pub fn new(tx: mpsc::Sender<Result<pb::PlatformCommand, Status>>, patience: Duration) -> Self {
-        Self {
+    /// A sink that waits at most `patience` (the watchdog timeout) for a full queue, and the
+    /// response stream it feeds: every command, then the final status once the session ends
+    /// with one (none: the stream ends `OK`).
+    pub fn new(patience: Duration) -> (Self, CommandStream) {
+        let (tx, rx) = mpsc::channel(COMMAND_QUEUE);
+        let (status, last) = oneshot::channel();
+        let sink = Self {
             tx,
+            status,
             patience,
             client: Client::Reading,
-        }
+        };
+        let last = futures::stream::once(last).filter_map(|s| async move { s.ok().map(Err) });
+        (sink, Box::pin(ReceiverStream::new(rx).chain(last)))
     }
 }
 
@@ -96,16 +130,11 @@ impl CommandSink for GrpcCommands {
         self.client = Client::Gone;
     }
 
-    /// Ends the stream with `status`, waiting up to [`FINAL_STATUS_WAIT`] (or the patience, if
-    /// longer) for a slow client to make room.
+    /// Ends the stream with `status`: after the commands still queued, whenever the client
+    /// reads them.
     async fn end(self, status: Option<ServiceError>) {
-        if let Some(status) = status
-            && self.client != Client::Gone
-        {
-            let _ = self
-                .tx
-                .send_timeout(Err(status.into()), self.patience.max(FINAL_STATUS_WAIT))
-                .await;
+        if let Some(status) = status {
+            let _ = self.status.send(status.into());
         }
     }
 }

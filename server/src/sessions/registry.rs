@@ -104,6 +104,8 @@ pub struct Registry {
     /// Opens in progress, counted against [`MAX_SESSIONS`].
     opening: AtomicUsize,
     shutting_down: AtomicBool,
+    /// Fires at shutdown: the streams of ended sessions still being read to their end stop.
+    stopping: tokio_util::sync::CancellationToken,
     /// Messages on sessions' keys from someone other than their clients.
     foreign: Foreign,
 }
@@ -141,6 +143,7 @@ impl Registry {
             sessions: std::sync::Mutex::new(HashMap::new()),
             opening: AtomicUsize::new(0),
             shutting_down: AtomicBool::new(false),
+            stopping: tokio_util::sync::CancellationToken::new(),
             foreign: Foreign::default(),
         }
     }
@@ -350,8 +353,14 @@ impl Registry {
         let (Ready { core, recorder }, park) = self.take_ready(&slot, "is already streaming")?;
         let sink = sink(core.params());
         let running = Arc::clone(&slot);
+        let stopping = self.stopping.clone();
         let task = tokio::spawn(async move {
-            task::run(&running, core, recorder, source, sink, first, park).await
+            let (core, recorder, rest) =
+                task::run(&running, core, recorder, source, sink, first, park).await;
+            if let Some(rest) = rest {
+                tokio::spawn(task::drain(rest, stopping));
+            }
+            (core, recorder)
         });
         self.finish_when_done(slot, task);
         Ok(())
@@ -572,6 +581,7 @@ impl Registry {
     /// Parks every session (server shutdown) and waits until all have ended; refuses new ones.
     pub async fn park_all(self: &Arc<Self>) {
         self.shutting_down.store(true, Ordering::SeqCst);
+        self.stopping.cancel();
         loop {
             let ids: Vec<String> = self
                 .sessions

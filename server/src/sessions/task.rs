@@ -41,12 +41,36 @@ pub enum Inbound {
     Ended,
     /// The client is gone (transport error, lost liveliness): the session parks.
     Lost(String),
+    /// The stream cannot go on (a message it cannot read past), but the client is there: the
+    /// session parks for this reason and the client is told.
+    Broken(ParkReason),
+}
+
+impl Inbound {
+    /// Whether more may come after this.
+    fn goes_on(&self) -> bool {
+        matches!(self, Inbound::State(_) | Inbound::Unreadable { .. })
+    }
 }
 
 /// Where a session's states come from.
 pub trait StateSource: Send {
+    /// Whether what still arrives after the session ended must be read (and thrown away) until
+    /// the stream ends, rather than left: gRPC, whose connection h2 would end over frames
+    /// nobody reads.
+    const DRAIN_AFTER_END: bool = false;
+
     /// The next thing received (cancel-safe: the task selects on it with its timers).
     fn next(&mut self) -> impl Future<Output = Inbound> + Send;
+}
+
+/// Reads and throws away what `source` still gets until its stream ends or `stop` (the
+/// server's shutdown) fires.
+pub async fn drain(mut source: impl StateSource, stop: tokio_util::sync::CancellationToken) {
+    tokio::select! {
+        () = stop.cancelled() => {}
+        () = async { while source.next().await.goes_on() {} } => {}
+    }
 }
 
 /// Where a session's commands go.
@@ -86,6 +110,10 @@ pub fn end_status(reason: &ParkReason) -> Option<ServiceError> {
         ParkReason::TooManyRejections { .. } | ParkReason::StreamBroken(_) => ErrorKind::Aborted,
         ParkReason::Shutdown => ErrorKind::Unavailable,
         ParkReason::RecordingFailed(_) => ErrorKind::DataLoss,
+        ParkReason::BadMessage {
+            too_large: true, ..
+        } => ErrorKind::ResourceExhausted,
+        ParkReason::BadMessage { .. } => ErrorKind::InvalidArgument,
     };
     Some(ServiceError::new(kind, format!("parked: {reason}")))
 }
@@ -106,16 +134,17 @@ fn record(
     }
 }
 
-/// Runs the session until it is parked; returns it for the registry to finish.
-pub(super) async fn run(
+/// Runs the session until it is parked; returns it for the registry to finish, and the source
+/// if its stream has not ended yet.
+pub(super) async fn run<Source: StateSource>(
     slot: &Slot,
     mut core: SessionCore,
     mut recorder: Option<Recorder>,
-    mut source: impl StateSource,
+    mut source: Source,
     mut sink: impl CommandSink,
     first: FirstState,
     mut park: watch::Receiver<Option<ParkReason>>,
-) -> (SessionCore, Option<Recorder>) {
+) -> (SessionCore, Option<Recorder>, Option<Source>) {
     let params = *core.params();
     let watchdog = Duration::from_secs_f64(params.watchdog_timeout_s);
     let (first_wait, missed) = match first {
@@ -138,6 +167,8 @@ pub(super) async fn run(
     tokio::pin!(watchdog_timer);
     let mut last_seq = 0;
     let mut logged = 0u64;
+    // Whether the source's stream may still bring something.
+    let mut open = true;
     while core.park_reason().is_none() {
         tokio::select! {
             biased;
@@ -155,6 +186,7 @@ pub(super) async fn run(
                 }));
             }
             next = source.next() => {
+                open = next.goes_on();
                 let (state, sample) = match next {
                     Inbound::Ended => {
                         core.start_parking(ParkReason::StreamEnded);
@@ -163,6 +195,10 @@ pub(super) async fn run(
                     Inbound::Lost(why) => {
                         sink.lost();
                         core.start_parking(ParkReason::StreamBroken(why));
+                        continue;
+                    }
+                    Inbound::Broken(reason) => {
+                        core.start_parking(reason);
                         continue;
                     }
                     Inbound::State(state) => {
@@ -207,7 +243,14 @@ pub(super) async fn run(
     let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / params.nominal_rate_hz));
     ticker.set_missed_tick_behavior(MissedTickBehavior::Delay);
     while let Some(phased) = core.park_tick() {
-        ticker.tick().await;
+        // What the client still sends is read and thrown away (see `StateSource`).
+        loop {
+            tokio::select! {
+                biased;
+                _ = ticker.tick() => break,
+                next = source.next(), if open => open = next.goes_on(),
+            }
+        }
         let command = command_to_wire(last_seq, &phased);
         record(&mut recorder, &mut core, None, &command);
         // A client that went away while parking changes nothing: the platform still parks.
@@ -215,5 +258,6 @@ pub(super) async fn run(
     }
     slot.live.set_phase(core.phase());
     sink.end(core.park_reason().and_then(end_status)).await;
-    (core, recorder)
+    let rest = (open && Source::DRAIN_AFTER_END).then_some(source);
+    (core, recorder, rest)
 }
