@@ -6,8 +6,11 @@
 //! (phase `FAULTED`: it did not park under control), with its counts read back from its
 //! recording, which stays readable up to its last flush.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::str::FromStr as _;
+
+use motion_proto::recording::Recovery;
 
 use sqlx::Row as _;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions};
@@ -252,20 +255,16 @@ impl Store {
         for row in open {
             let id: String = row.get("id");
             let recording: Option<String> = row.get("recording_path");
-            let (samples, rejected) = recording
-                .and_then(|r| crate::recording::read(&self.data_dir.join(r)).ok())
-                .map_or((0, 0), |r| {
-                    (
-                        r.states.len() as i64,
-                        r.commands.iter().filter(|c| c.rejected).count() as i64,
-                    )
-                });
+            let (samples, rejected, end_reason) = match recording {
+                Some(r) => self.finish_recording(&id, &r).await,
+                None => (0, 0, ABORTED_REASON.to_owned()),
+            };
             sqlx::query(
                 "UPDATE sessions SET ended_at = ?, phase = 'FAULTED', end_reason = ?, sample_count = ?, \
                  rejected_count = ? WHERE id = ?",
             )
             .bind(now_rfc3339())
-            .bind(ABORTED_REASON)
+            .bind(&end_reason)
             .bind(samples)
             .bind(rejected)
             .bind(&id)
@@ -281,6 +280,65 @@ impl Store {
             ids.push(id);
         }
         Ok(ids)
+    }
+
+    /// Finishes the recording `relative` of session `id`, left unfinished by a server that
+    /// stopped without closing it (see [`motion_proto::recording::recover`]): its counts (states,
+    /// refused ones) and the end reason saying what became of it.
+    async fn finish_recording(&self, id: &str, relative: &str) -> (i64, i64, String) {
+        let path = self.data_dir.join(relative);
+        let summary = BTreeMap::from([
+            ("end_reason".to_owned(), ABORTED_REASON.to_owned()),
+            ("phase".to_owned(), "FAULTED".to_owned()),
+            (
+                "recovered".to_owned(),
+                "finished on restart with every whole message".to_owned(),
+            ),
+        ]);
+        let recovering = path.clone();
+        let recovered = tokio::task::spawn_blocking(move || {
+            motion_proto::recording::recover(&recovering, summary)
+        })
+        .await;
+        match recovered {
+            Ok(Ok(Recovery::Finished(kept))) => {
+                tracing::warn!(session = %id, states = kept.states, commands = kept.commands, "recording finished on restart");
+                (
+                    kept.states as i64,
+                    kept.rejected as i64,
+                    format!(
+                        "{ABORTED_REASON}; its recording was finished on restart with every whole \
+                         message ({} states, {} commands)",
+                        kept.states, kept.commands
+                    ),
+                )
+            }
+            Ok(Ok(Recovery::AlreadyWhole)) => {
+                let counts = crate::recording::read(&path).map_or((0, 0), |r| {
+                    (
+                        r.states.len() as i64,
+                        r.commands.iter().filter(|c| c.rejected).count() as i64,
+                    )
+                });
+                (counts.0, counts.1, ABORTED_REASON.to_owned())
+            }
+            Ok(Err(e)) => {
+                tracing::error!(session = %id, "recording could not be finished: {e}");
+                (
+                    0,
+                    0,
+                    format!("{ABORTED_REASON}; its recording could not be finished: {e}"),
+                )
+            }
+            Err(e) => {
+                tracing::error!(session = %id, "recovering the recording: {e}");
+                (
+                    0,
+                    0,
+                    format!("{ABORTED_REASON}; recovering its recording failed"),
+                )
+            }
+        }
     }
 
     /// Inserts a new session row.

@@ -1,5 +1,6 @@
 //! A server killed with SIGKILL mid-session, then restarted on the same data directory: the
-//! session is closed as aborted and its recording reads back up to the last flush.
+//! session is closed as aborted, and its recording is finished (every whole message, a summary
+//! record, MCAP's summary section and footer) so that indexed readers open it too.
 
 use std::io::{BufRead as _, BufReader};
 use std::path::{Path, PathBuf};
@@ -108,13 +109,27 @@ async fn a_killed_server_leaves_an_aborted_session_with_a_readable_recording() {
         .get(&opened.session_id)
         .await
         .expect("known after the restart");
-    assert_eq!(
-        info.end_reason,
-        "aborted: the server stopped without closing the session"
+    assert!(
+        info.end_reason.starts_with(
+            "aborted: the server stopped without closing the session; its recording was \
+             finished on restart with every whole message ("
+        ),
+        "{}",
+        info.end_reason
     );
     assert_eq!(info.phase, v1::Phase::Faulted as i32);
     let read = motion_server::recording::read(&recording).expect("readable");
-    assert!(!read.complete, "the writer never finished");
+    assert!(read.complete, "finished on restart: it has its footer");
+    assert_eq!(
+        read.metadata["summary"]["end_reason"],
+        "aborted: the server stopped without closing the session"
+    );
+    assert!(
+        info.end_reason
+            .contains(&format!("({} states, ", read.states.len())),
+        "{}",
+        info.end_reason
+    );
     assert!(
         read.states.len() >= 400,
         "up to the last flush: {}",
@@ -130,6 +145,38 @@ async fn a_killed_server_leaves_an_aborted_session_with_a_readable_recording() {
         read.states.len() as u64,
         "counts come from the recording"
     );
+    // Python's `mcap` reader, which seeks through the summary section, reads every message.
+    if Command::new("python3")
+        .args(["-c", "import mcap, mcap_protobuf"])
+        .output()
+        .is_ok_and(|o| o.status.success())
+    {
+        let script =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../tests/python/read_recording.py");
+        let output = Command::new("python3")
+            .arg(script)
+            .arg(&recording)
+            .output()
+            .expect("runs python3");
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        let decoded: serde_json::Value = serde_json::from_slice(&output.stdout).expect("JSON");
+        assert_eq!(
+            decoded["counts"]["/vehicle_state"],
+            read.states.len(),
+            "the indexed reader sees every state"
+        );
+        assert_eq!(decoded["counts"]["/platform_command"], read.commands.len());
+    } else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must install mcap, mcap-protobuf-support"
+        );
+        eprintln!("skipped the Python check: pip install mcap mcap-protobuf-support");
+    }
     drop(server);
     let _ = std::fs::remove_dir_all(&data_dir);
 }

@@ -11,11 +11,13 @@
 
 mod messages;
 mod read;
+mod recover;
 mod stream;
 mod write;
 
 pub use messages::{MessageReader, SessionMessage};
 pub use read::{Recording, read, read_bytes};
+pub use recover::{RecoverError, Recovered, Recovery, recover};
 pub use stream::{StateBatch, StateReader, Tail};
 pub use write::RecordingWriter;
 

@@ -118,6 +118,28 @@ impl<W: Write + Seek> RecordingWriter<W> {
         )
     }
 
+    /// Writes a message copied from another recording of this layout (a recovery): a state's or
+    /// a command's, with its header's sequence and times, on this writer's channel of that kind.
+    pub(super) fn copied_message(
+        &mut self,
+        is_state: bool,
+        header: &mcap::records::MessageHeader,
+        data: &[u8],
+    ) -> Result<(), mcap::McapError> {
+        let channel_id = if is_state {
+            self.state_channel
+        } else {
+            self.command_channel
+        };
+        self.writer.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id,
+                ..*header
+            },
+            data,
+        )
+    }
+
     /// Writes a command sent at `log_time_ns`.
     pub fn command(
         &mut self,
@@ -180,6 +202,12 @@ impl<W: Write + Seek> RecordingWriter<W> {
     /// Writes the summary section and footer and flushes.
     pub fn finish(mut self) -> Result<(), mcap::McapError> {
         self.writer.finish().map(|_summary| ())
+    }
+
+    /// As [`Self::finish`], and returns `out` (to sync it to disk, say).
+    pub fn finish_into(mut self) -> Result<W, mcap::McapError> {
+        self.writer.finish()?;
+        Ok(self.writer.into_inner())
     }
 }
 
