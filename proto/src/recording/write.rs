@@ -56,8 +56,33 @@ impl<W: Write + Seek> RecordingWriter<W> {
         session: BTreeMap<String, String>,
         compressed: bool,
     ) -> Result<Self, mcap::McapError> {
+        Self::with_options(
+            out,
+            session,
+            compressed,
+            mcap::WriteOptions::DEFAULT_CHUNK_SIZE,
+        )
+    }
+
+    /// As [`RecordingWriter::new`], with chunks of `chunk_bytes` (before compression): the
+    /// writer buffers a chunk, so smaller chunks take less memory (a live session's recorder).
+    pub fn with_chunk_size(
+        out: W,
+        session: BTreeMap<String, String>,
+        chunk_bytes: u64,
+    ) -> Result<Self, mcap::McapError> {
+        Self::with_options(out, session, true, chunk_bytes)
+    }
+
+    fn with_options(
+        out: W,
+        session: BTreeMap<String, String>,
+        compressed: bool,
+        chunk_bytes: u64,
+    ) -> Result<Self, mcap::McapError> {
         let mut writer = mcap::WriteOptions::new()
             .compression(compressed.then_some(mcap::Compression::Zstd))
+            .chunk_size(Some(chunk_bytes))
             // mcap takes the level as u32 and hands it to zstd as i32: a negative level passes
             // as its two's complement.
             .compression_level(ZSTD_LEVEL as u32)
@@ -137,6 +162,27 @@ impl<W: Write + Seek> RecordingWriter<W> {
                 ..*header
             },
             data,
+        )
+    }
+
+    /// Writes a command sent at `log_time_ns` as it was encoded: `encoded` must be a
+    /// `PlatformCommand` message whose time is `time_s`.
+    pub fn encoded_command(
+        &mut self,
+        log_time_ns: u64,
+        time_s: f64,
+        encoded: &[u8],
+    ) -> Result<(), mcap::McapError> {
+        let sequence = &mut self.sequence[1];
+        *sequence = sequence.wrapping_add(1);
+        self.writer.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: self.command_channel,
+                sequence: *sequence,
+                log_time: log_time_ns,
+                publish_time: publish_time_ns(time_s),
+            },
+            encoded,
         )
     }
 

@@ -5,17 +5,22 @@
 //! closed at least every second ([`FLUSH_INTERVAL`]), so a crash loses at most the last second
 //! and the rest stays readable.
 //!
-//! The session hands messages to a dedicated writer thread through a bounded queue with
-//! `try_send`, and the thread drains it every [`POLL_INTERVAL`]: the stream never waits on disk,
-//! and never even wakes the writer. A full queue (the disk cannot keep up) or a dead
-//! writer is reported to the session as [`RecordingError`], which parks it as faulted rather than
-//! silently losing data.
+//! The session encodes each message straight into a buffer the recorder shares with a dedicated
+//! writer thread, which swaps it for its own empty one every [`POLL_INTERVAL`] (or at once when
+//! it is half full: a burst faster than real time) and writes it out: the stream never waits on
+//! disk, never allocates (both buffers are reserved once), and in real time never even wakes
+//! the writer. The buffers are sized by time and bytes ([`buffer_bytes`]): [`BUFFERED_SECONDS`]
+//! of the session's messages at its nominal rate, within [`MIN_BUFFER_BYTES`] and
+//! [`MAX_BUFFER_BYTES`] — not by a count of slots, which an enum of the largest message makes
+//! costly. A full buffer (the disk cannot keep up) or a dead writer is reported to the session as
+//! [`RecordingError`], which parks it as faulted rather than silently losing data.
 
 use std::collections::BTreeMap;
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
-use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, TrySendError};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -32,13 +37,34 @@ pub fn read(path: &Path) -> Result<Recording, ReadError> {
 /// Chunks are closed and flushed at least this often.
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 
-/// How often the writer thread drains the queue. 10 ms of a 1 kHz session is 20 messages.
+/// How often the writer thread takes what is buffered. 10 ms of a 1 kHz session is 20 messages.
 pub const POLL_INTERVAL: Duration = Duration::from_millis(10);
 
-/// Messages the queue holds before the writer is considered unable to keep up: 30 s of a 1 kHz
-/// session's states and commands (a few MB), and a burst of a whole maneuver sent as fast as the
-/// network allows.
-pub const QUEUE_CAPACITY: usize = 65_536;
+/// Seconds of a session's messages at its nominal rate the buffer holds: the longest the disk
+/// may stall before the session parks as faulted.
+pub const BUFFERED_SECONDS: f64 = 1.0;
+
+/// Bytes of a state and its command as encoded, about (a hexapod's command with six leg
+/// lengths, the servo pose and the cues; the state).
+const PAIR_BYTES: usize = 400;
+
+/// The smallest buffer, bytes: a burst of a maneuver sent faster than real time fills it in a few
+/// ms, and the writer, woken at half, drains it as fast.
+pub const MIN_BUFFER_BYTES: usize = 256 * 1024;
+
+/// The largest buffer, bytes (a session at 2.6 kHz or more).
+pub const MAX_BUFFER_BYTES: usize = 1024 * 1024;
+
+/// Chunk size of live recordings, bytes (before compression): the writer's chunk buffer is
+/// memory of every session, and a second of a 1 kHz session is about this much anyway (chunks
+/// are closed every [`FLUSH_INTERVAL`]).
+const CHUNK_BYTES: u64 = 256 * 1024;
+
+/// Each of the two buffers of a session at `nominal_rate_hz`, bytes.
+pub fn buffer_bytes(nominal_rate_hz: f64) -> usize {
+    let wanted = BUFFERED_SECONDS * nominal_rate_hz.max(0.0) * PAIR_BYTES as f64;
+    (wanted as usize).clamp(MIN_BUFFER_BYTES, MAX_BUFFER_BYTES)
+}
 
 /// A recording that failed.
 #[derive(Debug, thiserror::Error)]
@@ -60,25 +86,40 @@ pub enum RecordingError {
         error: mcap::McapError,
     },
     /// The writer could not keep up and messages would have been lost.
-    #[error("the recording queue is full ({QUEUE_CAPACITY} messages): the disk cannot keep up")]
-    QueueFull,
+    #[error("the recording buffer is full ({bytes} bytes): the disk cannot keep up")]
+    QueueFull {
+        /// The buffer's size.
+        bytes: usize,
+    },
     /// The writer thread has stopped (after an error it reports when finished).
     #[error("the recording writer stopped")]
     WriterStopped,
 }
 
-// States and commands are nearly every item and of similar size; boxing the larger would add an
-// allocation per command for the rare small metadata item's sake.
-#[allow(clippy::large_enum_variant)]
-enum Item {
-    State(u64, pb::VehicleState),
-    Command(u64, pb::PlatformCommand),
-    Metadata(String, BTreeMap<String, String>),
+/// A buffered message's kind (its frame's first byte).
+const STATE: u8 = 0;
+const COMMAND: u8 = 1;
+
+/// A frame's header: kind, log time (ns, u64), simulation time (s, f64), length (u32); then the
+/// encoded message.
+const FRAME_HEADER: usize = 1 + 8 + 8 + 4;
+
+/// What the session and the writer share.
+struct Shared {
+    /// Frames not yet taken by the writer; its capacity is the budget and never grows.
+    pending: Mutex<Vec<u8>>,
+    /// The budget, bytes.
+    budget: usize,
+    /// Set when the session is done: the writer takes the rest, writes the summary, finishes.
+    summary: Mutex<Option<BTreeMap<String, String>>>,
+    done: AtomicBool,
+    /// Cleared when the writer thread stops.
+    alive: AtomicBool,
 }
 
-/// The session side of a recording: queue messages, then finish.
+/// The session side of a recording: buffer messages, then finish.
 pub struct Recorder {
-    queue: SyncSender<Item>,
+    shared: Arc<Shared>,
     writer: JoinHandle<Result<u64, RecordingError>>,
 }
 
@@ -89,8 +130,13 @@ fn now_ns() -> u64 {
 }
 
 impl Recorder {
-    /// Creates the file and starts its writer thread, with the `session` metadata record.
-    pub fn create(path: &Path, session: BTreeMap<String, String>) -> Result<Self, RecordingError> {
+    /// Creates the file and starts its writer thread, with the `session` metadata record and
+    /// buffers for a session at `nominal_rate_hz` ([`buffer_bytes`]).
+    pub fn create(
+        path: &Path,
+        session: BTreeMap<String, String>,
+        nominal_rate_hz: f64,
+    ) -> Result<Self, RecordingError> {
         let shown = path.display().to_string();
         let file = File::create(path).map_err(|error| RecordingError::Io {
             path: shown.clone(),
@@ -100,68 +146,162 @@ impl Recorder {
             path: shown.clone(),
             error,
         };
-        let mut writer = RecordingWriter::new(BufWriter::new(file), session).map_err(mcap_err)?;
+        let mut writer =
+            RecordingWriter::with_chunk_size(BufWriter::new(file), session, CHUNK_BYTES)
+                .map_err(mcap_err)?;
         writer.flush().map_err(mcap_err)?;
-        let (queue, items) = std::sync::mpsc::sync_channel(QUEUE_CAPACITY);
+        let budget = buffer_bytes(nominal_rate_hz);
+        let shared = Arc::new(Shared {
+            pending: Mutex::new(Vec::with_capacity(budget)),
+            budget,
+            summary: Mutex::new(None),
+            done: AtomicBool::new(false),
+            alive: AtomicBool::new(true),
+        });
+        let thread_shared = Arc::clone(&shared);
         let thread_path = shown.clone();
         let writer = std::thread::Builder::new()
             .name("mcap-writer".into())
-            .spawn(move || write_loop(writer, items, &thread_path))
+            .spawn(move || {
+                let written = write_loop(writer, &thread_shared, &thread_path);
+                thread_shared.alive.store(false, Ordering::Release);
+                written
+            })
             .map_err(|error| RecordingError::Io { path: shown, error })?;
-        Ok(Self { queue, writer })
+        Ok(Self { shared, writer })
     }
 
-    fn push(&self, item: Item) -> Result<(), RecordingError> {
-        self.queue.try_send(item).map_err(|e| match e {
-            TrySendError::Full(_) => RecordingError::QueueFull,
-            TrySendError::Disconnected(_) => RecordingError::WriterStopped,
-        })
+    /// Buffers one frame, or says why it cannot.
+    fn push(
+        &self,
+        kind: u8,
+        time_s: f64,
+        message: &impl prost::Message,
+    ) -> Result<(), RecordingError> {
+        if !self.shared.alive.load(Ordering::Acquire) {
+            return Err(RecordingError::WriterStopped);
+        }
+        let len = message.encoded_len();
+        let budget = self.shared.budget;
+        let mut pending = self
+            .shared
+            .pending
+            .lock()
+            .map_err(|_| RecordingError::WriterStopped)?;
+        let before = pending.len();
+        if before + FRAME_HEADER + len > budget {
+            return Err(RecordingError::QueueFull { bytes: budget });
+        }
+        pending.push(kind);
+        pending.extend_from_slice(&now_ns().to_le_bytes());
+        pending.extend_from_slice(&time_s.to_le_bytes());
+        pending.extend_from_slice(&u32::try_from(len).unwrap_or(u32::MAX).to_le_bytes());
+        // Within the reserved capacity (checked above): no allocation.
+        message
+            .encode(&mut *pending)
+            .map_err(|_| RecordingError::QueueFull { bytes: budget })?;
+        let crossed = before <= budget / 2 && pending.len() > budget / 2;
+        drop(pending);
+        if crossed {
+            self.writer.thread().unpark();
+        }
+        Ok(())
     }
 
-    /// Queues a state, waiting for room when the writer is behind: for replays, which may
+    /// Pushes, waiting for room while the writer is behind.
+    fn push_waiting(
+        &self,
+        kind: u8,
+        time_s: f64,
+        message: &impl prost::Message,
+    ) -> Result<(), RecordingError> {
+        loop {
+            match self.push(kind, time_s, message) {
+                Err(RecordingError::QueueFull { .. }) => {
+                    self.writer.thread().unpark();
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+                other => return other,
+            }
+        }
+    }
+
+    /// Buffers a state, waiting for room when the writer is behind: for replays, which may
     /// produce faster than any disk (never on a live session's path).
-    pub fn state_waiting(&self, state: pb::VehicleState) -> Result<(), RecordingError> {
-        self.queue
-            .send(Item::State(now_ns(), state))
-            .map_err(|_| RecordingError::WriterStopped)
+    pub fn state_waiting(&self, state: &pb::VehicleState) -> Result<(), RecordingError> {
+        self.push_waiting(STATE, state.time_s, state)
     }
 
-    /// Queues a command, waiting for room when the writer is behind (see
+    /// Buffers a command, waiting for room when the writer is behind (see
     /// [`Recorder::state_waiting`]).
-    pub fn command_waiting(&self, command: pb::PlatformCommand) -> Result<(), RecordingError> {
-        self.queue
-            .send(Item::Command(now_ns(), command))
-            .map_err(|_| RecordingError::WriterStopped)
+    pub fn command_waiting(&self, command: &pb::PlatformCommand) -> Result<(), RecordingError> {
+        self.push_waiting(COMMAND, command.time_s, command)
     }
 
-    /// Queues a received state.
-    pub fn state(&self, state: pb::VehicleState) -> Result<(), RecordingError> {
-        self.push(Item::State(now_ns(), state))
+    /// Buffers a received state.
+    pub fn state(&self, state: &pb::VehicleState) -> Result<(), RecordingError> {
+        self.push(STATE, state.time_s, state)
     }
 
-    /// Queues a sent command.
-    pub fn command(&self, command: pb::PlatformCommand) -> Result<(), RecordingError> {
-        self.push(Item::Command(now_ns(), command))
+    /// Buffers a sent command.
+    pub fn command(&self, command: &pb::PlatformCommand) -> Result<(), RecordingError> {
+        self.push(COMMAND, command.time_s, command)
     }
 
     /// Writes the `summary` metadata record and closes the file; returns the messages written.
     /// Blocks until the writer is done: call it off the hot path.
     pub fn finish(self, summary: BTreeMap<String, String>) -> Result<u64, RecordingError> {
-        // The summary goes through the queue behind every message; if the queue is full, wait.
-        let queued = self.queue.send(Item::Metadata("summary".into(), summary));
-        drop(self.queue);
+        if let Ok(mut slot) = self.shared.summary.lock() {
+            *slot = Some(summary);
+        }
+        self.shared.done.store(true, Ordering::Release);
+        self.writer.thread().unpark();
         let written = self
             .writer
             .join()
-            .map_err(|_| RecordingError::WriterStopped)??;
-        queued.map_err(|_| RecordingError::WriterStopped)?;
-        Ok(written)
+            .map_err(|_| RecordingError::WriterStopped)?;
+        // The writer thread's arena and the buffers are free now: hand them back.
+        crate::memory::give_back();
+        written
     }
+}
+
+/// Writes the frames of `frames` (see [`FRAME_HEADER`]); the messages written.
+fn write_frames(
+    writer: &mut RecordingWriter<BufWriter<File>>,
+    frames: &[u8],
+) -> Result<u64, mcap::McapError> {
+    let mut written = 0;
+    let mut at = 0;
+    while at + FRAME_HEADER <= frames.len() {
+        let kind = frames[at];
+        let u64_at = |i: usize| {
+            let mut b = [0; 8];
+            b.copy_from_slice(&frames[i..i + 8]);
+            u64::from_le_bytes(b)
+        };
+        let log_time = u64_at(at + 1);
+        let time_s = f64::from_bits(u64_at(at + 9));
+        let mut len = [0; 4];
+        len.copy_from_slice(&frames[at + 17..at + 21]);
+        let len = u32::from_le_bytes(len) as usize;
+        let start = at + FRAME_HEADER;
+        let Some(encoded) = frames.get(start..start + len) else {
+            break;
+        };
+        match kind {
+            STATE => writer.encoded_state(log_time, time_s, encoded)?,
+            _ => writer.encoded_command(log_time, time_s, encoded)?,
+        }
+        written += 1;
+        at = start + len;
+    }
+    Ok(written)
 }
 
 fn write_loop(
     mut writer: RecordingWriter<BufWriter<File>>,
-    items: Receiver<Item>,
+    shared: &Shared,
     path: &str,
 ) -> Result<u64, RecordingError> {
     let mcap_err = |error| RecordingError::Mcap {
@@ -170,38 +310,27 @@ fn write_loop(
     };
     let mut written = 0u64;
     let mut last_flush = Instant::now();
+    // The writer's half: swapped with the session's under the lock, written outside it.
+    let mut taken = Vec::with_capacity(shared.budget);
     loop {
-        // Drain what is queued, then sleep: the session never wakes this thread (no syscall on
-        // the hot path), it finds the messages on its next round.
-        let mut disconnected = false;
-        loop {
-            match items.try_recv() {
-                Ok(Item::State(log_time, state)) => {
-                    writer.state(log_time, &state).map_err(mcap_err)?;
-                    written += 1;
-                }
-                Ok(Item::Command(log_time, command)) => {
-                    writer.command(log_time, &command).map_err(mcap_err)?;
-                    written += 1;
-                }
-                Ok(Item::Metadata(name, metadata)) => {
-                    writer.metadata(&name, metadata).map_err(mcap_err)?;
-                }
-                Err(TryRecvError::Empty) => break,
-                Err(TryRecvError::Disconnected) => {
-                    disconnected = true;
-                    break;
-                }
-            }
+        let done = shared.done.load(Ordering::Acquire);
+        if let Ok(mut pending) = shared.pending.lock() {
+            std::mem::swap(&mut *pending, &mut taken);
         }
-        if disconnected {
+        written += write_frames(&mut writer, &taken).map_err(mcap_err)?;
+        taken.clear();
+        if done {
             break;
         }
         if last_flush.elapsed() >= FLUSH_INTERVAL {
             writer.flush().map_err(mcap_err)?;
             last_flush = Instant::now();
         }
-        std::thread::sleep(POLL_INTERVAL);
+        std::thread::park_timeout(POLL_INTERVAL);
+    }
+    let summary = shared.summary.lock().ok().and_then(|mut s| s.take());
+    if let Some(summary) = summary {
+        writer.metadata("summary", summary).map_err(mcap_err)?;
     }
     writer.finish().map_err(mcap_err)?;
     Ok(written)
@@ -222,18 +351,18 @@ mod tests {
     fn states_commands_and_metadata_round_trip() {
         let path = temp("round-trip");
         let session = BTreeMap::from([("session_id".to_owned(), "abc".to_owned())]);
-        let recorder = Recorder::create(&path, session.clone()).expect("created");
+        let recorder = Recorder::create(&path, session.clone(), 200.0).expect("created");
         for seq in 0..500u64 {
             let t = seq as f64 * 0.005;
             recorder
-                .state(pb::VehicleState {
+                .state(&pb::VehicleState {
                     seq,
                     time_s: t,
                     ..Default::default()
                 })
                 .expect("queued");
             recorder
-                .command(pb::PlatformCommand {
+                .command(&pb::PlatformCommand {
                     seq,
                     time_s: t,
                     actuator_lengths_m: vec![1.0; 6],

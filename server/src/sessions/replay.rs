@@ -246,9 +246,9 @@ pub(super) fn run(
         if let Some(r) = &recorder {
             let recorded = match state {
                 Some(s) => r
-                    .state_waiting(*s)
-                    .and_then(|()| r.command_waiting(command.clone())),
-                None => r.command_waiting(command.clone()),
+                    .state_waiting(s)
+                    .and_then(|()| r.command_waiting(&command)),
+                None => r.command_waiting(&command),
             };
             if let Err(e) = recorded {
                 core.start_parking(ParkReason::RecordingFailed(e.to_string()));

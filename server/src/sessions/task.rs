@@ -126,8 +126,8 @@ fn record(
 ) {
     let Some(r) = recorder else { return };
     let result = match state {
-        Some(s) => r.state(s).and_then(|()| r.command(command.clone())),
-        None => r.command(command.clone()),
+        Some(s) => r.state(&s).and_then(|()| r.command(command)),
+        None => r.command(command),
     };
     if let Err(e) = result {
         core.start_parking(ParkReason::RecordingFailed(e.to_string()));

@@ -138,8 +138,8 @@ impl ZenohOptions {
                     "listen/endpoints",
                     json_list(&[DEFAULT_LISTEN.into()]),
                 )?;
-                // Commands go out express, one per batch: room for a burst of them per link
-                // before congestion control starts dropping (the most Zenoh allows).
+                // The most batches Zenoh queues per link for commands' priority before
+                // congestion control drops (see `session`).
                 set(
                     &mut c,
                     "transport/link/tx/queue/size/real_time",
@@ -149,8 +149,8 @@ impl ZenohOptions {
             }
         };
         set(&mut config, "scouting/multicast/enabled", "false".into())?;
-        // Commands go out express, one per batch: room for a burst of them per link before
-        // congestion control starts dropping (the most Zenoh allows).
+        // The most batches Zenoh queues per link for commands' priority before congestion
+        // control drops (see `session`).
         set(
             &mut config,
             "transport/link/tx/queue/size/real_time",

@@ -18,9 +18,11 @@
 //! server): states go from Zenoh's callback into the session's queue with a `try_send`, and a
 //! state that finds the queue full (a client sending far ahead of the session, or while it parks)
 //! is refused and counted like a bad one, never waited for — ten in a row park the session, as
-//! ten bad states do. Commands go out express, at priority
-//! `RealTime` with congestion control `Drop`: a subscriber that cannot keep up loses commands,
-//! and the session never waits for it. When the session has ended, a DELETE on the command key
+//! ten bad states do. Commands go out at priority `RealTime`, not express — a link that is
+//! free sends each at once, a busy one batches what waits (express, one command a batch, a link
+//! queue of 16 batches held 16 commands, and eight 1 kHz sessions on two cores lost 2–5 % of
+//! their commands in `tests/soak.rs`) — with congestion control `Drop`: a subscriber that cannot
+//! keep up loses commands, and the session never waits for it. When the session has ended, a DELETE on the command key
 //! carries its `SessionEnded` (off the async runtime, with the commands' congestion control: a
 //! subscriber whose link is full may miss it, and sees the session's token go), then the
 //! session's token goes.
@@ -349,7 +351,7 @@ impl CommandSide {
     ) -> Result<Self, ServiceError> {
         let publisher = zenoh
             .declare_publisher(keys::command(id))
-            .express(true)
+            .express(false)
             .priority(Priority::RealTime)
             .congestion_control(commands)
             .encoding(Encoding::APPLICATION_PROTOBUF.with_schema(keys::PLATFORM_COMMAND_SCHEMA))
