@@ -903,3 +903,55 @@ async fn a_message_the_stream_cannot_go_on_after_ends_it_with_its_code() {
         status.message()
     );
 }
+
+/// `--max-sessions`: the server runs at most that many sessions at once; one more is refused
+/// with `RESOURCE_EXHAUSTED` naming the limit, and a place freed is taken again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_session_cap_is_the_configured_one() {
+    let data = common::TempDir::new("grpc-max-sessions");
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("binds");
+    let url = format!("http://{}", listener.local_addr().expect("address"));
+    let options = motion_server::server::Options {
+        grpc: listener,
+        http: None,
+        zenoh: None,
+        auth_token: None,
+        max_sessions: 2,
+        allowed_hosts: Vec::new(),
+        tls: None,
+    };
+    let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
+    let dir = data.0.clone();
+    let server = tokio::spawn(async move {
+        motion_server::server::run_with(&dir, options, async {
+            let _ = stopped.await;
+        })
+        .await
+        .expect("serves");
+    });
+    let mut client = loop {
+        if let Ok(c) = motion_client::Client::connect(url.clone()).await {
+            break c;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    };
+    let request = || open_request("moog-mb-e", "stewart-utias");
+    let first = client.open(request()).await.expect("the first");
+    client.open(request()).await.expect("the second");
+    let err = client
+        .open(request())
+        .await
+        .expect_err("a third is one too many");
+    let status = err.status().expect("a status");
+    assert_eq!(status.code(), tonic::Code::ResourceExhausted);
+    assert_eq!(
+        status.message(),
+        "2 sessions are running, the most this server runs (--max-sessions)"
+    );
+    client.close(&first.session_id).await.expect("closes");
+    client.open(request()).await.expect("a place was freed");
+    let _ = stop.send(());
+    server.await.expect("stops");
+}

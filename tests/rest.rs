@@ -939,3 +939,379 @@ async fn with_a_token_rest_and_grpc_require_it_over_real_sockets() {
     assert_eq!(listed.status(), StatusCode::OK);
     server.stop().await;
 }
+
+/// GET `url` over a real socket: its status and JSON body.
+async fn get_json(http: &reqwest::Client, url: &str) -> (StatusCode, Value) {
+    let answer = http.get(url).send().await.expect("answers");
+    let status = answer.status();
+    let text = answer.text().await.expect("a body");
+    let body = serde_json::from_str(&text).unwrap_or_else(|e| panic!("not JSON ({e}): {text}"));
+    (status, body)
+}
+
+/// The ids of a listing's rows.
+fn ids_of(page: &Value) -> Vec<String> {
+    page["sessions"]
+        .as_array()
+        .expect("a list")
+        .iter()
+        .map(|s| s["id"].as_str().expect("id").to_owned())
+        .collect()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_listing_shows_running_sessions_live_and_newest_first_by_creation() {
+    let server = TestServer::start_with_http("rest-live-listing", None).await;
+    let base = format!("http://{}/api/v1", server.http.expect("REST"));
+    let http = reqwest::Client::new();
+    let mut client = server.connection("grpc").await;
+
+    // One after the other: the calls' order is the order of creation.
+    let mut one_by_one = Vec::new();
+    for _ in 0..3 {
+        one_by_one.push(common::open_default(&mut client).await.session_id);
+    }
+    // Several at once, recorded and not: creating a recording takes a while, creating none does
+    // not, so the rows of a batch reach the database in another order than they were created.
+    let mut at_once = Vec::new();
+    for _ in 0..4 {
+        let batch = (0..6).map(|i| {
+            let url = server.url();
+            async move {
+                let mut c = motion_client::Client::connect(url).await.expect("connects");
+                let request = v1::OpenSessionRequest {
+                    record: Some(i % 2 == 0),
+                    ..open_request("moog-mb-e", "stewart-utias")
+                };
+                c.open(request).await.expect("opens").session_id
+            }
+        });
+        at_once.extend(futures::future::join_all(batch).await);
+    }
+    // The last one opened runs: streamed past its engagement, and still streaming.
+    let running = client
+        .open(v1::OpenSessionRequest {
+            engage_time_s: Some(0.5),
+            watchdog_timeout_ms: 10_000,
+            ..open_request("moog-mb-e", "stewart-utias")
+        })
+        .await
+        .expect("opens")
+        .session_id;
+    let states: Vec<_> = motion_client::maneuver::read(&common::maneuver("b737_landing.csv"))
+        .expect("reads")
+        .into_iter()
+        .take(300)
+        .collect();
+    let (tx, mut commands) = client.stream(&running).await.expect("streams");
+    for state in states {
+        tx.send(state).await.expect("sends");
+        commands
+            .message()
+            .await
+            .expect("a command")
+            .expect("still running");
+    }
+
+    // Its row in the listing is what GET /sessions/{id} shows: live, not the row stored at open.
+    let (status, shown) = get_json(&http, &format!("{base}/sessions/{running}")).await;
+    assert_eq!(status, StatusCode::OK);
+    let (status, listed) = get_json(&http, &format!("{base}/sessions")).await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(shown["phase"], "ACTIVE", "{shown}");
+    assert_eq!(shown["sample_count"], 300, "{shown}");
+    let row = listed["sessions"]
+        .as_array()
+        .expect("a list")
+        .iter()
+        .find(|s| s["id"] == running.as_str())
+        .expect("the running session is listed");
+    for field in [
+        "phase",
+        "sample_count",
+        "rejected_count",
+        "created_at",
+        "ended_at",
+        "labels",
+        "recorded",
+    ] {
+        assert_eq!(
+            row[field], shown[field],
+            "{field} of the running session: listed vs GET /sessions/{{id}}"
+        );
+    }
+
+    // Newest first by creation: the running session (opened last), the batches, then the three
+    // opened one by one in the reverse order of their calls.
+    let ids = ids_of(&listed);
+    let mut every: Vec<String> = one_by_one.iter().chain(&at_once).cloned().collect();
+    every.push(running.clone());
+    assert_eq!(
+        ids.iter().collect::<BTreeSet<_>>(),
+        every.iter().collect::<BTreeSet<_>>(),
+        "every session once"
+    );
+    assert_eq!(ids.len(), every.len());
+    let rows = listed["sessions"].as_array().expect("a list");
+    for pair in rows.windows(2) {
+        let (newer, older) = (&pair[0], &pair[1]);
+        assert!(
+            newer["created_at"].as_str() >= older["created_at"].as_str(),
+            "{} (created {}) is listed before {} (created {})",
+            newer["id"],
+            newer["created_at"],
+            older["id"],
+            older["created_at"]
+        );
+    }
+    assert_eq!(ids[0], running);
+    let mut oldest: Vec<String> = one_by_one.clone();
+    oldest.reverse();
+    assert_eq!(ids[ids.len() - 3..], oldest[..]);
+    // Each session's creation time in the listing is the one GET /sessions/{id} shows.
+    for s in rows {
+        let id = s["id"].as_str().expect("id");
+        let (_, one) = get_json(&http, &format!("{base}/sessions/{id}")).await;
+        assert_eq!(s["created_at"], one["created_at"], "{id}");
+    }
+
+    // Pages of 4 (5 with a filter) walk the same list, every session once.
+    for (filter, expected) in [("", ids.clone()), ("&phase=ENGAGING", ids[1..].to_vec())] {
+        let mut walked = Vec::new();
+        let mut url = format!("{base}/sessions?limit=4{filter}");
+        loop {
+            let (status, page) = get_json(&http, &url).await;
+            assert_eq!(status, StatusCode::OK, "{page}");
+            let on_page = ids_of(&page);
+            assert!(on_page.len() <= 4);
+            walked.extend(on_page);
+            match page["next_cursor"].as_str() {
+                Some(cursor) => url = format!("{base}/sessions?limit=4{filter}&cursor={cursor}"),
+                None => break,
+            }
+        }
+        assert_eq!(walked, expected, "filter `{filter}`");
+    }
+    // A phase filter agrees with the phase rows show.
+    let (_, active) = get_json(&http, &format!("{base}/sessions?phase=active")).await;
+    assert_eq!(ids_of(&active), [running.as_str()]);
+    assert_eq!(active["sessions"][0]["sample_count"], 300);
+
+    drop(tx);
+    while let Ok(Some(_)) = commands.message().await {}
+    let (_, ended) = get_json(&http, &format!("{base}/sessions?limit=1")).await;
+    assert_eq!(ended["sessions"][0]["id"], running.as_str());
+    assert_eq!(ended["sessions"][0]["phase"], "PARKED");
+    assert_eq!(ended["sessions"][0]["sample_count"], 300);
+    server.stop().await;
+}
+
+/// `grpc.health.v1` messages, for a check without the generated client.
+#[derive(Clone, PartialEq, prost::Message)]
+struct HealthCheckRequest {
+    #[prost(string, tag = "1")]
+    service: String,
+}
+
+#[derive(Clone, PartialEq, prost::Message)]
+struct HealthCheckResponse {
+    #[prost(int32, tag = "1")]
+    status: i32,
+}
+
+/// `grpc.health.v1.HealthCheckResponse.ServingStatus.SERVING`.
+const SERVING: i32 = 1;
+/// `… NOT_SERVING`.
+const NOT_SERVING: i32 = 2;
+
+/// A protobuf codec of one request and one response type.
+struct Protobuf<E, D>(std::marker::PhantomData<(E, D)>);
+
+struct ProtobufEncoder<E>(std::marker::PhantomData<E>);
+struct ProtobufDecoder<D>(std::marker::PhantomData<D>);
+
+impl<E: prost::Message + Send + 'static, D: prost::Message + Default + Send + 'static>
+    tonic::codec::Codec for Protobuf<E, D>
+{
+    type Encode = E;
+    type Decode = D;
+    type Encoder = ProtobufEncoder<E>;
+    type Decoder = ProtobufDecoder<D>;
+
+    fn encoder(&mut self) -> Self::Encoder {
+        ProtobufEncoder(std::marker::PhantomData)
+    }
+
+    fn decoder(&mut self) -> Self::Decoder {
+        ProtobufDecoder(std::marker::PhantomData)
+    }
+}
+
+impl<E: prost::Message> tonic::codec::Encoder for ProtobufEncoder<E> {
+    type Item = E;
+    type Error = tonic::Status;
+
+    fn encode(
+        &mut self,
+        item: E,
+        dst: &mut tonic::codec::EncodeBuf<'_>,
+    ) -> Result<(), tonic::Status> {
+        item.encode(dst)
+            .map_err(|e| tonic::Status::internal(e.to_string()))
+    }
+}
+
+impl<D: prost::Message + Default> tonic::codec::Decoder for ProtobufDecoder<D> {
+    type Item = D;
+    type Error = tonic::Status;
+
+    fn decode(
+        &mut self,
+        src: &mut tonic::codec::DecodeBuf<'_>,
+    ) -> Result<Option<D>, tonic::Status> {
+        D::decode(src)
+            .map(Some)
+            .map_err(|e| tonic::Status::internal(e.to_string()))
+    }
+}
+
+/// What the server's gRPC health service says of `service`.
+async fn grpc_health(server: &TestServer, service: &str) -> i32 {
+    let channel = tonic::transport::Channel::from_shared(server.url())
+        .expect("a URL")
+        .connect()
+        .await
+        .expect("connects");
+    let mut grpc = tonic::client::Grpc::new(channel);
+    grpc.ready().await.expect("ready");
+    let answer: tonic::Response<HealthCheckResponse> = grpc
+        .unary(
+            tonic::Request::new(HealthCheckRequest {
+                service: service.to_owned(),
+            }),
+            axum::http::uri::PathAndQuery::from_static("/grpc.health.v1.Health/Check"),
+            Protobuf::<HealthCheckRequest, HealthCheckResponse>(std::marker::PhantomData),
+        )
+        .await
+        .expect("a health answer");
+    answer.into_inner().status
+}
+
+/// How a test made a directory unusable, to undo it.
+enum Broken {
+    /// Mode 0o500 (an ordinary user cannot write in it).
+    ReadOnly,
+    /// Moved aside and replaced by a regular file (root writes through any mode).
+    File(std::path::PathBuf),
+}
+
+/// Makes the directory `dir` unusable for new files: read-only, or, for a user that writes
+/// through modes (root), a regular file in its place.
+fn make_unusable(dir: &std::path::Path) -> Broken {
+    use std::os::unix::fs::PermissionsExt as _;
+    std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o500)).expect("chmod");
+    let probe = dir.join("can-i-write");
+    if std::fs::write(&probe, b"x").is_err() {
+        return Broken::ReadOnly;
+    }
+    let _ = std::fs::remove_file(&probe);
+    std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+    let aside = dir.with_extension("aside");
+    std::fs::rename(dir, &aside).expect("moves the directory aside");
+    std::fs::write(dir, b"not a directory").expect("a file in its place");
+    Broken::File(aside)
+}
+
+fn make_usable(dir: &std::path::Path, broken: Broken) {
+    use std::os::unix::fs::PermissionsExt as _;
+    match broken {
+        Broken::ReadOnly => {
+            std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o755)).expect("chmod")
+        }
+        Broken::File(aside) => {
+            std::fs::remove_file(dir).expect("removes the file");
+            std::fs::rename(aside, dir).expect("moves the directory back");
+        }
+    }
+}
+
+/// Polls `check` every 50 ms for 10 s until it holds; false if it never did.
+async fn eventually<F: Future<Output = bool>>(mut check: impl FnMut() -> F) -> bool {
+    for _ in 0..200 {
+        if check().await {
+            return true;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    false
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn health_reflects_storage_that_cannot_take_sessions_and_its_recovery() {
+    const SERVICE: &str = "motion.v1.MotionCueing";
+    let server = TestServer::start_with_http("rest-health-storage", None).await;
+    let url = format!("http://{}/api/v1/health", server.http.expect("REST"));
+    let http = reqwest::Client::new();
+    let mut client = server.connection("grpc").await;
+
+    let (status, health) = get_json(&http, &url).await;
+    assert_eq!(status, StatusCode::OK, "{health}");
+    assert_eq!(health["status"], "ok");
+    assert_eq!(health["storage"]["ok"], true, "{health}");
+    assert_eq!(grpc_health(&server, SERVICE).await, SERVING);
+
+    // Recordings cannot be created: sessions cannot open.
+    let recordings = server.data_dir().join("recordings");
+    std::fs::create_dir_all(&recordings).expect("the recordings directory");
+    let broken = make_unusable(&recordings);
+    let refused = client
+        .open(open_request("moog-mb-e", "stewart-utias"))
+        .await
+        .expect_err("no session opens without a place for its recording");
+    assert_eq!(
+        refused.status().expect("a status").code(),
+        tonic::Code::Internal,
+        "{refused}"
+    );
+    let mut last = Value::Null;
+    let mut degraded = false;
+    for _ in 0..200 {
+        let (status, health) = get_json(&http, &url).await;
+        last = health;
+        if status == StatusCode::SERVICE_UNAVAILABLE {
+            degraded = true;
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+    assert!(degraded, "health stays {last}");
+    assert_eq!(last["status"], "degraded");
+    assert_eq!(last["storage"]["ok"], false);
+    let reason = last["storage"]["error"].as_str().expect("a reason");
+    assert!(reason.contains("recordings"), "{reason}");
+    for field in ["version", "sessions_running", "refused_foreign"] {
+        assert!(!last[field].is_null(), "{field} is still there: {last}");
+    }
+    assert!(
+        eventually(|| async { grpc_health(&server, SERVICE).await == NOT_SERVING }).await,
+        "gRPC health stays SERVING"
+    );
+
+    // Repaired: healthy again, and sessions open.
+    make_usable(&recordings, broken);
+    assert!(
+        eventually(|| async { get_json(&http, &url).await.0 == StatusCode::OK }).await,
+        "health stays degraded"
+    );
+    let (_, health) = get_json(&http, &url).await;
+    assert_eq!(health["status"], "ok");
+    assert_eq!(health["storage"]["ok"], true, "{health}");
+    assert!(health["storage"]["error"].is_null(), "{health}");
+    assert!(
+        eventually(|| async { grpc_health(&server, SERVICE).await == SERVING }).await,
+        "gRPC health stays NOT_SERVING"
+    );
+    let opened = common::open_default(&mut client).await;
+    client.close(&opened.session_id).await.expect("closes");
+    server.stop().await;
+}

@@ -122,6 +122,7 @@ impl Server {
             http: Some(http_listener),
             zenoh: Some(config),
             auth_token: token.map(|t| motion_server::auth::AuthToken::new(t).expect("valid")),
+            max_sessions: motion_server::sessions::MAX_SESSIONS,
             allowed_hosts: Vec::new(),
             tls: None,
         };

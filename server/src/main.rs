@@ -17,6 +17,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context as _, bail};
 use clap::{Parser, Subcommand};
 use motion_cueing::presets::{self, DEFAULT_CUEING, DEFAULT_PLATFORM, PresetKind};
+use motion_proto::recording::ReadError;
 use motion_server::session::{SessionCore, SessionParams};
 use motion_server::zenoh::ZenohOptions;
 use motion_server::{config_source, replay, report_table};
@@ -86,6 +87,9 @@ struct ServeArgs {
     /// Require `Authorization: Bearer TOKEN` on the REST API and the gRPC service.
     #[arg(long, env = "MOTION_AUTH_TOKEN", hide_env_values = true)]
     auth_token: Option<String>,
+    /// Sessions running at most; more are refused with RESOURCE_EXHAUSTED [default: 64].
+    #[arg(long, env = "MOTION_MAX_SESSIONS")]
+    max_sessions: Option<usize>,
     /// Serve on addresses other than loopback without a token (or Zenoh on them at all).
     #[arg(long, env = "MOTION_ALLOW_REMOTE_WITHOUT_AUTH")]
     allow_remote_without_auth: bool,
@@ -119,8 +123,8 @@ struct ServeArgs {
     #[arg(long, env = "MOTION_NO_ZENOH", conflicts_with_all = ["zenoh_listen", "zenoh_connect", "zenoh_config"])]
     no_zenoh: bool,
     /// A TOML file with `grpc_addr`, `http_addr`, `data_dir`, `zenoh_listen`, `zenoh_connect`,
-    /// `zenoh_config`, `no_zenoh`, `auth_token`, `allow_remote_without_auth`, `allowed_hosts`,
-    /// `tls_cert` and `tls_key`; flags and the environment win.
+    /// `zenoh_config`, `no_zenoh`, `auth_token`, `max_sessions`, `allow_remote_without_auth`,
+    /// `allowed_hosts`, `tls_cert` and `tls_key`; flags and the environment win.
     #[arg(long, env = "MOTION_CONFIG")]
     config: Option<PathBuf>,
 }
@@ -137,6 +141,7 @@ struct ServeFile {
     zenoh_config: Option<PathBuf>,
     no_zenoh: Option<bool>,
     auth_token: Option<String>,
+    max_sessions: Option<usize>,
     allow_remote_without_auth: Option<bool>,
     allowed_hosts: Option<Vec<String>>,
     tls_cert: Option<PathBuf>,
@@ -167,6 +172,14 @@ struct ReplayArgs {
     /// [default: 2, or the recording's].
     #[arg(long)]
     engage_time: Option<f64>,
+    /// Replay a damaged recording up to its damage: the states before the first message that is
+    /// not whole (its chunk fails its CRC or does not read, or it does not decode), with a
+    /// warning on stderr naming how many and where the damage is; an `.mcap` output says it is
+    /// partial in its `summary` (key `partial`). Without it a damaged recording is refused and
+    /// nothing is written. A recording whose server stopped before finishing it is no damaged
+    /// one: it replays what it holds either way.
+    #[arg(long)]
+    partial: bool,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -252,6 +265,14 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
         .or(file.auth_token)
         .map(|t| motion_server::auth::AuthToken::new(&t))
         .transpose()?;
+    let max_sessions = args
+        .max_sessions
+        .or(file.max_sessions)
+        .unwrap_or(motion_server::sessions::MAX_SESSIONS);
+    let limit = motion_server::sessions::MAX_SESSIONS_LIMIT;
+    if !(1..=limit).contains(&max_sessions) {
+        bail!("--max-sessions {max_sessions} is outside 1..={limit}");
+    }
     let allow_remote =
         args.allow_remote_without_auth || file.allow_remote_without_auth.unwrap_or(false);
     let allowed_hosts = or_file(args.allowed_hosts, file.allowed_hosts);
@@ -296,6 +317,7 @@ fn serve(args: ServeArgs) -> anyhow::Result<()> {
             http: Some(http),
             zenoh,
             auth_token,
+            max_sessions,
             allowed_hosts,
             tls,
         };
@@ -463,6 +485,12 @@ fn run_replay(args: &ReplayArgs) -> anyhow::Result<()> {
         .out
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
+    if args.partial && !is_recording {
+        bail!(
+            "--partial replays a damaged recording (--input SESSION.mcap) up to its damage; a CSV \
+             input stops at its first malformed row"
+        );
+    }
     if to_mcap && !is_recording {
         bail!(
             "--out {}: a replay is written as MCAP only from a recording (--input SESSION.mcap); \
@@ -530,16 +558,16 @@ fn replay_csv_file(args: &ReplayArgs) -> anyhow::Result<motion_cueing::FidelityR
     let mut session = SessionCore::new(&cueing, &platform, params)?;
     let input =
         File::open(&args.input).with_context(|| format!("opening {}", args.input.display()))?;
-    let output =
-        File::create(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let mut output = Output::new(&args.out);
     let mut refused = 0u64;
-    let report = replay::replay_csv(input, output, &mut session, |line, reason| {
+    let report = replay::replay_csv(input, output.file()?, &mut session, |line, reason| {
         refused += 1;
         if refused <= REFUSALS_SHOWN {
             eprintln!("{}: line {line}: refused: {reason}", args.input.display());
         }
     })
     .with_context(|| format!("replaying {}", args.input.display()))?;
+    output.commit()?;
     if refused > REFUSALS_SHOWN {
         eprintln!(
             "{}: {} more refused rows not shown",
@@ -615,6 +643,129 @@ fn replay_session(
 
 const ENDS_EARLY: &str = "the recording ends early (its server stopped): replayed what it holds";
 
+/// A replay's output, written beside its path under a temporary name and renamed over it once the
+/// replay succeeded: a replay that fails leaves no file that passes for a finished one, and an
+/// earlier file of that name as it was. A path that exists and is no regular file
+/// (`/dev/stdout`, a pipe) is written in place.
+struct Output {
+    path: PathBuf,
+    /// The temporary name, until renamed over `path` (removed on drop).
+    temp: Option<PathBuf>,
+}
+
+impl Output {
+    fn new(path: &Path) -> Self {
+        let in_place = std::fs::metadata(path).is_ok_and(|m| !m.is_file());
+        let temp = match path.file_name() {
+            Some(name) if !in_place => Some(path.with_file_name(format!(
+                ".{}.replaying-{}",
+                name.to_string_lossy(),
+                std::process::id()
+            ))),
+            _ => None,
+        };
+        Self {
+            path: path.to_owned(),
+            temp,
+        }
+    }
+
+    /// The file to write, empty (again, for a second attempt).
+    fn file(&mut self) -> anyhow::Result<File> {
+        let path = self.temp.as_deref().unwrap_or(&self.path);
+        File::create(path).with_context(|| format!("creating {}", self.path.display()))
+    }
+
+    /// Puts the finished output in its place.
+    fn commit(mut self) -> anyhow::Result<()> {
+        if let Some(temp) = &self.temp {
+            std::fs::rename(temp, &self.path)
+                .with_context(|| format!("writing {}", self.path.display()))?;
+            self.temp = None;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Output {
+    fn drop(&mut self) {
+        if let Some(temp) = self.temp.take() {
+            // Best effort: the error that brought us here is what the user needs to see.
+            let _ = std::fs::remove_file(temp);
+        }
+    }
+}
+
+/// Refuses a damaged recording, unless `--partial` and some whole state comes before the damage.
+fn refuse_unless_partial(args: &ReplayArgs, damage: &replay::Damage) -> anyhow::Result<()> {
+    let out = args.out.display();
+    if damage.states == 0 {
+        bail!("{damage}; nothing to replay, nothing was written to {out}");
+    }
+    if !args.partial {
+        bail!(
+            "{damage}; nothing was written to {out} (give --partial to replay the {} whole states \
+             before the damage)",
+            damage.states
+        );
+    }
+    Ok(())
+}
+
+/// Says on stderr that the replay is partial: how many states, where the damage is.
+fn warn_partial(args: &ReplayArgs, damage: &replay::Damage, session: &SessionCore) {
+    let (taken, _) = session.counts();
+    let taken = if taken < damage.states as u64 {
+        format!("; the session took {taken} of them")
+    } else {
+        String::new()
+    };
+    eprintln!(
+        "warning: {}: partial replay of a damaged recording: replayed the {} states before the \
+         damage at message {} (states and commands counted together from 0){taken}: {}",
+        args.input.display(),
+        damage.states,
+        damage.message,
+        damage.detail
+    );
+}
+
+/// Whether a replay's failure to read its input, or its input's ending early, may be damage.
+fn may_be_damage(e: &replay::ReplayError) -> bool {
+    matches!(
+        e,
+        replay::ReplayError::Recording(ReadError::Decode { .. })
+            | replay::ReplayError::Unfaithful { .. }
+    )
+}
+
+/// The recording to replay into CSV: the whole of it, what it holds when its server stopped, or
+/// with `--partial` the whole messages before its damage (and the damage).
+fn read_recording(
+    args: &ReplayArgs,
+) -> anyhow::Result<(motion_server::recording::Recording, Option<replay::Damage>)> {
+    let read = motion_server::recording::read(&args.input);
+    match &read {
+        Ok(recording) if recording.complete => return Ok((read?, None)),
+        Ok(_) | Err(ReadError::Decode { .. }) => {}
+        Err(_) => return Ok((read?, None)),
+    }
+    let mut prefix = motion_server::recording::Recording::default();
+    match replay::check_recording(&args.input, Some(&mut prefix))? {
+        replay::Integrity::Damaged(damage) => {
+            refuse_unless_partial(args, &damage)?;
+            Ok((prefix, Some(damage)))
+        }
+        integrity => {
+            let recording = read?;
+            if integrity == replay::Integrity::EndsEarly {
+                eprintln!("{}: {ENDS_EARLY}", args.input.display());
+            }
+            Ok((recording, None))
+        }
+    }
+}
+
 fn replay_mcap(args: &ReplayArgs) -> anyhow::Result<motion_cueing::FidelityReport> {
     let to_mcap = args
         .out
@@ -625,32 +776,44 @@ fn replay_mcap(args: &ReplayArgs) -> anyhow::Result<motion_cueing::FidelityRepor
     }
     let shown = args.input.display();
     let out_shown = args.out.display();
-    let recording = motion_server::recording::read(&args.input)?;
+    let (recording, damage) = read_recording(args)?;
     let setup = replay::RecordedSetup::of(&recording).with_context(|| format!("{shown}"))?;
     let (mut session, _, _) = replay_session(args, &setup)?;
-    if !recording.complete {
-        eprintln!("{shown}: {ENDS_EARLY}");
-    }
     let replayed = replay::replay_recording(&recording, &mut session)
         .with_context(|| format!("replaying {shown}"))?;
-    let mut out = std::io::BufWriter::new(
-        File::create(&args.out).with_context(|| format!("creating {out_shown}"))?,
-    );
+    let mut output = Output::new(&args.out);
+    let mut out = std::io::BufWriter::new(output.file()?);
     let layout = session.csv_layout();
     motion_proto::csv::write_header(&mut out, &layout)?;
     for c in &replayed.answers {
         motion_proto::csv::write_row(&mut out, &layout, c)?;
     }
     std::io::Write::flush(&mut out).with_context(|| format!("writing {out_shown}"))?;
+    drop(out);
+    output.commit()?;
+    if let Some(damage) = &damage {
+        warn_partial(args, damage, &session);
+    }
     Ok(replayed.report)
 }
 
-/// A recording replayed into a recording, streamed: read, stepped and written at once. An output
-/// the replay could not finish is removed.
+/// A recording replayed into a recording, streamed: read, stepped and written at once. A damaged
+/// recording is refused once read, or with `--partial` replayed again up to its damage.
 fn replay_mcap_to_mcap(args: &ReplayArgs) -> anyhow::Result<motion_cueing::FidelityReport> {
     let shown = args.input.display();
     let out_shown = args.out.display();
-    let input = motion_proto::recording::StateReader::open(&args.input)?;
+    let input = match motion_proto::recording::StateReader::open(&args.input) {
+        Ok(input) => input,
+        // Its first state does not decode.
+        Err(e @ ReadError::Decode { .. }) => {
+            if let replay::Integrity::Damaged(damage) = replay::check_recording(&args.input, None)?
+            {
+                refuse_unless_partial(args, &damage)?;
+            }
+            return Err(e.into());
+        }
+        Err(e) => return Err(e.into()),
+    };
     let setup =
         replay::RecordedSetup::of_metadata(input.metadata()).with_context(|| format!("{shown}"))?;
     let (mut session, cueing_toml, platform_toml) = replay_session(args, &setup)?;
@@ -665,18 +828,39 @@ fn replay_mcap_to_mcap(args: &ReplayArgs) -> anyhow::Result<motion_cueing::Fidel
         &platform_toml,
         &args.input.display().to_string(),
     );
-    let out = File::create(&args.out).with_context(|| format!("creating {out_shown}"))?;
-    match replay::replay_to_mcap(input, &mut session, metadata, out) {
-        Ok(replayed) => {
-            if !replayed.input.complete {
+    let mut output = Output::new(&args.out);
+    let replayed = replay::replay_to_mcap(input, &mut session, metadata.clone(), output.file()?);
+    // The reader takes a damaged chunk for the end of a recording whose server stopped: tell
+    // them apart.
+    let suspect = match &replayed {
+        Ok(replayed) => !replayed.input.complete,
+        Err(e) => may_be_damage(e),
+    };
+    let integrity = if suspect {
+        replay::check_recording(&args.input, None)?
+    } else {
+        replay::Integrity::Whole
+    };
+    let damage = match integrity {
+        replay::Integrity::Damaged(damage) => damage,
+        integrity => {
+            let replayed =
+                replayed.with_context(|| format!("replaying {shown} into {out_shown}"))?;
+            output.commit()?;
+            if integrity == replay::Integrity::EndsEarly {
                 eprintln!("{shown}: {ENDS_EARLY}");
             }
-            Ok(replayed.report)
+            return Ok(replayed.report);
         }
-        Err(e) => {
-            // Best effort: the error below is what the user needs to see.
-            let _ = std::fs::remove_file(&args.out);
-            Err(e).with_context(|| format!("replaying {shown} into {out_shown}"))
-        }
-    }
+    };
+    // The output written so far is removed (dropped) unless replayed again up to the damage.
+    refuse_unless_partial(args, &damage)?;
+    let (mut session, _, _) = replay_session(args, &setup)?;
+    let input = motion_proto::recording::StateReader::open(&args.input)?;
+    let replayed =
+        replay::replay_to_mcap_before(input, &damage, &mut session, metadata, output.file()?)
+            .with_context(|| format!("replaying {shown} into {out_shown}"))?;
+    output.commit()?;
+    warn_partial(args, &damage, &session);
+    Ok(replayed.report)
 }

@@ -55,6 +55,63 @@ const STREAM_WINDOW_BYTES: u32 = 8 * 1024;
 /// the streams' windows are ever held, so this is a budget, not memory.
 const CONNECTION_WINDOW_BYTES: u32 = 64 * 1024 * 1024;
 
+/// How often the server checks that its storage can take sessions, for gRPC health (the REST
+/// health resource checks when asked, see [`Registry::storage_health`]).
+const STORAGE_CHECK_INTERVAL: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// Keeps gRPC health of `motion.v1.MotionCueing` to what the storage allows: NOT_SERVING while
+/// sessions cannot be stored (an open would fail), SERVING again once they can. Checks every
+/// [`STORAGE_CHECK_INTERVAL`] and follows every other check (a REST health request). Reports
+/// only while `open` holds true: at shutdown the server says NOT_SERVING for good.
+async fn report_storage(
+    registry: Arc<Registry>,
+    reporter: tonic_health::server::HealthReporter,
+    open: Arc<tokio::sync::Mutex<bool>>,
+) {
+    let mut found = registry.storage_changes();
+    let mut ticker = tokio::time::interval(STORAGE_CHECK_INTERVAL);
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    // Serving was reported at start.
+    let mut serving = true;
+    loop {
+        tokio::select! {
+            _ = ticker.tick() => {
+                let _ = registry.storage_health().await;
+            }
+            changed = found.changed() => {
+                if changed.is_err() {
+                    return;
+                }
+            }
+        }
+        let storage = found.borrow_and_update().clone();
+        if storage.is_ok() == serving {
+            continue;
+        }
+        let open = open.lock().await;
+        if !*open {
+            return;
+        }
+        match &storage {
+            Ok(()) => {
+                tracing::info!(
+                    "storage usable again: sessions can be opened (gRPC health SERVING)"
+                );
+                reporter.set_serving::<MotionCueingServer<Service>>().await;
+            }
+            Err(why) => {
+                tracing::error!(
+                    "storage unusable, sessions cannot be opened (gRPC health NOT_SERVING): {why}"
+                );
+                reporter
+                    .set_not_serving::<MotionCueingServer<Service>>()
+                    .await;
+            }
+        }
+        serving = storage.is_ok();
+    }
+}
+
 /// Serves gRPC on `listener` (and Zenoh with `zenoh`, unless `None`) with data in `data_dir`
 /// until `shutdown` resolves; no REST API, no token.
 pub async fn run(
@@ -68,6 +125,7 @@ pub async fn run(
         http: None,
         zenoh,
         auth_token: None,
+        max_sessions: crate::sessions::MAX_SESSIONS,
         allowed_hosts: Vec::new(),
         tls: None,
     };
@@ -84,6 +142,9 @@ pub struct Options {
     pub zenoh: Option<zenoh::Config>,
     /// The token the REST API and the gRPC service require, if any.
     pub auth_token: Option<AuthToken>,
+    /// Sessions running at most (1 to [`crate::sessions::MAX_SESSIONS_LIMIT`]); more are
+    /// refused with `RESOURCE_EXHAUSTED`.
+    pub max_sessions: usize,
     /// Host names the REST API answers besides the loopback names and its own address
     /// ([`crate::http::host`]).
     pub allowed_hosts: Vec<String>,
@@ -102,6 +163,7 @@ pub async fn run_with(
         http,
         zenoh,
         auth_token,
+        max_sessions,
         allowed_hosts,
         tls,
     } = options;
@@ -132,7 +194,7 @@ pub async fn run_with(
     for id in recovered {
         tracing::warn!(session = %id, "closed as aborted: it was left open when the server last stopped");
     }
-    let registry = Arc::new(Registry::new(store.clone(), data_dir));
+    let registry = Arc::new(Registry::new(store.clone(), data_dir).with_max_sessions(max_sessions));
     // Zenoh's `tls/` endpoints take the same certificate.
     let zenoh = match (zenoh, &tls) {
         (Some(mut config), Some(tls)) => {
@@ -193,6 +255,13 @@ pub async fn run_with(
     health_reporter
         .set_serving::<MotionCueingServer<Service>>()
         .await;
+    let health_open = Arc::new(tokio::sync::Mutex::new(true));
+    let storage_health = tokio::spawn(report_storage(
+        Arc::clone(&registry),
+        health_reporter.clone(),
+        Arc::clone(&health_open),
+    ));
+    let health_closing = Arc::clone(&health_open);
     let address = listener
         .local_addr()
         .map(|a| a.to_string())
@@ -239,6 +308,8 @@ pub async fn run_with(
         .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
             shutdown.await;
             tracing::info!("shutting down: parking every session");
+            // No storage check reports SERVING after this.
+            *health_closing.lock().await = false;
             health_reporter
                 .set_not_serving::<MotionCueingServer<Service>>()
                 .await;
@@ -248,6 +319,8 @@ pub async fn run_with(
     // Again, in case serving failed before the shutdown: no session outlives the server, and
     // every one has ended before Zenoh goes and the database closes.
     after.park_all().await;
+    *health_open.lock().await = false;
+    storage_health.abort();
     let _ = http_stop.send(true);
     if let Some(rest) = rest {
         match rest.await {

@@ -354,6 +354,13 @@ fn serve_names_a_bad_zenoh_endpoint_a_taken_port_and_conflicting_flags() {
     let o = serve(&["--no-zenoh", "--zenoh-connect", "tcp/127.0.0.1:7447"]);
     assert!(!o.status.success());
     assert!(stderr(&o).contains("cannot be used with"), "{}", stderr(&o));
+    let o = serve(&["--no-zenoh", "--max-sessions", "0"]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("--max-sessions 0 is outside 1..=4096"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]
@@ -796,4 +803,333 @@ fn compare_puts_the_recorded_washout_and_others_side_by_side() {
     }
     let o = motion_server(&["compare", "--input", &recording]);
     assert!(!o.status.success(), "a washout to compare with is required");
+}
+
+/// `recorded`'s messages written again as a live session writes them, its chunks closed every
+/// hundred states (as a server closes them every second), each state's bytes as `encode` gives
+/// them.
+fn rechunked(
+    recorded: &motion_server::recording::Recording,
+    encode: impl Fn(usize, &motion_proto::v1::VehicleState) -> Vec<u8>,
+) -> Vec<u8> {
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    let mut writer =
+        RecordingWriter::new(&mut bytes, recorded.metadata["session"].clone()).expect("writer");
+    let mut commands = recorded.commands.iter();
+    for (i, state) in recorded.states.iter().enumerate() {
+        let ns = i as u64 * 5_000_000;
+        writer
+            .encoded_state(ns, state.time_s, &encode(i, state))
+            .expect("state");
+        writer
+            .command(ns, commands.next().expect("an answer"))
+            .expect("command");
+        if i % 100 == 99 {
+            writer.flush().expect("flushed");
+        }
+    }
+    for parking in commands {
+        writer.command(0, parking).expect("command");
+    }
+    writer.finish().expect("finished");
+    bytes.into_inner()
+}
+
+/// The chunks of a finished recording: (start, length) in the file, in order.
+fn chunks(bytes: &[u8]) -> Vec<(usize, usize)> {
+    let summary = mcap::Summary::read(bytes)
+        .expect("a summary")
+        .expect("a summary");
+    summary
+        .chunk_indexes
+        .iter()
+        .map(|c| (c.chunk_start_offset as usize, c.chunk_length as usize))
+        .collect()
+}
+
+/// The commands as CSV rows after the hexapod's header.
+fn csv_of(commands: &[motion_client::v1::PlatformCommand]) -> Vec<u8> {
+    let mut csv = Vec::new();
+    let layout = motion_proto::csv::Layout::HEXAPOD;
+    motion_proto::csv::write_header(&mut csv, &layout).expect("writes");
+    for c in commands {
+        motion_proto::csv::write_row(&mut csv, &layout, c).expect("writes");
+    }
+    csv
+}
+
+/// Files in `dir` whose name starts with a dot (a replay's output under its temporary name).
+fn hidden_files(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .expect("lists")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .filter(|name| name.starts_with('.'))
+        .collect()
+}
+
+/// Replays a damaged recording into CSV and into MCAP: each refused with the damage named and
+/// nothing written (an earlier output of that name left as it was), then with `--partial`
+/// replayed up to the damage, said so on stderr, each output holding exactly the `whole` states
+/// before it. The damage is at `message` (states and commands counted from 0), the reader's or
+/// decoder's error starting with `detail`. Returns the MCAP output.
+fn damaged_replays(
+    dir: &TempDir,
+    name: &str,
+    bytes: &[u8],
+    (message, whole, detail): (usize, usize, &str),
+    answers: &[motion_client::v1::PlatformCommand],
+) -> motion_server::recording::Recording {
+    let input = dir.path(&format!("{name}.mcap"));
+    std::fs::write(&input, bytes).expect("writes");
+    let csv = dir.path(&format!("{name}.csv"));
+    let mcap = dir.path(&format!("{name}-replayed.mcap"));
+    for out in [&csv, &mcap] {
+        std::fs::write(out, "an earlier output\n").expect("writes");
+        let o = motion_server(&["replay", "--input", &input, "--out", out]);
+        assert!(!o.status.success(), "{out}: {}", stderr(&o));
+        let err = stderr(&o);
+        assert!(
+            err.contains(&format!(
+                "{name}.mcap: damaged at message {message} of the recording (states and commands \
+                 counted together from 0; {whole} whole states come before it): {detail}"
+            )) && err.contains(&format!(
+                "; nothing was written to {out} (give --partial to replay the {whole} whole \
+                 states before the damage)"
+            )),
+            "{out}: {err}"
+        );
+        assert_eq!(
+            std::fs::read_to_string(out).expect("reads"),
+            "an earlier output\n",
+            "{out}: untouched"
+        );
+        assert!(
+            hidden_files(&dir.0).is_empty(),
+            "{:?}",
+            hidden_files(&dir.0)
+        );
+        std::fs::remove_file(out).expect("removes");
+        let o = motion_server(&["replay", "--input", &input, "--out", out]);
+        assert!(!o.status.success(), "{out}: {}", stderr(&o));
+        assert!(!Path::new(out).exists(), "{out}: no output is left behind");
+        assert!(
+            hidden_files(&dir.0).is_empty(),
+            "{:?}",
+            hidden_files(&dir.0)
+        );
+
+        let o = motion_server(&["replay", "--input", &input, "--out", out, "--partial"]);
+        assert!(o.status.success(), "{out}: {}", stderr(&o));
+        let warning = stderr(&o)
+            .lines()
+            .find(|l| l.starts_with("warning: "))
+            .map(str::to_owned)
+            .unwrap_or_default();
+        assert!(
+            warning.contains(&format!(
+                "{name}.mcap: partial replay of a damaged recording: replayed the {whole} states \
+                 before the damage at message {message} (states and commands counted together \
+                 from 0): {detail}"
+            )),
+            "{out}: {}",
+            stderr(&o)
+        );
+        assert!(
+            hidden_files(&dir.0).is_empty(),
+            "{:?}",
+            hidden_files(&dir.0)
+        );
+    }
+    assert!(
+        std::fs::read(&csv).expect("written") == csv_of(&answers[..whole]),
+        "the CSV holds the answers to the {whole} states before the damage"
+    );
+    let replayed = motion_server::recording::read(Path::new(&mcap)).expect("a recording");
+    assert!(replayed.complete);
+    assert_eq!(replayed.states.len(), whole);
+    assert!(
+        replayed.metadata["summary"]["partial"].starts_with(&format!(
+            "partial: the input is damaged; this replays its {whole} states"
+        )),
+        "{:?}",
+        replayed.metadata["summary"]
+    );
+    replayed
+}
+
+#[test]
+fn a_damaged_recording_is_refused_unless_replayed_partially() {
+    let dir = TempDir::new("cli-replay-damaged");
+    let (recording, answers) =
+        record_live_session(&dir.0.join("data"), &maneuver("b747_turbulence.csv"), 800);
+    let recorded = motion_server::recording::read(&recording).expect("reads");
+    let bytes = rechunked(&recorded, |_, state| prost::Message::encode_to_vec(state));
+    let chunks = chunks(&bytes);
+    // The schemas and channels, eight of a hundred states and their answers, the parking.
+    assert_eq!(chunks.len(), 10, "{chunks:?}");
+    // Chunk 5 holds states 400 to 499, and before it come 400 states and their 400 answers.
+    let (start, len) = chunks[5];
+    let streamed_before = {
+        let mut reader = motion_proto::recording::StateReader::from_bytes(&bytes[..start], "cut")
+            .expect("opens");
+        let mut batch = motion_proto::recording::StateBatch::default();
+        reader.read_states(&mut batch, usize::MAX).expect("reads")
+    };
+    assert_eq!(streamed_before, 400);
+
+    // Bytes overwritten in the middle of the chunk.
+    let mut overwritten = bytes.clone();
+    for b in &mut overwritten[start + len / 2..start + len / 2 + 16] {
+        *b ^= 0x5a;
+    }
+    let detail = format!("the chunk at byte {start}, which holds it, does not read: ");
+    let damage = (800, 400, detail.as_str());
+    let replayed = damaged_replays(&dir, "overwritten", &overwritten, damage, &answers);
+    assert!(replayed.states == recorded.states[..400]);
+    // As the recording cut right before the damaged chunk replays (which ends early).
+    let cut = dir.path("cut.mcap");
+    std::fs::write(&cut, &bytes[..start]).expect("writes");
+    let cut_replayed = dir.path("cut-replayed.mcap");
+    let o = motion_server(&["replay", "--input", &cut, "--out", &cut_replayed]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stderr(&o).contains("cut.mcap: the recording ends early"));
+    let cut_replayed = motion_server::recording::read(Path::new(&cut_replayed)).expect("reads");
+    assert!(replayed.states == cut_replayed.states);
+    assert!(replayed.commands == cut_replayed.commands);
+
+    // A chunk cut short in the middle of the file: the rest of the file follows it.
+    let cut_short = [&bytes[..start + len / 2], &bytes[start + len / 2 + 500..]].concat();
+    damaged_replays(&dir, "cut-short", &cut_short, damage, &answers);
+
+    // The damage is named: what the reader says of the chunk.
+    let o = motion_server(&[
+        "replay",
+        "--input",
+        &dir.path("overwritten.mcap"),
+        "--out",
+        &dir.path("o.csv"),
+    ]);
+    let err = stderr(&o);
+    assert!(
+        err.contains("Chunk CRC failed") || err.contains("decompression"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_state_that_does_not_decode_is_damage_and_a_killed_writer_is_not() {
+    let dir = TempDir::new("cli-replay-undecodable");
+    let (recording, answers) =
+        record_live_session(&dir.0.join("data"), &maneuver("b747_turbulence.csv"), 800);
+    let recorded = motion_server::recording::read(&recording).expect("reads");
+    // State 450 is no protobuf message: message 900, after 450 states and their answers.
+    let bytes = rechunked(&recorded, |i, state| {
+        if i == 450 {
+            vec![0xff, 0xff, 0xff]
+        } else {
+            prost::Message::encode_to_vec(state)
+        }
+    });
+    let (start, _) = chunks(&bytes)[5];
+    let detail = format!(
+        "the chunk at byte {start} holds it, and it does not decode as a state (state 450 on \
+         /vehicle_state): "
+    );
+    let replayed = damaged_replays(&dir, "undecodable", &bytes, (900, 450, &detail), &answers);
+    assert!(replayed.states == recorded.states[..450]);
+    // Damaged at its first state: nothing to replay, --partial or not.
+    let first = dir.path("first.mcap");
+    std::fs::write(
+        &first,
+        rechunked(&recorded, |i, state| {
+            if i == 0 {
+                vec![0xff, 0xff, 0xff]
+            } else {
+                prost::Message::encode_to_vec(state)
+            }
+        }),
+    )
+    .expect("writes");
+    for out in ["first.csv", "first-replayed.mcap"] {
+        for partial in [false, true] {
+            let out = dir.path(out);
+            let mut args = vec!["replay", "--input", &first, "--out", &out];
+            if partial {
+                args.push("--partial");
+            }
+            let o = motion_server(&args);
+            assert!(!o.status.success());
+            assert!(
+                stderr(&o).contains(
+                    "first.mcap: damaged at message 0 of the recording (states and commands \
+                     counted together from 0; 0 whole states come before it)"
+                ) && stderr(&o).contains("nothing to replay, nothing was written to"),
+                "{}",
+                stderr(&o)
+            );
+            assert!(!Path::new(&out).exists());
+        }
+    }
+
+    // A writer killed after 650 states (its last chunks flushed at 600): no damage, with or
+    // without --partial; replayed as far as it goes, and said so.
+    let mut killed = std::io::Cursor::new(Vec::new());
+    let mut writer =
+        RecordingWriter::new(&mut killed, recorded.metadata["session"].clone()).expect("writer");
+    for (i, (state, command)) in recorded.states.iter().zip(&recorded.commands).enumerate() {
+        if i == 650 {
+            break;
+        }
+        writer.state(i as u64, state).expect("state");
+        writer.command(i as u64, command).expect("command");
+        if i % 100 == 99 {
+            writer.flush().expect("flushed");
+        }
+    }
+    let _ = writer.abandon();
+    let killed_path = dir.path("killed.mcap");
+    std::fs::write(&killed_path, killed.into_inner()).expect("writes");
+    let held = motion_server::recording::read(Path::new(&killed_path)).expect("reads");
+    assert!(!held.complete && held.states.len() >= 600);
+    for out in ["killed.csv", "killed-replayed.mcap"] {
+        for partial in [false, true] {
+            let out = dir.path(out);
+            let mut args = vec!["replay", "--input", &killed_path, "--out", &out];
+            if partial {
+                args.push("--partial");
+            }
+            let o = motion_server(&args);
+            assert!(o.status.success(), "{}", stderr(&o));
+            assert!(
+                stderr(&o).contains("killed.mcap: the recording ends early")
+                    && !stderr(&o).contains("warning"),
+                "{}",
+                stderr(&o)
+            );
+            if out.ends_with(".csv") {
+                assert!(
+                    std::fs::read(&out).expect("written") == csv_of(&answers[..held.states.len()])
+                );
+            } else {
+                let replayed = motion_server::recording::read(Path::new(&out)).expect("reads");
+                assert!(replayed.states == held.states);
+                assert!(!replayed.metadata["summary"].contains_key("partial"));
+            }
+        }
+    }
+    // --partial is for recordings.
+    let o = motion_server(&[
+        "replay",
+        "--input",
+        &maneuver("b747_turbulence.csv"),
+        "--out",
+        &dir.path("o.csv"),
+        "--partial",
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("--partial replays a damaged recording"),
+        "{}",
+        stderr(&o)
+    );
 }

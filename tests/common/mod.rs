@@ -188,6 +188,7 @@ impl TestServer {
             zenoh: config,
             auth_token: token
                 .map(|t| motion_server::auth::AuthToken::new(t).expect("a valid token")),
+            max_sessions: motion_server::sessions::MAX_SESSIONS,
             allowed_hosts: Vec::new(),
             tls: tls.as_ref().map(|(files, _)| files.clone()),
         };

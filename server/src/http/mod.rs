@@ -15,11 +15,11 @@ pub mod sessions;
 
 use std::sync::Arc;
 
-use axum::Router;
 use axum::extract::{Request, State};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
+use axum::{Json, Router};
 use utoipa::OpenApi as _;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
@@ -68,6 +68,64 @@ async fn openapi_json(
         .into_response())
 }
 
+/// The server's health.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct Health {
+    /// `ok` while the server serves and can open sessions; `degraded` while its storage cannot
+    /// take them (see `storage`).
+    pub status: String,
+    /// The server's version.
+    pub version: String,
+    /// Sessions running now.
+    pub sessions_running: usize,
+    /// Messages on sessions' Zenoh keys refused since start because they were not from the
+    /// sessions' clients (wildcard keys, no or a wrong proof, a proof seen before).
+    pub refused_foreign: u64,
+    /// Whether sessions can be stored: a file can be created in the recordings directory and
+    /// the database answers (checked at most once a second).
+    pub storage: StorageHealth,
+}
+
+/// Whether sessions can be stored.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct StorageHealth {
+    /// Sessions can be stored and recorded.
+    pub ok: bool,
+    /// Why not, when not.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+/// Marks the health document, which answers 503 as itself rather than as a problem.
+#[derive(Debug, Clone, Copy)]
+struct HealthDocument;
+
+/// Whether the server serves and can open sessions (open without a token, for probes): 200,
+/// or 503 while its storage cannot take sessions.
+#[utoipa::path(get, path = "/health", operation_id = "showHealth", tag = "server",
+    responses((status = 200, body = Health),
+        (status = 503, description = "The storage cannot take sessions: opening one fails", body = Health)))]
+async fn health(State(registry): State<Arc<Registry>>) -> Response {
+    let storage = registry.storage_health().await;
+    let (code, status) = match storage {
+        Ok(()) => (StatusCode::OK, "ok"),
+        Err(_) => (StatusCode::SERVICE_UNAVAILABLE, "degraded"),
+    };
+    let body = Health {
+        status: status.into(),
+        version: env!("CARGO_PKG_VERSION").into(),
+        sessions_running: registry.running(),
+        refused_foreign: registry.foreign().count(),
+        storage: StorageHealth {
+            ok: storage.is_ok(),
+            error: storage.err(),
+        },
+    };
+    let mut response = (code, Json(body)).into_response();
+    response.extensions_mut().insert(HealthDocument);
+    response
+}
+
 /// The API's routes and their OpenAPI document.
 pub fn api(registry: Arc<Registry>) -> (Router, utoipa::openapi::OpenApi) {
     let v1 = OpenApiRouter::new()
@@ -79,7 +137,7 @@ pub fn api(registry: Arc<Registry>) -> (Router, utoipa::openapi::OpenApi) {
         .routes(routes!(sessions::compare))
         .routes(routes!(presets::list))
         .routes(routes!(presets::show))
-        .routes(routes!(presets::health))
+        .routes(routes!(health))
         .routes(routes!(
             campaigns::create_campaign,
             campaigns::list_campaigns
@@ -199,7 +257,8 @@ async fn as_problem(response: Response) -> Response {
         .headers()
         .get(header::CONTENT_TYPE)
         .is_some_and(|c| c.as_bytes() == problem::PROBLEM_JSON.as_bytes());
-    if !(status.is_client_error() || status.is_server_error()) || is_problem {
+    let is_health = response.extensions().get::<HealthDocument>().is_some();
+    if !(status.is_client_error() || status.is_server_error()) || is_problem || is_health {
         return response;
     }
     let (parts, body) = response.into_parts();

@@ -1,15 +1,11 @@
-//! `/api/v1/presets…` (the washouts and platforms a session can name) and `/api/v1/health`.
-
-use std::sync::Arc;
+//! `/api/v1/presets…`: the washouts and platforms a session can name.
 
 use axum::Json;
-use axum::extract::State;
 use motion_cueing::presets::{self, PresetKind};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::problem::{ApiPath, Problem};
-use crate::sessions::Registry;
 
 /// A preset in the list.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -73,29 +69,4 @@ pub async fn show(
         preset: json(preset),
         toml: preset.toml.to_owned(),
     }))
-}
-
-/// The server's health.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
-pub struct Health {
-    /// `ok` while the server serves.
-    pub status: String,
-    /// The server's version.
-    pub version: String,
-    /// Sessions running now.
-    pub sessions_running: usize,
-    /// Messages on sessions' Zenoh keys refused since start because they were not from the
-    /// sessions' clients (wildcard keys, no or a wrong proof, a proof seen before).
-    pub refused_foreign: u64,
-}
-
-/// Whether the server serves (open without a token, for probes).
-#[utoipa::path(get, path = "/health", operation_id = "showHealth", tag = "server", responses((status = 200, body = Health)))]
-pub async fn health(State(registry): State<Arc<Registry>>) -> Json<Health> {
-    Json(Health {
-        status: "ok".into(),
-        version: env!("CARGO_PKG_VERSION").into(),
-        sessions_running: registry.running(),
-        refused_foreign: registry.foreign().count(),
-    })
 }

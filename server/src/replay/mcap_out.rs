@@ -30,8 +30,8 @@ use motion_proto::recording::{
 };
 use motion_proto::v1 as pb;
 
-use super::ReplayError;
 use super::recording::{answer, check_answers, park};
+use super::{Damage, ReplayError};
 use crate::session::{SessionCore, SessionParams};
 
 /// Bytes written to the output at a time: about a chunk.
@@ -166,21 +166,42 @@ fn write_batch<W: Write + Seek>(
     Ok(())
 }
 
-/// Reads `input`'s states in batches, hands them to the engine; returns the input's tail, or
-/// `None` when the engine stopped taking batches (the writer failed and says why).
+/// Reads `input`'s states in batches (up to the `damage`, when given), hands them to the engine;
+/// returns the input's tail (up to the damage: what it counts before it), or `None` when the
+/// engine stopped taking batches (the writer failed and says why).
 fn read_stage<R: Read>(
     mut input: StateReader<R>,
+    damage: Option<&Damage>,
     to_engine: SyncSender<StateBatch>,
     returned: Receiver<StateBatch>,
 ) -> Result<Option<Tail>, ReadError> {
+    let mut read = 0;
     loop {
         let mut states = returned
             .try_recv()
             .unwrap_or_else(|_| StateBatch::with_capacity(BATCH));
         states.clear();
-        if input.read_states(&mut states, BATCH)? == 0 {
-            return input.finish().map(Some);
+        let max = damage.map_or(BATCH, |d| BATCH.min(d.states - read));
+        let n = if max == 0 {
+            0
+        } else {
+            input.read_states(&mut states, max)?
+        };
+        if n == 0 {
+            return match damage {
+                None => input.finish().map(Some),
+                // Never read the damaged part: the reader would stop there, or take what it
+                // holds before its chunk's CRC is checked.
+                Some(d) => Ok(Some(Tail {
+                    metadata: input.metadata().clone(),
+                    complete: false,
+                    states: read,
+                    commands: d.commands,
+                    answers: d.answers,
+                })),
+            };
         }
+        read += n;
         if to_engine.send(states).is_err() {
             return Ok(None);
         }
@@ -247,6 +268,7 @@ fn engine_stage(
 /// order, so the file is the one a single thread would write. Returns the input's tail.
 fn read_step_and_write<R: Read + Send, W: Write + Seek>(
     input: StateReader<R>,
+    damage: Option<&Damage>,
     session: &mut SessionCore,
     writer: &mut RecordingWriter<W>,
 ) -> Result<Tail, ReplayError> {
@@ -263,7 +285,9 @@ fn read_step_and_write<R: Read + Send, W: Write + Seek>(
         };
         let reader = std::thread::Builder::new()
             .name("replay-read".into())
-            .spawn_scoped(scope, move || read_stage(input, to_engine, states_returned))
+            .spawn_scoped(scope, move || {
+                read_stage(input, damage, to_engine, states_returned)
+            })
             .map_err(started)?;
         std::thread::Builder::new()
             .name("replay-engine".into())
@@ -314,11 +338,40 @@ fn read_step_and_write<R: Read + Send, W: Write + Seek>(
 /// does not hold ([`check_faithful`](super::check_faithful)) or stops decoding is refused once
 /// read: the output is then left without its summary and footer (as it is when the output fails
 /// or a stage panics), and should be removed. Commands are read only as far as their phase (see
-/// [`StateReader`]), so a recording whose commands are damaged beyond it still replays. The
-/// output's chunks are not compressed (see [`RecordingWriter::with_compression`]): a replay's
-/// output is written twice as fast for files about a quarter larger.
+/// [`StateReader`]), so a recording whose commands are damaged beyond it still replays. A
+/// recording damaged part-way in a way the reader takes for the end of one whose writer did not
+/// finish (a chunk that fails its CRC) replays as far as the reader goes, with
+/// [`Tail::complete`] false: tell the two apart with
+/// [`check_recording`](super::check_recording), and replay a damaged one up to its damage with
+/// [`replay_to_mcap_before`]. The output's chunks are not compressed (see
+/// [`RecordingWriter::with_compression`]): a replay's output is written twice as fast for files
+/// about a quarter larger.
 pub fn replay_to_mcap<R: Read + Send, W: Write + Seek>(
     input: StateReader<R>,
+    session: &mut SessionCore,
+    session_metadata: BTreeMap<String, String>,
+    out: W,
+) -> Result<McapReplay, ReplayError> {
+    replay_up_to(input, None, session, session_metadata, out)
+}
+
+/// As [`replay_to_mcap`], of the states of a damaged recording before its `damage` (as
+/// [`check_recording`](super::check_recording) found it in the file `input` reads): the damaged
+/// part is never read. The output's `summary` says it is partial (key `partial`,
+/// [`Damage::partial_note`]); the input's [`Tail`] counts what comes before the damage.
+pub fn replay_to_mcap_before<R: Read + Send, W: Write + Seek>(
+    input: StateReader<R>,
+    damage: &Damage,
+    session: &mut SessionCore,
+    session_metadata: BTreeMap<String, String>,
+    out: W,
+) -> Result<McapReplay, ReplayError> {
+    replay_up_to(input, Some(damage), session, session_metadata, out)
+}
+
+fn replay_up_to<R: Read + Send, W: Write + Seek>(
+    input: StateReader<R>,
+    damage: Option<&Damage>,
     session: &mut SessionCore,
     session_metadata: BTreeMap<String, String>,
     mut out: W,
@@ -332,7 +385,7 @@ pub fn replay_to_mcap<R: Read + Send, W: Write + Seek>(
     // A stage that panics must not leave a file that passes for a whole recording either (a
     // dropped writer finishes its file): abandon it, then let the panic go on.
     let read = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        read_step_and_write(input, session, &mut writer)
+        read_step_and_write(input, damage, session, &mut writer)
     }));
     let read = match read {
         Ok(read) => read.and_then(|tail| check_answers(tail.answers, tail.states).map(|()| tail)),
@@ -349,8 +402,12 @@ pub fn replay_to_mcap<R: Read + Send, W: Write + Seek>(
         }
     };
     let report = session.report();
+    let mut summary = summary(session, &report);
+    if let Some(damage) = damage {
+        summary.insert("partial".to_owned(), damage.partial_note());
+    }
     writer
-        .metadata(SUMMARY_METADATA, summary(session, &report))
+        .metadata(SUMMARY_METADATA, summary)
         .map_err(mcap_error)?;
     writer.finish().map_err(mcap_error)?;
     buffered.flush().map_err(ReplayError::Output)?;

@@ -8,6 +8,11 @@
 //! naming the line and column; a refused row does not: it is answered with the held command
 //! (`rejected = 1`), counted, and handed to the caller's `on_refused` so it can be reported.
 //! A replay ends with the last row: it neither waits for a watchdog nor parks.
+//!
+//! A recording that stops reading part-way is told apart by [`check_recording`]: one whose
+//! writer did not finish replays what it holds, a damaged one (a chunk that fails its CRC, a
+//! message that does not decode) is refused unless replayed up to its [`Damage`]
+//! ([`replay_to_mcap_before`], or the prefix [`check_recording`] gives).
 
 use std::io::{Read, Write};
 
@@ -17,10 +22,14 @@ use motion_proto::csv::{self, CsvError, CsvStates};
 use crate::session::SessionCore;
 use crate::wire::{command_to_wire, sample_from_wire};
 
+mod damage;
 mod mcap_out;
 mod recording;
 
-pub use mcap_out::{END_REASON, McapReplay, replay_metadata, replay_to_mcap};
+pub use damage::{Damage, Integrity, check_recording};
+pub use mcap_out::{
+    END_REASON, McapReplay, replay_metadata, replay_to_mcap, replay_to_mcap_before,
+};
 pub use recording::{
     CompareError, RecordedSetup, Replayed, Replayer, Step, check_faithful, compare,
     replay_recording,

@@ -14,5 +14,5 @@ pub mod task;
 
 pub use error::{ErrorKind, ServiceError};
 pub use owner::{Foreign, Owner};
-pub use registry::{IDLE_OPEN_TIMEOUT, Registry};
+pub use registry::{IDLE_OPEN_TIMEOUT, MAX_SESSIONS, MAX_SESSIONS_LIMIT, Registry};
 pub use task::{CommandSink, FirstState, Inbound, StateSource, end_status};

@@ -20,11 +20,20 @@ use crate::wire::phase_to_wire;
 /// Most sessions a server runs at once.
 pub const MAX_SESSIONS: usize = 64;
 
+/// The most sessions `--max-sessions` may allow.
+pub const MAX_SESSIONS_LIMIT: usize = 4096;
+
 /// A session opened but not streamed within this time is closed.
 pub const IDLE_OPEN_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(60);
 
 /// Recordings live here, under the data directory.
 pub const RECORDINGS_DIR: &str = "recordings";
+
+/// A storage check's finding is reused this long: health requests do not each touch the disk.
+pub const STORAGE_CHECK_TTL: std::time::Duration = std::time::Duration::from_secs(1);
+
+/// Longest a storage check may take: storage that answers no sooner counts as unusable.
+pub const STORAGE_CHECK_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(2);
 
 /// What a session is made of until its stream starts.
 struct Ready {
@@ -101,13 +110,21 @@ pub struct Registry {
     store: Store,
     data_dir: PathBuf,
     sessions: std::sync::Mutex<HashMap<String, Arc<Slot>>>,
-    /// Opens in progress, counted against [`MAX_SESSIONS`].
+    /// Opens in progress, counted against `max_sessions`.
     opening: AtomicUsize,
+    /// Sessions running at most ([`MAX_SESSIONS`] unless [`Registry::with_max_sessions`]).
+    max_sessions: usize,
     shutting_down: AtomicBool,
     /// Fires at shutdown: the streams of ended sessions still being read to their end stop.
     stopping: tokio_util::sync::CancellationToken,
     /// Messages on sessions' keys from someone other than their clients.
     foreign: Foreign,
+    /// What the last storage check found: `Err` with why sessions cannot be stored.
+    storage: watch::Sender<Result<(), String>>,
+    /// When storage was last checked; held while a check runs, so checks never pile up.
+    storage_checked: tokio::sync::Mutex<Option<std::time::Instant>>,
+    /// A check's file operations still running (on a disk that hangs, they may never return).
+    disk_check_running: Arc<AtomicBool>,
 }
 
 /// No session `id` (quoted by a prefix: an id comes from outside).
@@ -142,10 +159,20 @@ impl Registry {
             data_dir: data_dir.to_owned(),
             sessions: std::sync::Mutex::new(HashMap::new()),
             opening: AtomicUsize::new(0),
+            max_sessions: MAX_SESSIONS,
             shutting_down: AtomicBool::new(false),
             stopping: tokio_util::sync::CancellationToken::new(),
             foreign: Foreign::default(),
+            storage: watch::channel(Ok(())).0,
+            storage_checked: tokio::sync::Mutex::new(None),
+            disk_check_running: Arc::new(AtomicBool::new(false)),
         }
+    }
+
+    /// The registry with at most `max` sessions running (from 1 to [`MAX_SESSIONS_LIMIT`]).
+    pub fn with_max_sessions(mut self, max: usize) -> Self {
+        self.max_sessions = max.clamp(1, MAX_SESSIONS_LIMIT);
+        self
     }
 
     /// The session database.
@@ -165,6 +192,94 @@ impl Registry {
 
     fn slot(&self, id: &str) -> Option<Arc<Slot>> {
         self.sessions.lock().ok().and_then(|s| s.get(id).cloned())
+    }
+
+    /// Every running session's live phase, states received and states refused, by id — what
+    /// [`Registry::info`] shows of each, read from the counters their tasks publish (never
+    /// waiting on a session).
+    pub fn live_counts(&self) -> HashMap<String, (Phase, u64, u64)> {
+        self.sessions.lock().map_or_else(
+            |_| HashMap::new(),
+            |sessions| {
+                sessions
+                    .iter()
+                    .map(|(id, slot)| {
+                        let counts = (
+                            slot.live.phase(),
+                            slot.live.samples.load(Ordering::Relaxed),
+                            slot.live.rejected.load(Ordering::Relaxed),
+                        );
+                        (id.clone(), counts)
+                    })
+                    .collect()
+            },
+        )
+    }
+
+    /// Whether new sessions can be stored: `Err` with why not. Checks (see
+    /// [`Registry::check_storage`]) at most once per [`STORAGE_CHECK_TTL`]; callers meanwhile
+    /// get the last finding, and callers during a check wait for it (at most
+    /// [`STORAGE_CHECK_TIMEOUT`]).
+    pub async fn storage_health(&self) -> Result<(), String> {
+        let mut checked = self.storage_checked.lock().await;
+        if let Some(at) = *checked
+            && at.elapsed() < STORAGE_CHECK_TTL
+        {
+            return self.storage.borrow().clone();
+        }
+        let found = match tokio::time::timeout(STORAGE_CHECK_TIMEOUT, self.check_storage()).await {
+            Ok(found) => found,
+            Err(_) => Err(format!(
+                "the storage in {} did not answer within {} s",
+                self.data_dir.display(),
+                STORAGE_CHECK_TIMEOUT.as_secs_f64()
+            )),
+        };
+        *checked = Some(std::time::Instant::now());
+        self.storage.send_if_modified(|last| {
+            let changed = *last != found;
+            if changed {
+                last.clone_from(&found);
+            }
+            changed
+        });
+        found
+    }
+
+    /// What [`Registry::storage_health`] finds, as it changes.
+    pub fn storage_changes(&self) -> watch::Receiver<Result<(), String>> {
+        self.storage.subscribe()
+    }
+
+    /// What opening a session needs of the storage: a file can be created (and removed) in the
+    /// recordings directory, as a recording is, and the database answers.
+    async fn check_storage(&self) -> Result<(), String> {
+        let dir = self.data_dir.join(RECORDINGS_DIR);
+        if self.disk_check_running.swap(true, Ordering::SeqCst) {
+            return Err(format!(
+                "creating a file in {} has not returned since the last check",
+                dir.display()
+            ));
+        }
+        let running = Arc::clone(&self.disk_check_running);
+        // Off the runtime's workers: a slow disk holds a blocking thread, not a worker.
+        tokio::task::spawn_blocking(move || {
+            let written = write_and_remove_a_file(&dir);
+            running.store(false, Ordering::SeqCst);
+            written
+        })
+        .await
+        .map_err(|e| format!("checking the recordings directory: {e}"))??;
+        sqlx::query("SELECT 1 FROM sessions LIMIT 1")
+            .fetch_optional(self.store.pool())
+            .await
+            .map_err(|e| {
+                format!(
+                    "database {}: {e}",
+                    self.data_dir.join(crate::storage::DATABASE_FILE).display()
+                )
+            })?;
+        Ok(())
     }
 
     /// Messages on sessions' keys that were not from their clients, refused server-wide.
@@ -209,10 +324,13 @@ impl Registry {
             if self.shutting_down.load(Ordering::SeqCst) {
                 return Err(ServiceError::unavailable("the server is shutting down"));
             }
-            if sessions.len() + self.opening.load(Ordering::SeqCst) >= MAX_SESSIONS {
+            if sessions.len() + self.opening.load(Ordering::SeqCst) >= self.max_sessions {
                 return Err(ServiceError::new(
                     ErrorKind::ResourceExhausted,
-                    format!("{MAX_SESSIONS} sessions are running, the most this server runs"),
+                    format!(
+                        "{} sessions are running, the most this server runs (--max-sessions)",
+                        self.max_sessions
+                    ),
                 ));
             }
             self.opening.fetch_add(1, Ordering::SeqCst);
@@ -253,10 +371,11 @@ impl Registry {
                 let dir = self.data_dir.join(RECORDINGS_DIR);
                 let file = self.data_dir.join(relative);
                 let metadata = session_metadata(&id, &created_at, &r);
+                let rate_hz = r.params.nominal_rate_hz;
                 let created = tokio::task::spawn_blocking(move || {
                     std::fs::create_dir_all(&dir)
                         .map_err(|e| format!("creating {}: {e}", dir.display()))?;
-                    Recorder::create(&file, metadata).map_err(|e| e.to_string())
+                    Recorder::create(&file, metadata, rate_hz).map_err(|e| e.to_string())
                 })
                 .await
                 .map_err(|e| ServiceError::internal("recording", e))?;
@@ -614,6 +733,16 @@ impl Registry {
         };
         self.conclude(slot, end).await;
     }
+}
+
+/// Creates `dir` if needed (as opening a recorded session does), then creates, writes and removes
+/// a small file in it.
+fn write_and_remove_a_file(dir: &Path) -> Result<(), String> {
+    std::fs::create_dir_all(dir).map_err(|e| format!("creating {}: {e}", dir.display()))?;
+    let file = dir.join(format!(".storage-check-{}", uuid::Uuid::new_v4()));
+    std::fs::write(&file, b"motion-server storage check\n")
+        .map_err(|e| format!("creating a file in {}: {e}", dir.display()))?;
+    std::fs::remove_file(&file).map_err(|e| format!("removing {}: {e}", file.display()))
 }
 
 /// Waits for a session's summary.
