@@ -10,7 +10,9 @@
 //! Each figure is (RSS with N sessions − RSS before any) / N, so it holds what a session costs
 //! the server (its engine, recorder buffers and writer thread, its streams) and its client's
 //! share (a stream's queues). After the sessions are closed the RSS is read again: what a peak
-//! leaves behind.
+//! leaves behind. Then each recorded session is replayed through the REST API, all N at once
+//! (`POST /api/v1/sessions/{id}/replay`, as fast as the server can): the peak while they run,
+//! and what stays once they have ended.
 
 use std::time::Duration;
 
@@ -87,6 +89,49 @@ async fn stream(client: &Client, ids: &[String], seconds: f64) -> u64 {
     commands
 }
 
+/// Replays every session of `ids` through the REST API at once; the peak RSS while they run
+/// and the RSS once all have ended, bytes.
+async fn replay_all(rest: &str, ids: &[String]) -> (f64, f64) {
+    let http = reqwest::Client::new();
+    let mut replays = Vec::new();
+    for id in ids {
+        let reply: serde_json::Value = http
+            .post(format!("{rest}/sessions/{id}/replay"))
+            .json(&serde_json::json!({}))
+            .send()
+            .await
+            .expect("replays")
+            .json()
+            .await
+            .expect("json");
+        replays.push(reply["session_id"].as_str().expect("a replay").to_owned());
+    }
+    let mut peak = rss_bytes();
+    loop {
+        peak = peak.max(rss_bytes());
+        let mut running = 0;
+        for id in &replays {
+            let row: serde_json::Value = http
+                .get(format!("{rest}/sessions/{id}"))
+                .send()
+                .await
+                .expect("asks")
+                .json()
+                .await
+                .expect("json");
+            if row["ended_at"].as_str().is_none_or(str::is_empty) {
+                running += 1;
+            }
+        }
+        if running == 0 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    (peak as f64, rss_bytes() as f64)
+}
+
 fn main() {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -99,8 +144,14 @@ fn main() {
             std::env::var("BENCH_DATE").unwrap_or_else(|_| "today".into())
         );
         println!(
-            "{:>8} {:>12} {:>14} {:>18} {:>16}",
-            "sessions", "base MB", "idle MB/sess", "1 kHz MB/sess", "after close MB"
+            "{:>8} {:>12} {:>14} {:>18} {:>16} {:>16} {:>16}",
+            "sessions",
+            "base MB",
+            "idle MB/sess",
+            "1 kHz MB/sess",
+            "after close MB",
+            "replays peak MB",
+            "after them MB"
         );
         for n in [1usize, 16, 64] {
             let dir = std::env::temp_dir().join(format!("motion-mem-{}-{n}", std::process::id()));
@@ -110,10 +161,23 @@ fn main() {
                 .await
                 .expect("binds");
             let url = format!("http://{}", listener.local_addr().expect("address"));
+            let http = tokio::net::TcpListener::bind("127.0.0.1:0")
+                .await
+                .expect("binds");
+            let rest = format!("http://{}/api/v1", http.local_addr().expect("address"));
             let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
             let data = dir.clone();
             let server = tokio::spawn(async move {
-                motion_server::server::run(&data, listener, None, async {
+                let options = motion_server::server::Options {
+                    grpc: listener,
+                    http: Some(http),
+                    zenoh: None,
+                    auth_token: None,
+                    max_sessions: 2 * n,
+                    allowed_hosts: Vec::new(),
+                    tls: None,
+                };
+                motion_server::server::run_with(&data, options, async {
                     let _ = stopped.await;
                 })
                 .await
@@ -144,13 +208,16 @@ fn main() {
             }
             tokio::time::sleep(Duration::from_millis(500)).await;
             let after = rss_bytes() as f64;
+            let (replay_peak, after_replays) = replay_all(&rest, &ids).await;
             println!(
-                "{:>8} {:>12.1} {:>14.2} {:>18.2} {:>16.1}   ({commands} commands)",
+                "{:>8} {:>12.1} {:>14.2} {:>18.2} {:>16.1} {:>16.1} {:>16.1}   ({commands} commands)",
                 n,
                 mb(base),
                 mb((idle - base) / n as f64),
                 mb((busy - base) / n as f64),
-                mb(after)
+                mb(after),
+                mb(replay_peak),
+                mb(after_replays)
             );
             let _ = stop.send(());
             let _ = server.await;
