@@ -772,3 +772,56 @@ async fn samples_of_a_damaged_recording_are_a_problem_not_a_short_body() {
         );
     }
 }
+
+/// A liveliness token on a wildcard key that covers every client's (which the access control
+/// lets any client declare) keeps no session alive: a simulator that vanishes is still parked
+/// for its lost token, as if the wildcard token were not there.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_wildcard_liveliness_token_hides_no_clients_loss() {
+    let server = TestServer::start_with_zenoh("hostile-wildcard-token").await;
+    let endpoint = server.zenoh.clone().expect("zenoh");
+    let attacker = raw_session(&endpoint).await;
+    let _cover = attacker
+        .liveliness()
+        .declare_token(keys::LIVE_CLIENTS)
+        .await
+        .expect("declares");
+    let mut observer = server.connection("zenoh").await;
+    let opened = open_default(&mut observer).await;
+    let id = opened.session_id.clone();
+    let key = common::session_key(&opened);
+    let simulator = raw_session(&endpoint).await;
+    let _token = simulator
+        .liveliness()
+        .declare_token(keys::live_client(&id, key.key()))
+        .await
+        .expect("token");
+    let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
+    for state in &states[..100] {
+        common::put_state(
+            &simulator,
+            &id,
+            &key,
+            state.encode_to_vec(),
+            Default::default(),
+        )
+        .await;
+    }
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    simulator.close().await.expect("vanishes");
+    // Parked for the lost token, well before its watchdog (5 s in these tests) would.
+    let started = std::time::Instant::now();
+    let info = common::ended(&mut observer, &id).await;
+    assert_eq!(
+        info.end_reason,
+        format!(
+            "the stream broke: the client's liveliness token {} disappeared",
+            keys::live_client(&id, key.key())
+        )
+    );
+    assert!(
+        started.elapsed() < Duration::from_secs(4),
+        "parked for the token, not by the watchdog"
+    );
+    attacker.close().await.expect("closes");
+}

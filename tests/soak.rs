@@ -116,6 +116,8 @@ async fn eight_sessions_at_1_khz_for_30_s_beside_misbehaving_clients() {
             let (tx, mut commands) = client.stream(&id).await.expect("streams");
             let sender = tokio::spawn(async move {
                 let mut tick = tokio::time::interval(Duration::from_millis(1));
+                // After a stall the simulator goes on at its rate; it does not burst to catch up.
+                tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
                 for k in 0..SOAK_S * 1000 {
                     tick.tick().await;
                     tx.send(state(k))

@@ -10,18 +10,32 @@ use std::sync::atomic::{AtomicBool, Ordering};
 static RUNNING: AtomicBool = AtomicBool::new(false);
 static AGAIN: AtomicBool = AtomicBool::new(false);
 
-/// Returns the allocator's free pages to the system (see the module). Blocking (a few ms on a
-/// large heap): call it off the async runtime's workers.
+/// Returns the allocator's free pages to the system (see the module), on a thread of its own:
+/// the caller (a session ending) does not wait for it.
 pub fn give_back() {
     AGAIN.store(true, Ordering::SeqCst);
-    while AGAIN.load(Ordering::SeqCst) {
-        if RUNNING.swap(true, Ordering::SeqCst) {
-            // Another thread trims, and will trim again for this call.
-            return;
-        }
+    if RUNNING.swap(true, Ordering::SeqCst) {
+        // A trim runs, and will run again for this call.
+        return;
+    }
+    let spawned = std::thread::Builder::new()
+        .name("malloc-trim".into())
+        .spawn(trim_while_asked);
+    if spawned.is_err() {
+        RUNNING.store(false, Ordering::SeqCst);
+    }
+}
+
+/// Trims while calls came in during the last trim.
+fn trim_while_asked() {
+    loop {
         AGAIN.store(false, Ordering::SeqCst);
         trim();
         RUNNING.store(false, Ordering::SeqCst);
+        // A call between the trim and here found RUNNING set and left it to this thread.
+        if !AGAIN.load(Ordering::SeqCst) || RUNNING.swap(true, Ordering::SeqCst) {
+            return;
+        }
     }
 }
 

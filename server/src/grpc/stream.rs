@@ -40,7 +40,12 @@ impl StateSource for GrpcStates {
             Ok(None) => Inbound::Ended,
             // tonic's decoder: over the message size limit, or not a protobuf message. The
             // request stream cannot go on after either, but the client is there to be told.
-            Err(status) if status.code() == Code::OutOfRange => {
+            Err(status)
+                if status.code() == Code::OutOfRange
+                    && status
+                        .message()
+                        .starts_with("Error, decoded message length too large") =>
+            {
                 Inbound::Broken(ParkReason::BadMessage {
                     too_large: true,
                     why: status.message().to_owned(),
@@ -74,9 +79,22 @@ enum Client {
 /// The response stream of commands, through a bounded queue, and its final status.
 pub struct GrpcCommands {
     tx: mpsc::Sender<Result<pb::PlatformCommand, Status>>,
-    status: oneshot::Sender<Status>,
+    /// Taken by [`CommandSink::end`]; still here when dropped, the session's task failed.
+    status: Option<oneshot::Sender<Status>>,
     patience: Duration,
     client: Client,
+}
+
+impl Drop for GrpcCommands {
+    /// A sink dropped before its end (the session's task failed) ends the stream `INTERNAL`,
+    /// never `OK`.
+    fn drop(&mut self) {
+        if let Some(status) = self.status.take() {
+            let _ = status.send(Status::internal(
+                "the session failed inside the server before it ended",
+            ));
+        }
+    }
 }
 
 impl GrpcCommands {
@@ -88,7 +106,7 @@ impl GrpcCommands {
         let (status, last) = oneshot::channel();
         let sink = Self {
             tx,
-            status,
+            status: Some(status),
             patience,
             client: Client::Reading,
         };
@@ -132,9 +150,10 @@ impl CommandSink for GrpcCommands {
 
     /// Ends the stream with `status`: after the commands still queued, whenever the client
     /// reads them.
-    async fn end(self, status: Option<ServiceError>) {
-        if let Some(status) = status {
-            let _ = self.status.send(status.into());
+    async fn end(mut self, status: Option<ServiceError>) {
+        let sender = self.status.take();
+        if let (Some(sender), Some(status)) = (sender, status) {
+            let _ = sender.send(status.into());
         }
     }
 }

@@ -117,10 +117,30 @@ struct Shared {
     alive: AtomicBool,
 }
 
-/// The session side of a recording: buffer messages, then finish.
+/// Clears [`Shared::alive`] when the writer thread ends, however it ends.
+struct Alive(Arc<Shared>);
+
+impl Drop for Alive {
+    fn drop(&mut self) {
+        self.0.alive.store(false, Ordering::Release);
+    }
+}
+
+/// The session side of a recording: buffer messages, then finish. Dropped without
+/// [`Recorder::finish`] (a session that never started), its writer still writes what was
+/// buffered, finishes the file and ends.
 pub struct Recorder {
     shared: Arc<Shared>,
-    writer: JoinHandle<Result<u64, RecordingError>>,
+    writer: Option<JoinHandle<Result<u64, RecordingError>>>,
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        self.shared.done.store(true, Ordering::Release);
+        if let Some(writer) = &self.writer {
+            writer.thread().unpark();
+        }
+    }
 }
 
 fn now_ns() -> u64 {
@@ -163,12 +183,15 @@ impl Recorder {
         let writer = std::thread::Builder::new()
             .name("mcap-writer".into())
             .spawn(move || {
-                let written = write_loop(writer, &thread_shared, &thread_path);
-                thread_shared.alive.store(false, Ordering::Release);
-                written
+                // Cleared however the thread ends, a panic included.
+                let _alive = Alive(Arc::clone(&thread_shared));
+                write_loop(writer, &thread_shared, &thread_path)
             })
             .map_err(|error| RecordingError::Io { path: shown, error })?;
-        Ok(Self { shared, writer })
+        Ok(Self {
+            shared,
+            writer: Some(writer),
+        })
     }
 
     /// Buffers one frame, or says why it cannot.
@@ -203,9 +226,16 @@ impl Recorder {
         let crossed = before <= budget / 2 && pending.len() > budget / 2;
         drop(pending);
         if crossed {
-            self.writer.thread().unpark();
+            self.wake();
         }
         Ok(())
+    }
+
+    /// Wakes the writer thread.
+    fn wake(&self) {
+        if let Some(writer) = &self.writer {
+            writer.thread().unpark();
+        }
     }
 
     /// Pushes, waiting for room while the writer is behind.
@@ -218,7 +248,7 @@ impl Recorder {
         loop {
             match self.push(kind, time_s, message) {
                 Err(RecordingError::QueueFull { .. }) => {
-                    self.writer.thread().unpark();
+                    self.wake();
                     std::thread::sleep(Duration::from_millis(1));
                 }
                 other => return other,
@@ -250,16 +280,14 @@ impl Recorder {
 
     /// Writes the `summary` metadata record and closes the file; returns the messages written.
     /// Blocks until the writer is done: call it off the hot path.
-    pub fn finish(self, summary: BTreeMap<String, String>) -> Result<u64, RecordingError> {
+    pub fn finish(mut self, summary: BTreeMap<String, String>) -> Result<u64, RecordingError> {
         if let Ok(mut slot) = self.shared.summary.lock() {
             *slot = Some(summary);
         }
         self.shared.done.store(true, Ordering::Release);
-        self.writer.thread().unpark();
-        let written = self
-            .writer
-            .join()
-            .map_err(|_| RecordingError::WriterStopped)?;
+        let writer = self.writer.take().ok_or(RecordingError::WriterStopped)?;
+        writer.thread().unpark();
+        let written = writer.join().map_err(|_| RecordingError::WriterStopped)?;
         // The writer thread's arena and the buffers are free now: hand them back.
         crate::memory::give_back();
         written
@@ -345,6 +373,31 @@ mod tests {
             std::env::temp_dir().join(format!("motion-recording-{name}-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("temp dir");
         dir.join("s.mcap")
+    }
+
+    #[test]
+    fn a_recorder_dropped_unfinished_still_writes_what_it_had_and_its_thread_ends() {
+        let path = temp("dropped");
+        let recorder = Recorder::create(&path, BTreeMap::new(), 1000.0).expect("created");
+        for seq in 0..50u64 {
+            recorder
+                .state(&pb::VehicleState {
+                    seq,
+                    ..Default::default()
+                })
+                .expect("buffered");
+        }
+        let shared = Arc::clone(&recorder.shared);
+        drop(recorder);
+        let deadline = Instant::now() + Duration::from_secs(5);
+        while shared.alive.load(Ordering::Acquire) {
+            assert!(Instant::now() < deadline, "the writer thread ends");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        let r = read(&path).expect("reads");
+        assert!(r.complete, "finished");
+        assert_eq!(r.states.len(), 50);
+        std::fs::remove_dir_all(path.parent().expect("dir")).expect("cleanup");
     }
 
     #[test]

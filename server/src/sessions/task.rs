@@ -64,11 +64,16 @@ pub trait StateSource: Send {
     fn next(&mut self) -> impl Future<Output = Inbound> + Send;
 }
 
-/// Reads and throws away what `source` still gets until its stream ends or `stop` (the
-/// server's shutdown) fires.
+/// Longest a client may go on sending after its session ended before its stream is dropped
+/// (h2 then resets that stream alone).
+pub const DRAIN_LIMIT: Duration = Duration::from_secs(30);
+
+/// Reads and throws away what `source` still gets until its stream ends, `stop` (the server's
+/// shutdown) fires, or [`DRAIN_LIMIT`] has passed.
 pub async fn drain(mut source: impl StateSource, stop: tokio_util::sync::CancellationToken) {
     tokio::select! {
         () = stop.cancelled() => {}
+        () = tokio::time::sleep(DRAIN_LIMIT) => {}
         () = async { while source.next().await.goes_on() {} } => {}
     }
 }

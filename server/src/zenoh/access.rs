@@ -15,9 +15,12 @@
 //! and nothing else. So no client can answer an open, a close or an info as if it were the server
 //! (it cannot declare a queryable nor send a reply), publish commands or ends (no put or delete on
 //! command keys), hold a session's liveliness token, or receive another client's states (they are
-//! not sent to clients, whatever the subscription says: rules are applied to each message's key,
-//! so a subscription on `**` gets no more than one on command keys). The server's own messages
-//! to clients are allowed by name, for the same keys.
+//! not sent to clients whatever the subscription says, and a subscription whose key is not one of
+//! those above, `**` or `motion/v1/session/**` say, is refused outright and gets nothing:
+//! monitors subscribe to `motion/v1/session/*/command`). A liveliness token on a wildcard key
+//! covering clients' (which the rules let a client declare) counts for no client: the server
+//! takes only a token on a session's exact key. The server's own messages to clients are allowed
+//! by name, for the same keys.
 //!
 //! Zenoh applies these rules to links only; what the server does in its own process is not
 //! filtered. They hold for every link, the ones the server opens too, so a server does not serve

@@ -149,6 +149,9 @@ impl ZenohOptions {
             }
         };
         set(&mut config, "scouting/multicast/enabled", "false".into())?;
+        // Nor does it tell peers of each other: a client reaches the service through the
+        // server's endpoints (and its access control), never directly another client.
+        set(&mut config, "scouting/gossip/enabled", "false".into())?;
         // The most batches Zenoh queues per link for commands' priority before congestion
         // control drops (see `session`).
         set(
@@ -187,6 +190,7 @@ mod tests {
         assert_eq!(get(&c, "mode"), "\"peer\"");
         assert_eq!(get(&c, "listen/endpoints"), "[\"tcp/127.0.0.1:7447\"]");
         assert_eq!(get(&c, "scouting/multicast/enabled"), "false");
+        assert_eq!(get(&c, "scouting/gossip/enabled"), "false");
         assert_eq!(get(&c, "transport/link/tx/queue/size/real_time"), "16");
     }
 

@@ -213,11 +213,15 @@ async fn watch_client_token(
     let runtime = tokio::runtime::Handle::current();
     let querier = zenoh.clone();
     let confirm_key = key.clone();
+    let exact = key.clone();
     let subscriber = zenoh
         .liveliness()
         .declare_subscriber(&key)
         .history(true)
         .callback(move |sample| match sample.kind() {
+            // A token on a wildcard key that covers the client's (anyone may declare one) is
+            // not the client's: only the exact key counts.
+            _ if sample.key_expr().as_str() != exact => {}
             // Gone stays gone: a token declared again after the client was lost does not undo
             // the loss.
             SampleKind::Put => {
@@ -264,7 +268,11 @@ async fn token_left(zenoh: &zenoh::Session, key: &str) -> bool {
         }
     };
     while let Ok(reply) = replies.recv_async().await {
-        if reply.result().is_ok_and(|s| s.kind() == SampleKind::Put) {
+        // Only a token on the exact key is the client's (a wildcard one covers it too).
+        if reply
+            .result()
+            .is_ok_and(|s| s.kind() == SampleKind::Put && s.key_expr().as_str() == key)
+        {
             return true;
         }
     }
@@ -455,7 +463,8 @@ pub async fn wait_for_client(zenoh: &zenoh::Session, key: &str, wait: std::time:
     };
     tokio::time::timeout(wait, async {
         while let Ok(sample) = tokens.recv_async().await {
-            if sample.kind() == SampleKind::Put {
+            // Only a token on the exact key is the client's (a wildcard one covers it too).
+            if sample.kind() == SampleKind::Put && sample.key_expr().as_str() == key {
                 return true;
             }
         }
