@@ -49,6 +49,8 @@ impl MotionCueing for Echo {
     ) -> Result<Response<v1::OpenSessionResponse>, Status> {
         Ok(Response::new(v1::OpenSessionResponse {
             session_id: "echo".into(),
+            // A key of the right form: the client keeps it (and sends it back, unchecked here).
+            session_key: "00".repeat(32),
             ..Default::default()
         }))
     }
@@ -157,7 +159,8 @@ fn free_endpoint() -> String {
 }
 
 /// The bare Zenoh baseline: a peer that answers every state on `bench/ping` with a command of the
-/// real size on `bench/pong`, as the service's session does (subscriber → task → express put).
+/// real size on `bench/pong`, as the service's session does (subscriber → task → `RealTime`
+/// put, not express, as the service's commands go out).
 async fn zenoh_echo(endpoint: &str, template: v1::PlatformCommand) -> zenoh::Session {
     let session = zenoh::open(zenoh_config("peer", "listen/endpoints", endpoint))
         .await
@@ -169,7 +172,7 @@ async fn zenoh_echo(endpoint: &str, template: v1::PlatformCommand) -> zenoh::Ses
         .expect("subscribes");
     let pong = session
         .declare_publisher("bench/pong")
-        .express(true)
+        .express(false)
         .priority(Priority::RealTime)
         .congestion_control(CongestionControl::Drop)
         .await
@@ -191,14 +194,20 @@ async fn zenoh_echo(endpoint: &str, template: v1::PlatformCommand) -> zenoh::Ses
 }
 
 /// A lock-step stream over Zenoh on `out` / `back`, by the same means as the client library:
-/// states put from a thread of their own, commands from a FIFO subscriber.
+/// states put from a thread of their own (each with its proof, for a session), commands from a
+/// FIFO subscriber.
 struct ZenohLockstep {
     tx: tokio::sync::mpsc::Sender<v1::VehicleState>,
     back: Subscriber<FifoChannelHandler<Sample>>,
 }
 
 impl ZenohLockstep {
-    async fn open(session: &zenoh::Session, out: String, back: String) -> Self {
+    async fn open(
+        session: &zenoh::Session,
+        out: String,
+        back: String,
+        key: Option<std::sync::Arc<motion_client::session_keys::Held>>,
+    ) -> Self {
         let back = session
             .declare_subscriber(back)
             .with(FifoChannel::new(1024))
@@ -214,9 +223,21 @@ impl ZenohLockstep {
         let (tx, mut rx) = tokio::sync::mpsc::channel::<v1::VehicleState>(256);
         std::thread::spawn(move || {
             while let Some(state) = rx.blocking_recv() {
-                let _ = publisher.put(state.encode_to_vec()).wait();
+                let payload = state.encode_to_vec();
+                let mut put = publisher.put(payload.clone());
+                if let Some(key) = &key {
+                    put = put.attachment(
+                        key.prove(motion_proto::proof::What::State, &payload)
+                            .to_vec(),
+                    );
+                }
+                let _ = put.wait();
             }
-            let _ = publisher.delete().wait();
+            let mut end = publisher.delete();
+            if let Some(key) = &key {
+                end = end.attachment(key.prove(motion_proto::proof::What::End, &[]).to_vec());
+            }
+            let _ = end.wait();
         });
         Self { tx, back }
     }
@@ -305,17 +326,22 @@ fn main() {
             })
             .await
             .expect("opens over Zenoh");
+        let key = zenoh_service
+            .keys()
+            .require(&opened.session_id)
+            .expect("the session's key");
         let mut zenoh_session = ZenohLockstep::open(
             zenoh_service.session(),
             keys::state(&opened.session_id),
             keys::command(&opened.session_id),
+            Some(key),
         )
         .await;
         let echo_client = zenoh::open(zenoh_config("client", "connect/endpoints", &echo_zenoh))
             .await
             .expect("joins Zenoh");
         let mut zenoh_echo =
-            ZenohLockstep::open(&echo_client, "bench/ping".into(), "bench/pong".into()).await;
+            ZenohLockstep::open(&echo_client, "bench/ping".into(), "bench/pong".into(), None).await;
         tokio::time::sleep(Duration::from_millis(200)).await;
 
         // Interleaved, so all see the same machine: each stream in lock-step at 1 kHz, a quarter
