@@ -66,6 +66,16 @@ fn copy_path(path: &Path) -> PathBuf {
 /// Finishes the recording at `path` if its writer did not (see the module), with `summary` as
 /// its summary record.
 pub fn recover(path: &Path, summary: BTreeMap<String, String>) -> Result<Recovery, RecoverError> {
+    let recovered = copy_over(path, summary);
+    // A recovery that failed leaves no half-written copy beside the original.
+    if recovered.is_err() {
+        let _ = std::fs::remove_file(copy_path(path));
+    }
+    recovered
+}
+
+/// Writes the recovered copy and renames it over `path` (see [`recover`]).
+fn copy_over(path: &Path, summary: BTreeMap<String, String>) -> Result<Recovery, RecoverError> {
     let (file, len, shown) = open_file(path)?;
     let copy = copy_path(path);
     let copy_shown = copy.display().to_string();
@@ -158,6 +168,12 @@ pub fn recover(path: &Path, summary: BTreeMap<String, String>) -> Result<Recover
     file.sync_all()
         .map_err(|e| write_err(mcap::McapError::Io(e)))?;
     std::fs::rename(&copy, path).map_err(|e| write_err(mcap::McapError::Io(e)))?;
+    // The rename itself is durable once the directory is synced.
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::File::open(dir)
+            .and_then(|d| d.sync_all())
+            .map_err(|e| write_err(mcap::McapError::Io(e)))?;
+    }
     Ok(Recovery::Finished(kept))
 }
 
