@@ -145,13 +145,84 @@ pub struct SessionFilter {
     pub parent: Option<String>,
 }
 
-/// One page of a listing, newest first.
+/// One page of a listing, newest first by creation ([`ListCursor`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SessionPage {
     /// The sessions.
-    pub sessions: Vec<SessionRow>,
+    pub sessions: Vec<ListedSession>,
     /// Where the next page starts; `None` on the last page.
-    pub next_cursor: Option<i64>,
+    pub next_cursor: Option<ListCursor>,
+}
+
+/// A session as a listing shows it: its row without the configurations and the report, so a
+/// page stays small.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ListedSession {
+    /// Id.
+    pub id: String,
+    /// RFC 3339, UTC.
+    pub created_at: String,
+    /// RFC 3339, UTC; `None` while it runs.
+    pub ended_at: Option<String>,
+    /// Phase as stored (`ENGAGING` until a session ends).
+    pub phase: Phase,
+    /// Why it ended.
+    pub end_reason: Option<String>,
+    /// States received, as stored.
+    pub sample_count: u64,
+    /// States refused, as stored.
+    pub rejected_count: u64,
+    /// Labels.
+    pub labels: Labels,
+    /// Where its recording is, if it has one.
+    pub recording_path: Option<String>,
+    /// The session this one replays, for a replay.
+    pub parent_session_id: Option<String>,
+}
+
+/// Where a page of a listing starts: the creation time and `rowid` of the last session of the
+/// page before. Sessions are listed by creation time, newest first, and those created in the
+/// same microsecond by SQLite's `rowid` (the order they were stored), newest first: a total
+/// order that a session stored later never changes for those listed before, so walking the
+/// pages gives every session once.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ListCursor {
+    created_at: String,
+    rowid: i64,
+}
+
+impl ListCursor {
+    /// Its text: `CREATED_AT~ROWID`, e.g. `2026-12-12T16:13:04.123456Z~42` (URL-safe as it is).
+    pub fn text(&self) -> String {
+        format!("{}~{}", self.created_at, self.rowid)
+    }
+
+    /// A cursor from its [`ListCursor::text`]; `None` for anything else.
+    pub fn parse(text: &str) -> Option<Self> {
+        let (created_at, rowid) = text.rsplit_once('~')?;
+        let rowid = rowid.parse::<i64>().ok().filter(|r| *r > 0)?;
+        time::OffsetDateTime::parse(created_at, &time::format_description::well_known::Rfc3339)
+            .ok()?;
+        Some(Self {
+            created_at: created_at.to_owned(),
+            rowid,
+        })
+    }
+}
+
+/// The columns a listing shows ([`ListedSession`]).
+const LISTED_COLUMNS: &str = "SELECT rowid, id, created_at, ended_at, phase, end_reason, \
+    sample_count, rejected_count, pilot, campaign, condition, task, notes, parent_session_id, \
+    recording_path FROM sessions WHERE 1 = 1";
+
+/// `ids` as the list of an SQL `IN (…)` (SQLite takes an empty one: nothing is in it).
+fn push_ids(query: &mut sqlx::QueryBuilder<sqlx::Sqlite>, ids: Vec<String>) {
+    query.push(" IN (");
+    let mut list = query.separated(", ");
+    for id in ids {
+        list.push_bind(id);
+    }
+    query.push(")");
 }
 
 /// How a session ended.
@@ -405,18 +476,32 @@ impl Store {
         Ok(row.as_ref().map(session_row))
     }
 
-    /// A page of at most `limit` sessions matching `filter`, newest first, starting after
-    /// `cursor` (a previous page's `next_cursor`). Pages follow the insertion order, so walking
-    /// them gives every session once even while new ones are added.
+    /// A page of at most `limit` sessions matching `filter`, after `cursor`, newest first by
+    /// creation ([`ListCursor`]). `running` holds the phase each running session is in now
+    /// (its stored row says `ENGAGING` until it ends): a phase filter takes a running session
+    /// by that phase, any other by its stored one.
     pub async fn list(
         &self,
         filter: &SessionFilter,
+        running: &std::collections::HashMap<String, Phase>,
         limit: u32,
-        cursor: Option<i64>,
+        cursor: Option<&ListCursor>,
     ) -> Result<SessionPage, StorageError> {
-        let mut query = sqlx::QueryBuilder::new("SELECT rowid, * FROM sessions WHERE 1 = 1");
+        let mut query = sqlx::QueryBuilder::new(LISTED_COLUMNS);
         if let Some(phase) = filter.phase {
-            query.push(" AND phase = ").push_bind(phase.name());
+            let in_phase = running
+                .iter()
+                .filter(|(_, p)| **p == phase)
+                .map(|(id, _)| id.clone())
+                .collect();
+            query
+                .push(" AND ((phase = ")
+                .push_bind(phase.name())
+                .push(" AND NOT (ended_at IS NULL AND id");
+            push_ids(&mut query, running.keys().cloned().collect());
+            query.push(")) OR (ended_at IS NULL AND id");
+            push_ids(&mut query, in_phase);
+            query.push("))");
         }
         let labels = [
             ("pilot", &filter.pilot),
@@ -443,11 +528,18 @@ impl Store {
                 .push_bind(parent.clone());
         }
         if let Some(cursor) = cursor {
-            query.push(" AND rowid < ").push_bind(cursor);
+            query
+                // A row value: SQLite walks the index of `created_at` (its entries end in the
+                // rowid) from the cursor on, with no sort.
+                .push(" AND (created_at, rowid) < (")
+                .push_bind(cursor.created_at.clone())
+                .push(", ")
+                .push_bind(cursor.rowid)
+                .push(")");
         }
         // One more than asked tells whether another page follows.
         query
-            .push(" ORDER BY rowid DESC LIMIT ")
+            .push(" ORDER BY created_at DESC, rowid DESC LIMIT ")
             .push_bind(i64::from(limit) + 1);
         let rows = query
             .build()
@@ -456,11 +548,13 @@ impl Store {
             .map_err(self.db_err())?;
         let more = rows.len() > limit as usize;
         let page = &rows[..rows.len().min(limit as usize)];
+        let next_cursor = more.then(|| page.last()).flatten().map(|r| ListCursor {
+            created_at: r.get("created_at"),
+            rowid: r.get("rowid"),
+        });
         Ok(SessionPage {
-            sessions: page.iter().map(session_row).collect(),
-            next_cursor: more
-                .then(|| page.last().map(|r| r.get::<i64, _>("rowid")))
-                .flatten(),
+            sessions: page.iter().map(listed_session).collect(),
+            next_cursor,
         })
     }
 
@@ -472,6 +566,29 @@ impl Store {
     /// Closes the pool (waits for connections to finish).
     pub async fn close(&self) {
         self.pool.close().await;
+    }
+}
+
+fn listed_session(r: &sqlx::sqlite::SqliteRow) -> ListedSession {
+    let text = |name: &str| r.get::<Option<String>, _>(name).unwrap_or_default();
+    let count = |name: &str| u64::try_from(r.get::<i64, _>(name)).unwrap_or(0);
+    ListedSession {
+        id: r.get("id"),
+        created_at: r.get("created_at"),
+        ended_at: r.get("ended_at"),
+        phase: Phase::from_name(&r.get::<String, _>("phase")).unwrap_or(Phase::Faulted),
+        end_reason: r.get("end_reason"),
+        sample_count: count("sample_count"),
+        rejected_count: count("rejected_count"),
+        labels: Labels {
+            pilot: text("pilot"),
+            campaign: text("campaign"),
+            condition: text("condition"),
+            task: text("task"),
+            notes: text("notes"),
+        },
+        recording_path: r.get("recording_path"),
+        parent_session_id: r.get("parent_session_id"),
     }
 }
 
@@ -583,11 +700,17 @@ mod tests {
             store.insert(&r).await.expect("inserted");
             ids.push(r.id);
         }
+        let none_running = std::collections::HashMap::new();
         let mut seen = Vec::new();
         let mut cursor = None;
         loop {
             let page = store
-                .list(&SessionFilter::default(), 10, cursor)
+                .list(
+                    &SessionFilter::default(),
+                    &none_running,
+                    10,
+                    cursor.as_ref(),
+                )
                 .await
                 .expect("lists");
             assert!(page.sessions.len() <= 10);
@@ -604,14 +727,20 @@ mod tests {
             pilot: Some("P1".into()),
             ..SessionFilter::default()
         };
-        let page = store.list(&p1, 100, None).await.expect("lists");
+        let page = store
+            .list(&p1, &none_running, 100, None)
+            .await
+            .expect("lists");
         assert_eq!(page.sessions.len(), 19);
         assert_eq!(page.next_cursor, None);
         let replays_by_p1 = SessionFilter {
             parent: Some("s00".into()),
             ..p1
         };
-        let page = store.list(&replays_by_p1, 100, None).await.expect("lists");
+        let page = store
+            .list(&replays_by_p1, &none_running, 100, None)
+            .await
+            .expect("lists");
         let found: Vec<_> = page.sessions.iter().map(|s| s.id.as_str()).collect();
         assert_eq!(found, ["s54", "s51"]);
         let future = SessionFilter {
@@ -620,7 +749,7 @@ mod tests {
         };
         assert!(
             store
-                .list(&future, 10, None)
+                .list(&future, &none_running, 10, None)
                 .await
                 .expect("lists")
                 .sessions

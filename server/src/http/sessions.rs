@@ -16,14 +16,13 @@ use motion_cueing::presets::PresetKind;
 use motion_proto::samples::{Sample, phase_name};
 use motion_proto::v1 as pb;
 use serde::{Deserialize, Serialize};
-use sqlx::Row as _;
 use utoipa::{IntoParams, ToSchema};
 
 use super::problem::{ApiPath, ApiQuery, Problem};
 use super::samples::SamplesQuery;
 use crate::session::Phase;
 use crate::sessions::{Registry, replay};
-use crate::storage::{Labels, SessionFilter, SessionRow, Store, rfc3339};
+use crate::storage::{Labels, ListCursor, ListedSession, SessionFilter, rfc3339};
 
 /// Most sessions on one page.
 pub const MAX_PAGE: u32 = 1000;
@@ -107,23 +106,6 @@ pub struct SessionJson {
     pub parent_session_id: Option<String>,
     /// Whether it has a recording (`GET /sessions/{id}/recording`).
     pub recorded: bool,
-}
-
-impl From<SessionRow> for SessionJson {
-    fn from(r: SessionRow) -> Self {
-        Self {
-            id: r.id,
-            created_at: r.created_at,
-            ended_at: r.ended_at,
-            phase: r.phase.name().to_owned(),
-            end_reason: r.end_reason,
-            sample_count: r.sample_count,
-            rejected_count: r.rejected_count,
-            labels: r.labels.into(),
-            parent_session_id: r.parent_session_id,
-            recorded: r.recording_path.is_some(),
-        }
-    }
 }
 
 /// One session in full.
@@ -216,37 +198,8 @@ fn instant(name: &str, text: Option<String>) -> Result<Option<String>, Problem> 
     .transpose()
 }
 
-/// Where a page of `GET /sessions` starts: after the session created at `created_at` with
-/// `rowid`. Sessions are listed by creation time, newest first, and those created in the same
-/// microsecond by SQLite's `rowid` (the order they were stored), newest first: a total order
-/// that a session stored later never changes for those listed before, so walking the pages
-/// gives every session once.
-#[derive(Debug, Clone, PartialEq, Eq)]
-struct Cursor {
-    created_at: String,
-    rowid: i64,
-}
-
-impl Cursor {
-    /// Its text: `CREATED_AT~ROWID`, e.g. `2026-12-12T16:13:04.123456Z~42` (URL-safe as it is).
-    fn text(&self) -> String {
-        format!("{}~{}", self.created_at, self.rowid)
-    }
-
-    fn parse(text: &str) -> Option<Self> {
-        let (created_at, rowid) = text.rsplit_once('~')?;
-        let rowid = rowid.parse::<i64>().ok().filter(|r| *r > 0)?;
-        time::OffsetDateTime::parse(created_at, &time::format_description::well_known::Rfc3339)
-            .ok()?;
-        Some(Self {
-            created_at: created_at.to_owned(),
-            rowid,
-        })
-    }
-}
-
 impl ListQuery {
-    fn filter(self) -> Result<(SessionFilter, u32, Option<Cursor>), Problem> {
+    fn filter(self) -> Result<(SessionFilter, u32, Option<ListCursor>), Problem> {
         let phase = self
             .phase
             .map(|p| {
@@ -266,7 +219,7 @@ impl ListQuery {
         let cursor = self
             .cursor
             .map(|c| {
-                Cursor::parse(&c).ok_or_else(|| {
+                ListCursor::parse(&c).ok_or_else(|| {
                     Problem::bad_request(format!(
                         "query parameter cursor = `{c}` is not a cursor: pass a page's next_cursor as it is"
                     ))
@@ -299,145 +252,44 @@ pub async fn list(
     // Taken before the rows are read: a session that ends meanwhile has its stored end, one
     // that opens meanwhile its stored row.
     let live = registry.live_counts();
-    let page = listed(registry.store(), &filter, &live, limit, cursor.as_ref())
+    let running = live
+        .iter()
+        .map(|(id, (phase, ..))| (id.clone(), *phase))
+        .collect();
+    let page = registry
+        .store()
+        .list(&filter, &running, limit, cursor.as_ref())
         .await
         .map_err(|e| Problem::internal("listing sessions", e))?;
-    Ok(Json(page))
+    Ok(Json(SessionPage {
+        sessions: page
+            .sessions
+            .into_iter()
+            .map(|s| listed_json(s, &live))
+            .collect(),
+        next_cursor: page.next_cursor.map(|c| c.text()),
+    }))
 }
 
-/// The columns a listing shows: not the configurations nor the report, so a page stays small.
-const LISTED_COLUMNS: &str = "SELECT rowid, id, created_at, ended_at, phase, end_reason, \
-    sample_count, rejected_count, pilot, campaign, condition, task, notes, parent_session_id, \
-    recording_path FROM sessions WHERE 1 = 1";
-
-/// `ids` as the list of an SQL `IN (…)` (SQLite takes an empty one: nothing is in it).
-fn push_ids(query: &mut sqlx::QueryBuilder<sqlx::Sqlite>, ids: Vec<String>) {
-    query.push(" IN (");
-    let mut list = query.separated(", ");
-    for id in ids {
-        list.push_bind(id);
-    }
-    query.push(")");
-}
-
-/// A page of at most `limit` sessions matching `filter`, after `cursor`, newest first by
-/// creation ([`Cursor`]); the rows of sessions running (in `live`: phase, states received and
-/// refused, by id) show those, and a phase filter takes them by their live phase.
-async fn listed(
-    store: &Store,
-    filter: &SessionFilter,
-    live: &HashMap<String, (Phase, u64, u64)>,
-    limit: u32,
-    cursor: Option<&Cursor>,
-) -> Result<SessionPage, sqlx::Error> {
-    let mut query = sqlx::QueryBuilder::new(LISTED_COLUMNS);
-    if let Some(phase) = filter.phase {
-        // A stored row says ENGAGING until its session ends: a running session is taken by the
-        // phase it is in now, any other by the stored one.
-        let running = live.keys().cloned().collect();
-        let in_phase = live
-            .iter()
-            .filter(|(_, (p, _, _))| *p == phase)
-            .map(|(id, _)| id.clone())
-            .collect();
-        query
-            .push(" AND ((phase = ")
-            .push_bind(phase.name())
-            .push(" AND NOT (ended_at IS NULL AND id");
-        push_ids(&mut query, running);
-        query.push(")) OR (ended_at IS NULL AND id");
-        push_ids(&mut query, in_phase);
-        query.push("))");
-    }
-    let labels = [
-        ("pilot", &filter.pilot),
-        ("campaign", &filter.campaign),
-        ("condition", &filter.condition),
-        ("task", &filter.task),
-    ];
-    for (column, value) in labels {
-        if let Some(value) = value {
-            query
-                .push(format!(" AND {column} = "))
-                .push_bind(value.clone());
-        }
-    }
-    if let Some(from) = &filter.created_from {
-        query.push(" AND created_at >= ").push_bind(from.clone());
-    }
-    if let Some(to) = &filter.created_to {
-        query.push(" AND created_at < ").push_bind(to.clone());
-    }
-    if let Some(parent) = &filter.parent {
-        query
-            .push(" AND parent_session_id = ")
-            .push_bind(parent.clone());
-    }
-    if let Some(cursor) = cursor {
-        query
-            // A row value: SQLite walks the index of `created_at` (its entries end in the rowid)
-            // from the cursor on, with no sort.
-            .push(" AND (created_at, rowid) < (")
-            .push_bind(cursor.created_at.clone())
-            .push(", ")
-            .push_bind(cursor.rowid)
-            .push(")");
-    }
-    // One more than asked tells whether another page follows.
-    query
-        .push(" ORDER BY created_at DESC, rowid DESC LIMIT ")
-        .push_bind(i64::from(limit) + 1);
-    let rows = query.build().fetch_all(store.pool()).await?;
-    let more = rows.len() > limit as usize;
-    let page = &rows[..rows.len().min(limit as usize)];
-    let next_cursor = more.then(|| page.last()).flatten().map(|r| {
-        Cursor {
-            created_at: r.get("created_at"),
-            rowid: r.get("rowid"),
-        }
-        .text()
-    });
-    Ok(SessionPage {
-        sessions: page.iter().map(|r| listed_row(r, live)).collect(),
-        next_cursor,
-    })
-}
-
-/// A listed row, with its session's live phase and counts while it runs.
-fn listed_row(
-    r: &sqlx::sqlite::SqliteRow,
-    live: &HashMap<String, (Phase, u64, u64)>,
-) -> SessionJson {
-    let text = |name: &str| r.get::<Option<String>, _>(name).unwrap_or_default();
-    let count = |name: &str| u64::try_from(r.get::<i64, _>(name)).unwrap_or(0);
-    let id: String = r.get("id");
-    let ended_at: Option<String> = r.get("ended_at");
-    let stored = (
-        Phase::from_name(&r.get::<String, _>("phase")).unwrap_or(Phase::Faulted),
-        count("sample_count"),
-        count("rejected_count"),
-    );
-    let (phase, sample_count, rejected_count) = match live.get(&id) {
-        Some(now) if ended_at.is_none() => *now,
+/// A listed session, with its live phase and counts while it runs (in `live`: phase, states
+/// received and refused, by id).
+fn listed_json(s: ListedSession, live: &HashMap<String, (Phase, u64, u64)>) -> SessionJson {
+    let stored = (s.phase, s.sample_count, s.rejected_count);
+    let (phase, sample_count, rejected_count) = match live.get(&s.id) {
+        Some(now) if s.ended_at.is_none() => *now,
         _ => stored,
     };
     SessionJson {
-        created_at: r.get("created_at"),
-        ended_at,
+        created_at: s.created_at,
+        ended_at: s.ended_at,
         phase: phase.name().to_owned(),
-        end_reason: r.get("end_reason"),
+        end_reason: s.end_reason,
         sample_count,
         rejected_count,
-        labels: LabelsJson {
-            pilot: text("pilot"),
-            campaign: text("campaign"),
-            condition: text("condition"),
-            task: text("task"),
-            notes: text("notes"),
-        },
-        parent_session_id: r.get("parent_session_id"),
-        recorded: r.get::<Option<String>, _>("recording_path").is_some(),
-        id,
+        labels: s.labels.into(),
+        parent_session_id: s.parent_session_id,
+        recorded: s.recording_path.is_some(),
+        id: s.id,
     }
 }
 
