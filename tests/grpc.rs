@@ -490,7 +490,7 @@ async fn stopping_the_server_parks_a_streaming_session() {
     assert_eq!(info.sample_count, 600);
 }
 
-/// The recordings decode in Python with `mcap` + `mcap-protobuf-support` (DESIGN.md §10). CI
+/// The recordings decode in Python with `mcap` + `mcap-protobuf-support`. CI
 /// installs both (`.ci/run`); elsewhere the test says it cannot run rather than pass silently.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn recordings_decode_in_python() {

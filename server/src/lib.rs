@@ -2,7 +2,7 @@
 //!
 //! One engine-facing type runs a session ([`session::SessionCore`]: the engine and the phase
 //! machine, sample by sample); everything else carries samples to it and commands away, or
-//! observes it (DESIGN.md §2):
+//! observes it:
 //!
 //! - [`sessions`]: opening, the registry of live sessions, and one task per running session
 //!   (watchdog, parking on the server's clock), fed by a transport:

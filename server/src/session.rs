@@ -1,4 +1,4 @@
-//! One session's motion, sample by sample: the phase machine around the engine (DESIGN.md §8).
+//! One session's motion, sample by sample: the phase machine around the engine.
 //!
 //! `ENGAGING` blends from neutral into the washout output over the engage time (by *sample*
 //! time, so a replay of the same states gives the same commands) → `ACTIVE` → `PARKING` (the

@@ -1,4 +1,4 @@
-//! Session storage in SQLite (DESIGN.md §10): `<data-dir>/motion.db`, WAL, migrations from
+//! Session storage in SQLite: `<data-dir>/motion.db`, WAL, migrations from
 //! `migrations/` applied at start-up.
 //!
 //! Rows are written when a session opens and when it ends — never per sample, so the database is

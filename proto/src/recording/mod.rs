@@ -1,4 +1,4 @@
-//! Session recordings in MCAP (DESIGN.md §10): the file layout, a reader and a synchronous
+//! Session recordings in MCAP: the file layout, a reader and a synchronous
 //! writer, shared by the server (which records sessions and replays them), the client (which
 //! plots them) and tests.
 //!

@@ -1,4 +1,4 @@
-//! The gRPC transport: service `motion.v1.MotionCueing` (DESIGN.md §9).
+//! The gRPC transport: service `motion.v1.MotionCueing`.
 //!
 //! A thin adapter over [`crate::sessions`]: requests go to the registry, and a `StreamSession`
 //! becomes a session's state source and command sink ([`stream`]). Errors become

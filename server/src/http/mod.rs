@@ -1,4 +1,4 @@
-//! The REST API (axum) under `/api/v1` on `--http-addr` (DESIGN.md §10): past and running
+//! The REST API (axum) under `/api/v1` on `--http-addr`: past and running
 //! sessions, their recordings and time series, replays and comparisons, presets, health, and
 //! the OpenAPI document generated from the handlers (utoipa, `GET /api/v1/openapi.json`).
 //!

@@ -1,4 +1,4 @@
-//! Session recordings in MCAP (DESIGN.md §10), written off the hot path.
+//! Session recordings in MCAP, written off the hot path.
 //!
 //! One file per session, `<data-dir>/recordings/<session-id>.mcap`, in the layout of
 //! [`motion_proto::recording`] (states, commands, `session` and `summary` metadata). Chunks are

@@ -4,8 +4,8 @@
 //!
 //! The readers ([`motion_proto::recording::read`], [`StateReader`]) stop at the first record that
 //! does not read and hand out what came before it as a recording that "ends early", which is
-//! right for a recording whose server was killed: it loses at most its last second (DESIGN.md
-//! §10). A file damaged in the middle (bytes overwritten on disk, a chunk cut short, a message
+//! right for a recording whose server was killed: it loses at most its last second. A file
+//! damaged in the middle (bytes overwritten on disk, a chunk cut short, a message
 //! that is no protobuf) would then replay "successfully" with whatever came before the damage,
 //! and the readers even take the messages of a damaged chunk that come before its CRC is checked
 //! (at the chunk's end). [`check_recording`] reads the file again, record by record:

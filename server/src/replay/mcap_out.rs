@@ -1,6 +1,6 @@
 //! Offline replay of a recording into a new recording (`motion-server replay --out x.mcap`):
 //! the recorded states through a session, written in the layout of a live session's recording
-//! ([`motion_proto::recording`], DESIGN.md §10), so the output is itself replayable and opens
+//! ([`motion_proto::recording`]), so the output is itself replayable and opens
 //! wherever a live recording does.
 //!
 //! The output holds every state the session took on

@@ -1,6 +1,6 @@
 //! Sessions, whatever carries them: opening (resolving and checking a request), the registry of
 //! live sessions and how each one ends, and the task that runs one session between a transport's
-//! [`StateSource`] and [`CommandSink`] (DESIGN.md §2, §8).
+//! [`StateSource`] and [`CommandSink`].
 //!
 //! gRPC ([`crate::grpc`]) and Zenoh ([`crate::zenoh`]) are adapters over this module: identical
 //! input and configuration give identical commands over either.

@@ -1,5 +1,5 @@
 //! One streaming session's task, whatever the transport: states in, commands out, the watchdog,
-//! and parking on the server's own clock (DESIGN.md §8).
+//! and parking on the server's own clock.
 //!
 //! A transport hands the task a [`StateSource`] (what arrived: a state, a message that could not
 //! be read as one, the end of the stream, a lost client) and a [`CommandSink`] (where commands go).

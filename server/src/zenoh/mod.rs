@@ -1,5 +1,5 @@
 //! The Zenoh transport: the same sessions as over gRPC, on the key expressions of
-//! [`motion_proto::keys`] (DESIGN.md §9; documented in `proto/motion/v1/zenoh.proto`).
+//! [`motion_proto::keys`] (documented in `proto/motion/v1/zenoh.proto` and the README).
 //!
 //! - queryable `motion/v1/sessions/open`: `OpenSessionRequest` in, `OpenSessionResponse` out; the
 //!   session starts at once ([`session::attach`]);
