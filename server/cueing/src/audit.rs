@@ -4,10 +4,8 @@
 //!
 //! A stream starts at rest at neutral: its first command at the neutral pose, and before it a
 //! rest segment as long as the first step. Consecutive commands `k−1, k` with
-//! `0 < h = t_k − t_(k−1) ≤ max_step` are a step: the limited coordinates `c` (the pose's DOF on a
-//! hexapod; the joints the pose stands for on a serial platform, by inverse kinematics of the
-//! pose, angles by their shortest turn) of each pose sent — the pose, and the servo pose where the
-//! platform has lead compensation — must satisfy
+//! `0 < h = t_k − t_(k−1) ≤ max_step` are a step: the limited coordinates `c` of each pose sent —
+//! the pose, and the servo pose where the platform has lead compensation — must satisfy
 //!
 //! - `lo ≤ c ≤ hi` (by [`POSITION_TOLERANCE`]),
 //! - `|Δc/h| ≤ v_max` and `|2·(w_k − w_(k−1))/(h_(k−1) + h_k)| ≤ a_max` (by [`RATE_TOLERANCE`]),
@@ -18,18 +16,26 @@
 //! longer than the largest accepted step (a time jump) — is a break, across which the poses and
 //! joints must not change at all; the motion is judged as if no time had passed.
 //!
+//! The limited coordinates are the pose's DOF on a hexapod. On a serial platform (a gimbal
+//! platform, a centrifuge) they are the joints, angles by their shortest turn: for the stream
+//! the joints are sent for (the servo pose with lead compensation, else the pose) the joints
+//! sent themselves, which is what the servos get; for a commanded pose whose joints are not sent,
+//! its inverse kinematics.
+//!
 //! And on every command: every number finite; the joints sent are the kinematics of what is sent
 //! (the servo pose when the platform has lead compensation, else the pose) and inside their
 //! travel (legs in stroke); a servo pose exactly when the platform has lead compensation.
 
 use crate::dof::Dof6;
-use crate::frames::wrapped;
+use crate::frames::{nearest_turn, wrapped};
 use crate::platform::{JointPositions, Platform};
 
 /// Relative tolerance on the speed and acceleration limits: the rounding of positions (angles
 /// are judged within half a turn of the last command's, so an ulp is at most 4.4e-16) and of time
 /// stamps (1e-13 s at an hour's) over the shortest accepted step (0.1 ms) stays below 1e-7 of any
-/// limit; the envelope enforces these very differences.
+/// limit; the envelope enforces these very differences on the coordinates it limits, which are
+/// the ones judged (the joints sent, on a serial platform: not the pose's inverse kinematics,
+/// which near a singularity adds rounding of its own).
 pub const RATE_TOLERANCE: f64 = 1e-6;
 
 /// Absolute tolerance on positions and on the joints' agreement with the pose, m or rad.
@@ -148,9 +154,11 @@ impl Audit {
                         .map_err(|e| fail(format!("the {what} starts {e}")))?;
                 }
             }
-            self.pose.coordinates = Some(self.coordinates(c.pose, None).map_err(&fail)?);
+            let (pose_joints, servo_joints) = self.joints_of_streams(c);
+            self.pose.coordinates =
+                Some(self.coordinates(c.pose, pose_joints, None).map_err(&fail)?);
             self.servo.coordinates = servo
-                .map(|s| self.coordinates(&s, None))
+                .map(|s| self.coordinates(&s, servo_joints, None))
                 .transpose()
                 .map_err(&fail)?;
             self.last = Some((c.time_s, *c.pose, servo, *c.joints));
@@ -168,13 +176,14 @@ impl Audit {
             return Ok(());
         }
         let step_before = self.step_s.unwrap_or(h);
+        let (pose_joints, servo_joints) = self.joints_of_streams(c);
         let mut pose = std::mem::take(&mut self.pose);
-        self.judge(&mut pose, c.pose, h, step_before)
+        self.judge(&mut pose, c.pose, pose_joints, h, step_before)
             .map_err(|e| fail(e.to_string()))?;
         self.pose = pose;
         if let Some(s) = &servo {
             let mut track = std::mem::take(&mut self.servo);
-            self.judge(&mut track, s, h, step_before)
+            self.judge(&mut track, s, servo_joints, h, step_before)
                 .map_err(|e| fail(format!("servo pose: {e}")))?;
             self.servo = track;
         }
@@ -183,11 +192,49 @@ impl Audit {
         Ok(())
     }
 
-    /// The limited coordinates of `pose`, angles by their shortest turn from `previous` (if any)
-    /// and then kept in (−π, π], checked against their travel.
-    fn coordinates(&self, pose: &Dof6, previous: Option<&Dof6>) -> Result<Dof6, String> {
+    /// On a serial platform, the joints sent as the limited coordinates of the stream they belong
+    /// to: `(pose's, servo pose's)` — the servo pose's with lead compensation, else the pose's.
+    /// On a hexapod the limited coordinates are the pose's own DOF, so neither.
+    fn joints_of_streams<'c>(
+        &self,
+        c: &Sent<'c>,
+    ) -> (Option<&'c JointPositions>, Option<&'c JointPositions>) {
+        match (self.platform.kinematics.limits_joints(), c.servo_pose) {
+            (false, _) => (None, None),
+            (true, None) => (Some(c.joints), None),
+            (true, Some(_)) => (None, Some(c.joints)),
+        }
+    }
+
+    /// The limited coordinates of a stream, angles by their shortest turn from `previous` (if
+    /// any), checked against their travel: the joints sent where given (a serial platform's
+    /// joints are what its servos get, bit for bit what the envelope limited), else those of
+    /// `pose` — its DOF on a hexapod, its inverse kinematics on a serial platform whose joints
+    /// follow the servo pose. The inverse kinematics is judged only there because it can lose
+    /// digits: near an Euler angle's singularity (a centrifuge's cab pitched 90°) a pose's
+    /// rounding of 1e-16 becomes joint errors of 1e-14 rad, which over a 0.1 ms step are
+    /// accelerations of 1e-6 of a limit — noise in the pose, not motion of a servo.
+    fn coordinates(
+        &self,
+        pose: &Dof6,
+        joints: Option<&JointPositions>,
+        previous: Option<&Dof6>,
+    ) -> Result<Dof6, String> {
         let k = &self.platform.kinematics;
-        let continuous = k.coordinates_of(pose, previous.unwrap_or(&[0.0; 6]));
+        let previous = previous.unwrap_or(&[0.0; 6]);
+        let continuous = match joints {
+            Some(joints) => {
+                let angular = k.angular_joints();
+                std::array::from_fn(|j| {
+                    if angular[j] {
+                        nearest_turn(joints[j], previous[j])
+                    } else {
+                        joints[j]
+                    }
+                })
+            }
+            None => k.coordinates_of(pose, previous),
+        };
         for (i, (value, l)) in continuous
             .iter()
             .zip(&self.platform.coordinates)
@@ -207,7 +254,7 @@ impl Audit {
 
     /// A stream's first pose must be neutral (by whole turns for an endless joint).
     fn at_neutral(&self, pose: &Dof6) -> Result<(), String> {
-        let coordinates = self.coordinates(pose, None)?;
+        let coordinates = self.coordinates(pose, None, None)?;
         let angular = self.platform.kinematics.angular_joints();
         for (i, (c, l)) in coordinates
             .iter()
@@ -235,11 +282,12 @@ impl Audit {
         &self,
         track: &mut Track,
         pose: &Dof6,
+        joints: Option<&JointPositions>,
         h: f64,
         step_before: f64,
     ) -> Result<(), String> {
         let previous = track.coordinates.unwrap_or([0.0; 6]);
-        let continuous = self.coordinates(pose, Some(&previous))?;
+        let continuous = self.coordinates(pose, joints, Some(&previous))?;
         let half_span = 0.5 * (step_before + h);
         let k = &self.platform.kinematics;
         let angular = k.angular_joints();
@@ -429,6 +477,58 @@ mod tests {
             let t = start + f64::from(k) * 1e-4;
             judge(&mut audit, &p, t, &pose_at(t), None).expect("steady orbit");
         }
+    }
+
+    /// A centrifuge's cab pitching through 90° at its acceleration limit, 0.1 ms steps, its
+    /// joints sent exactly as the envelope limits them: no false alarm. Near that singularity of
+    /// the pose's Euler angles the joints the pose's inverse kinematics gives back are off by up
+    /// to 1e-10 rad, which over these steps reads as more than the limit — the same stream with
+    /// those joints sent is refused, so judging the pose's inverse kinematics would refuse this
+    /// one. A step of a millimetre in the arm's radius is still caught.
+    #[test]
+    fn a_cab_pitched_through_ninety_degrees_is_judged_on_the_joints_sent() {
+        let p = platform("desdemona", None);
+        let Kinematics::Centrifuge(c) = &p.kinematics else {
+            panic!("a centrifuge");
+        };
+        let a_max = p.coordinates[5].acceleration;
+        let start_pitch = std::f64::consts::FRAC_PI_2 - 0.003;
+        let joints_at = |t: f64| [0.0, 3.0, 0.0, 0.0, 0.0, start_pitch + 0.5 * a_max * t * t];
+        let run = |inverse_kinematics: bool, jump_at: Option<u32>| -> Result<(), Violation> {
+            let mut audit = Audit::new(&p, 0.1);
+            let first = joints_at(0.0);
+            let pose = c.pose_from_joints(&first, &[0.0; 6]);
+            // The judge's state as at rest at the start pitch.
+            audit.last = Some((0.0, pose, None, first));
+            audit.pose.coordinates = Some(first);
+            audit.step_s = Some(1e-4);
+            let mut previous_pose = pose;
+            for k in 1..=1_000 {
+                let t = f64::from(k) * 1e-4;
+                let mut joints = joints_at(t);
+                if Some(k) == jump_at {
+                    joints[1] += 1e-3;
+                }
+                let pose = c.pose_from_joints(&joints, &previous_pose);
+                if inverse_kinematics {
+                    joints = p.kinematics.coordinates_of(&pose, &joints);
+                }
+                audit.check(&Sent {
+                    time_s: t,
+                    pose: &pose,
+                    joints: &joints,
+                    servo_pose: None,
+                })?;
+                previous_pose = pose;
+            }
+            Ok(())
+        };
+        run(false, None).expect("a smooth pitch through 90 degrees");
+        let noisy = run(true, None).expect_err("the inverse kinematics' rounding");
+        assert!(noisy.what.contains("cab_pitch_rad accelerates"), "{noisy}");
+        let caught = run(false, Some(500)).expect_err("a hidden jump");
+        assert_eq!(caught.index, 499, "{caught}");
+        assert!(caught.what.contains("radius_m"), "{caught}");
     }
 
     use crate::platform::Kinematics;
