@@ -194,11 +194,12 @@ async fn zenoh_echo(endpoint: &str, template: v1::PlatformCommand) -> zenoh::Ses
 }
 
 /// A lock-step stream over Zenoh on `out` / `back`, by the same means as the client library:
-/// states put from a thread of their own (each with its proof, for a session), commands from a
-/// FIFO subscriber.
+/// states put from a thread of their own (each sealed and proven, for a session), commands from
+/// a FIFO subscriber (checked and opened, for a session).
 struct ZenohLockstep {
     tx: tokio::sync::mpsc::Sender<v1::VehicleState>,
     back: Subscriber<FifoChannelHandler<Sample>>,
+    key: Option<std::sync::Arc<motion_client::session_keys::Held>>,
 }
 
 impl ZenohLockstep {
@@ -221,33 +222,46 @@ impl ZenohLockstep {
             .await
             .expect("publisher");
         let (tx, mut rx) = tokio::sync::mpsc::channel::<v1::VehicleState>(256);
+        let sealing = key.clone();
         std::thread::spawn(move || {
             while let Some(state) = rx.blocking_recv() {
-                let payload = state.encode_to_vec();
-                let mut put = publisher.put(payload.clone());
-                if let Some(key) = &key {
-                    put = put.attachment(
-                        key.prove(motion_proto::proof::What::State, &payload)
-                            .to_vec(),
-                    );
+                let mut payload = state.encode_to_vec();
+                let proof = sealing.as_ref().map(|k| {
+                    k.seal(motion_proto::proof::What::State, &mut payload)
+                        .to_vec()
+                });
+                let mut put = publisher.put(payload);
+                if let Some(proof) = proof {
+                    put = put.attachment(proof);
                 }
                 let _ = put.wait();
             }
             let mut end = publisher.delete();
-            if let Some(key) = &key {
-                end = end.attachment(key.prove(motion_proto::proof::What::End, &[]).to_vec());
+            if let Some(key) = &sealing {
+                end = end.attachment(key.seal(motion_proto::proof::What::End, &mut []).to_vec());
             }
             let _ = end.wait();
         });
-        Self { tx, back }
+        Self { tx, back, key }
     }
 
     async fn round_trip(&mut self, state: v1::VehicleState) -> f64 {
         let sent = Instant::now();
         self.tx.send(state).await.expect("sends");
         let sample = self.back.recv_async().await.expect("answer");
-        let command =
-            v1::PlatformCommand::decode(sample.payload().to_bytes().as_ref()).expect("decodes");
+        let mut bytes = sample.payload().to_bytes().into_owned();
+        if let Some(key) = &self.key {
+            let proof = sample.attachment().map(|a| a.to_bytes());
+            assert!(
+                key.from_server(
+                    motion_proto::proof::What::Command,
+                    &mut bytes,
+                    proof.as_deref()
+                ),
+                "the server's command"
+            );
+        }
+        let command = v1::PlatformCommand::decode(bytes.as_slice()).expect("decodes");
         assert_eq!(command.seq, state.seq, "the answer to this state");
         sent.elapsed().as_secs_f64() * 1e6
     }

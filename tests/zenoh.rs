@@ -64,9 +64,13 @@ async fn a_maneuver_over_zenoh_equals_grpc_and_the_offline_replay_and_monitors_s
         "identical input and config give identical commands over both transports"
     );
 
-    // The monitor took every command of the Zenoh session, the same, then its end.
+    // The monitor took every command of the Zenoh session, sealed: with the session's key (its
+    // client may hand it to a monitor) they open to the same commands, then its end; without it
+    // not one of them reads as a command.
     let key = keys::command(&opened.session_id);
+    let session_key = common::session_key(&opened);
     let mut seen = Vec::new();
+    let mut readable_without_the_key = 0;
     let end = loop {
         let sample = tokio::time::timeout(Duration::from_secs(10), watching.recv_async())
             .await
@@ -76,18 +80,40 @@ async fn a_maneuver_over_zenoh_equals_grpc_and_the_offline_replay_and_monitors_s
             continue;
         }
         match sample.kind() {
-            SampleKind::Put => seen.push(
-                v1::PlatformCommand::decode(sample.payload().to_bytes().as_ref()).expect("decodes"),
-            ),
+            SampleKind::Put => {
+                let sealed = sample.payload().to_bytes();
+                if v1::PlatformCommand::decode(sealed.as_ref())
+                    .is_ok_and(|c| sent.get(seen.len()) == Some(&c))
+                {
+                    readable_without_the_key += 1;
+                }
+                seen.push(common::open_command(&session_key, &sample));
+            }
             SampleKind::Delete => {
-                // The server's proof, then the `SessionEnded`.
+                // The server's proof, then the sealed `SessionEnded`.
                 let attachment = sample.attachment().expect("the end is attached").to_bytes();
-                break v1::SessionEnded::decode(&attachment[motion_proto::proof::PROOF_LEN..])
-                    .expect("decodes");
+                let (proof, sealed) = attachment.split_at(motion_proto::proof::PROOF_LEN);
+                let mut ended = sealed.to_vec();
+                assert!(
+                    session_key.from_server(
+                        motion_proto::proof::What::Ended,
+                        &mut ended,
+                        Some(proof)
+                    ),
+                    "the server's end"
+                );
+                break v1::SessionEnded::decode(ended.as_slice()).expect("decodes");
             }
         }
     };
-    assert!(seen == sent, "the monitor saw what the simulator saw");
+    assert!(
+        seen == sent,
+        "the monitor, given the key, saw what the simulator saw"
+    );
+    assert_eq!(
+        readable_without_the_key, 0,
+        "without the key no command reads as the one sent"
+    );
     assert_eq!(end.code, 0);
     let ended_info = end.info.expect("summary");
     assert_eq!(ended_info.session_id, opened.session_id);
@@ -209,8 +235,7 @@ async fn a_client_whose_liveliness_token_disappears_is_parked() {
         )
         .await;
         let sample = commands.recv_async().await.expect("command");
-        let command =
-            v1::PlatformCommand::decode(sample.payload().to_bytes().as_ref()).expect("decodes");
+        let command = common::open_command(&key, &sample);
         assert_eq!(command.seq, state.seq);
     }
     // The simulator dies; its watchdog (5 s in these tests) has not fired when the server
@@ -298,7 +323,7 @@ async fn bad_payloads_are_refused_and_counted_and_the_session_goes_on() {
             .await
             .expect("every message is answered")
             .expect("sample");
-        let c = v1::PlatformCommand::decode(sample.payload().to_bytes().as_ref()).expect("decodes");
+        let c = common::open_command(&key, &sample);
         match refused {
             None => assert!(!c.rejected, "payload {k}: {}", c.reject_reason),
             Some(why) => {

@@ -134,9 +134,9 @@ async fn a_client_flooding_its_session_is_refused_and_counted_and_never_holds_up
         .expect("publisher");
     let key = common::session_key(&flooded);
     for state in &states {
-        let payload = state.encode_to_vec();
+        let mut payload = state.encode_to_vec();
         let proof = key
-            .prove(motion_proto::proof::What::State, &payload)
+            .seal(motion_proto::proof::What::State, &mut payload)
             .to_vec();
         publisher
             .put(payload)

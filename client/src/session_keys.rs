@@ -26,19 +26,25 @@ impl Held {
         &self.key
     }
 
-    /// True when `proof` proves `payload` as the server's `what`, fresher than any taken before.
-    pub fn from_server(&self, what: What, payload: &[u8], proof: Option<&[u8]>) -> bool {
+    /// True when `proof` proves the sealed `payload` as the server's `what`, fresher than any
+    /// taken before; `payload` is then opened in place (else left as it came).
+    pub fn from_server(&self, what: What, payload: &mut [u8], proof: Option<&[u8]>) -> bool {
         let Some(counter) = proof.and_then(|p| self.key.check(what, &self.session_id, payload, p))
         else {
             return false;
         };
-        self.received.fetch_max(counter, Ordering::AcqRel) < counter
+        if self.received.fetch_max(counter, Ordering::AcqRel) >= counter {
+            return false;
+        }
+        self.key.apply_cipher(what, counter, payload);
+        true
     }
 
-    /// The proof for the next message: `what` with `payload` (the counter moves on).
-    pub fn prove(&self, what: What, payload: &[u8]) -> [u8; PROOF_LEN] {
+    /// Seals the next message, `what` with `payload`, in place and returns its proof (the
+    /// counter moves on).
+    pub fn seal(&self, what: What, payload: &mut [u8]) -> [u8; PROOF_LEN] {
         let counter = self.counter.fetch_add(1, Ordering::AcqRel) + 1;
-        self.key.prove(what, &self.session_id, counter, payload)
+        self.key.seal(what, &self.session_id, counter, payload)
     }
 }
 

@@ -7,6 +7,10 @@
 //! declarations ahead of data on a link, so the first command cannot be missed), and a DELETE on
 //! the state key ends the stream, as ending a gRPC stream does.
 //!
+//! Every state and the end are sealed and proven with the session key, and a command or end is
+//! taken only when the server proved it, freshly, and is opened then ([`motion_proto::proof`]):
+//! nobody else steers the session, ends it for the client, or reads it.
+//!
 //! States go out reliably (congestion control `Block`: never dropped, the sender waits for room);
 //! commands come back as the server sends them, `Drop` under congestion: a client must read them
 //! as fast as it sends states (a simulator in lock step, or at its frame rate, does).
@@ -327,13 +331,13 @@ impl ZenohClient {
             .name("motion-zenoh-states".into())
             .spawn(move || {
                 while let Some(state) = rx.blocking_recv() {
-                    let payload = state.encode_to_vec();
-                    let proof = held.prove(What::State, &payload).to_vec();
+                    let mut payload = state.encode_to_vec();
+                    let proof = held.seal(What::State, &mut payload).to_vec();
                     if publisher.put(payload).attachment(proof).wait().is_err() {
                         return;
                     }
                 }
-                let proof = held.prove(What::End, &[]).to_vec();
+                let proof = held.seal(What::End, &mut []).to_vec();
                 let _ = publisher.delete().attachment(proof).wait();
             })
             .map_err(|e| ClientError::Zenoh {
@@ -416,7 +420,7 @@ impl ZenohClient {
         let proof = self
             .keys
             .get(session_id)
-            .map(|k| k.prove(What::Close, &[]).to_vec());
+            .map(|k| k.seal(What::Close, &mut []).to_vec());
         let info = self
             .query(
                 "CloseSession",
@@ -505,12 +509,12 @@ impl ZenohCommands {
         &mut self,
         sample: &Sample,
     ) -> Option<Result<Option<v1::PlatformCommand>, tonic::Status>> {
-        let bytes = sample.payload().to_bytes();
         if sample.kind() == SampleKind::Put {
+            let mut bytes = sample.payload().to_bytes().into_owned();
             let proof = sample.attachment().map(|a| a.to_bytes());
             if !self
                 .held
-                .from_server(What::Command, &bytes, proof.as_deref())
+                .from_server(What::Command, &mut bytes, proof.as_deref())
             {
                 return None;
             }
@@ -523,19 +527,19 @@ impl ZenohCommands {
             );
         }
         // The end: the proof, then the `SessionEnded` it proves.
-        let attachment = sample
+        let mut attachment = sample
             .attachment()
             .map(|a| a.to_bytes().into_owned())
             .unwrap_or_default();
         if attachment.len() < PROOF_LEN {
             return None;
         }
-        let (proof, ended) = attachment.split_at(PROOF_LEN);
+        let (proof, ended) = attachment.split_at_mut(PROOF_LEN);
         if !self.held.from_server(What::Ended, ended, Some(proof)) {
             return None;
         }
         self.ended = true;
-        let end = match v1::SessionEnded::decode(ended) {
+        let end = match v1::SessionEnded::decode(&*ended) {
             Ok(end) => end,
             Err(e) => {
                 return Some(Err(tonic::Status::data_loss(format!(

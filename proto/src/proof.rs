@@ -21,10 +21,24 @@
 //! attachment), with counters of its own — so a client (or a platform driver given the key)
 //! takes commands and the end from the server only, never from another publisher on the key.
 //!
+//! Every subscriber on a matching key also *sees* what is put there, and Zenoh's access control
+//! cannot keep one client off another session's keys: its rules name key expressions and users
+//! (one token, one user), not sessions. So the payloads are sealed as well as proven: a state, a
+//! command and the final `SessionEnded` travel encrypted with ChaCha20 (RFC 8439) under the
+//! session's cipher key, HMAC-SHA256(key, `motion/v1/cipher`), with the 12-byte nonce
+//! [`What`]'s number (1 state, 2 end, 5 command, 6 ended), three zero bytes, then the message's
+//! counter (8 bytes, big-endian), the keystream from block 0 — never the same nonce twice under
+//! one key, since counters only rise. The proof is made over the sealed bytes (encrypt, then
+//! authenticate), so a receiver checks it before decrypting anything. Whoever holds the session
+//! key — its client, or a platform driver or monitor it is given to — reads the session; nobody
+//! else learns more than the sizes and times of its messages.
+//!
 //! A message without a valid, fresh proof is no message of the session's client: the server drops
 //! it and counts it server-wide (`refused_foreign` in `GET /api/v1/health`), and it never counts
 //! toward the session's consecutive rejections, so nobody else can park, steer or end a session.
 
+use chacha20::ChaCha20;
+use chacha20::cipher::{KeyIvInit as _, StreamCipher as _};
 use hmac::Mac as _;
 
 /// Bytes of a session key.
@@ -56,6 +70,18 @@ pub enum What {
 }
 
 impl What {
+    /// Its number in a sealed message's nonce.
+    fn number(self) -> u8 {
+        match self {
+            What::State => 1,
+            What::End => 2,
+            What::Close => 3,
+            What::Liveliness => 4,
+            What::Command => 5,
+            What::Ended => 6,
+        }
+    }
+
     fn domain(self) -> &'static [u8] {
         match self {
             What::State => b"motion/v1/state",
@@ -76,11 +102,13 @@ pub struct BadKey {
     pub len: usize,
 }
 
-/// A session key, ready to sign and check proofs (the HMAC's key schedule done once).
+/// A session key, ready to sign and check proofs and to seal and open payloads (the HMAC's key
+/// schedule and the cipher key done once).
 #[derive(Clone)]
 pub struct SessionKey {
     bytes: [u8; KEY_LEN],
     mac: HmacSha256,
+    cipher_key: [u8; 32],
 }
 
 impl std::fmt::Debug for SessionKey {
@@ -95,7 +123,14 @@ impl SessionKey {
         // HMAC takes a key of any length: this cannot fail.
         let mac = <HmacSha256 as hmac::KeyInit>::new_from_slice(&bytes)
             .unwrap_or_else(|_| unreachable!("HMAC accepts any key length"));
-        Self { bytes, mac }
+        let mut cipher = mac.clone();
+        cipher.update(b"motion/v1/cipher");
+        let cipher_key = cipher.finalize().into_bytes().into();
+        Self {
+            bytes,
+            mac,
+            cipher_key,
+        }
     }
 
     /// A key from its 64 hex digits (as `OpenSessionResponse.session_key` carries it).
@@ -175,6 +210,28 @@ impl SessionKey {
             .map(|()| counter)
     }
 
+    /// Seals or opens, in place, the payload of message number `counter` for `what` (the same
+    /// keystream does both): see the module docs.
+    pub fn apply_cipher(&self, what: What, counter: u64, payload: &mut [u8]) {
+        let mut nonce = [0u8; 12];
+        nonce[0] = what.number();
+        nonce[4..].copy_from_slice(&counter.to_be_bytes());
+        ChaCha20::new(&self.cipher_key.into(), &nonce.into()).apply_keystream(payload);
+    }
+
+    /// Seals `payload` in place as message number `counter` for `what` of session
+    /// `session_id`, and returns the proof of the sealed bytes.
+    pub fn seal(
+        &self,
+        what: What,
+        session_id: &str,
+        counter: u64,
+        payload: &mut [u8],
+    ) -> [u8; PROOF_LEN] {
+        self.apply_cipher(what, counter, payload);
+        self.prove(what, session_id, counter, payload)
+    }
+
     /// The last segment of the client's liveliness key, `motion/v1/live/client/{id}/{tag}`: 32
     /// hex digits only the key's holder can make, so nobody else can declare (and withdraw) the
     /// client's token.
@@ -248,5 +305,41 @@ mod tests {
         let proof = k.prove(What::Close, "abc", 9, &[]);
         assert_eq!(&proof[..8], &9u64.to_be_bytes());
         assert_eq!(&proof[8..], tag.as_slice());
+    }
+
+    /// Sealing is the documented ChaCha20, computed independently of [`SessionKey::seal`]: the
+    /// cipher key an HMAC of the session key, the nonce the use's number and the counter; the
+    /// proof is over the sealed bytes, and applying the keystream again opens them.
+    #[test]
+    fn sealing_is_the_documented_chacha20_under_the_proof() {
+        let k = key(3);
+        let plain = b"a VehicleState's bytes".to_vec();
+        let mut sealed = plain.clone();
+        let proof = k.seal(What::State, "abc", 0x0102, &mut sealed);
+
+        let mut mac = <HmacSha256 as hmac::KeyInit>::new_from_slice(&[3u8; KEY_LEN]).expect("key");
+        mac.update(b"motion/v1/cipher");
+        let cipher_key: [u8; 32] = mac.finalize().into_bytes().into();
+        let nonce = [1, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0x01, 0x02];
+        let mut expected = plain.clone();
+        ChaCha20::new(&cipher_key.into(), &nonce.into()).apply_keystream(&mut expected);
+        assert_eq!(sealed, expected);
+        assert_ne!(sealed, plain);
+
+        assert_eq!(k.check(What::State, "abc", &sealed, &proof), Some(0x0102));
+        assert_eq!(k.check(What::State, "abc", &plain, &proof), None);
+        let mut opened = sealed.clone();
+        k.apply_cipher(What::State, 0x0102, &mut opened);
+        assert_eq!(opened, plain);
+        // Another counter, use or key: another keystream.
+        for (other, what, counter) in [
+            (key(3), What::State, 0x0103),
+            (key(3), What::Command, 0x0102),
+            (key(4), What::State, 0x0102),
+        ] {
+            let mut again = plain.clone();
+            other.apply_cipher(what, counter, &mut again);
+            assert_ne!(again, sealed);
+        }
     }
 }

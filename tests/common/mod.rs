@@ -615,16 +615,36 @@ pub fn session_key(
     keys.require(&opened.session_id).expect("kept")
 }
 
-/// Puts `payload` on session `id`'s state key from a raw Zenoh session, proven with `key`.
+/// The command in `sample` from session's command key, its proof checked and its payload opened
+/// with `key` (panics unless the server sealed and proved it, freshly).
+pub fn open_command(
+    key: &motion_client::session_keys::Held,
+    sample: &zenoh::sample::Sample,
+) -> v1::PlatformCommand {
+    let mut bytes = sample.payload().to_bytes().into_owned();
+    let proof = sample.attachment().map(|a| a.to_bytes());
+    assert!(
+        key.from_server(
+            motion_proto::proof::What::Command,
+            &mut bytes,
+            proof.as_deref()
+        ),
+        "a command the server sealed and proved"
+    );
+    prost::Message::decode(bytes.as_slice()).expect("decodes")
+}
+
+/// Puts `payload` on session `id`'s state key from a raw Zenoh session, sealed and proven with
+/// `key`.
 pub async fn put_state(
     zenoh: &zenoh::Session,
     id: &str,
     key: &motion_client::session_keys::Held,
-    payload: Vec<u8>,
+    mut payload: Vec<u8>,
     encoding: zenoh::bytes::Encoding,
 ) {
     let proof = key
-        .prove(motion_proto::proof::What::State, &payload)
+        .seal(motion_proto::proof::What::State, &mut payload)
         .to_vec();
     zenoh
         .put(motion_proto::keys::state(id), payload)

@@ -2,7 +2,9 @@
 with grpcio-tools, open a session with a query, hold the client's liveliness token, publish one
 second of level flight with a surge push at 200 Hz (each state once the previous command has
 come back), end the stream with a DELETE and print what came back. Every state and the DELETE
-carry a proof of the session key (HMAC-SHA256, zenoh.proto), so nobody else can steer the session.
+carry a proof of the session key (HMAC-SHA256, zenoh.proto), so nobody else can steer the session,
+and the payloads both ways are sealed with ChaCha20 under a key derived from it, so nobody else
+can read the session (needs `pip install eclipse-zenoh grpcio-tools cryptography`).
 
     python3 zenoh_session.py tcp/127.0.0.1:7447 path/to/proto OUT_DIR
 """
@@ -22,6 +24,7 @@ subprocess.run(
 sys.path.insert(0, out_dir)
 
 import zenoh  # noqa: E402
+from cryptography.hazmat.primitives.ciphers import Cipher, algorithms  # noqa: E402
 from motion.v1 import service_pb2, types_pb2, zenoh_pb2  # noqa: E402
 
 config = zenoh.Config.from_json5(
@@ -44,22 +47,40 @@ with zenoh.open(config) as session:
     opened = service_pb2.OpenSessionResponse.FromString(reply.ok.payload.to_bytes())
     sid = opened.session_id
     key = bytes.fromhex(opened.session_key)
-    counter = 0
+    cipher_key = hmac.new(key, b"motion/v1/cipher", hashlib.sha256).digest()
+    NUMBER = {b"motion/v1/state": 1, b"motion/v1/end": 2,
+              b"motion/v1/command": 5, b"motion/v1/ended": 6}
+    counter = 0        # this client's, over its states and the end
+    last_from_server = 0
 
-    def proof(domain, payload=b""):
-        """The attachment that proves a message comes from this session's client."""
+    def chacha20(domain, count, data):
+        """Seals or opens a payload: ChaCha20 from block 0, nonce = use, 0, 0, 0, counter."""
+        nonce = bytes([NUMBER[domain], 0, 0, 0]) + count.to_bytes(8, "big")
+        # cryptography takes the 32-bit block counter (little-endian) ahead of the nonce.
+        return Cipher(algorithms.ChaCha20(cipher_key, bytes(4) + nonce), mode=None) \
+            .encryptor().update(data)
+
+    def sealed(domain, payload=b""):
+        """The sealed payload and the attachment that proves it comes from this client."""
         global counter
         counter += 1
+        payload = chacha20(domain, counter, payload)
         message = domain + b"\0" + sid.encode() + b"\0" + counter.to_bytes(8, "big") + payload
-        return counter.to_bytes(8, "big") + hmac.new(key, message, hashlib.sha256).digest()
+        return payload, counter.to_bytes(8, "big") + hmac.new(key, message, hashlib.sha256).digest()
 
     def from_server(domain, payload, attachment):
-        """Whether the server proved this command or end (its counters are its own)."""
+        """The opened payload if the server proved this command or end, fresher than any
+        before (its counters are its own); None otherwise."""
+        global last_from_server
         if attachment is None or len(attachment) != 40:
-            return False
+            return None
         message = domain + b"\0" + sid.encode() + b"\0" + attachment[:8] + payload
         expected = hmac.new(key, message, hashlib.sha256).digest()
-        return hmac.compare_digest(expected, attachment[8:])
+        count = int.from_bytes(attachment[:8], "big")
+        if not hmac.compare_digest(expected, attachment[8:]) or count <= last_from_server:
+            return None
+        last_from_server = count
+        return chacha20(domain, count, payload)
 
     live_tag = hmac.new(key, b"motion/v1/live\0" + sid.encode() + b"\0" + bytes(8),
                         hashlib.sha256).digest()[:16].hex()
@@ -83,24 +104,30 @@ with zenoh.open(config) as session:
             specific_force=types_pb2.Vector3(x=1.0 if k >= 20 else 0.0, y=0.0, z=-9.81),
             angular_velocity=types_pb2.Vector3(),
         )
-        payload = state.SerializeToString()
-        states.put(payload, attachment=proof(b"motion/v1/state", payload))
+        payload, attachment = sealed(b"motion/v1/state", state.SerializeToString())
+        states.put(payload, attachment=attachment)
         sample = inbox.get(timeout=10)
-        command = sample.payload.to_bytes()
-        if not from_server(b"motion/v1/command", command, sample.attachment.to_bytes()):
+        command = from_server(b"motion/v1/command", sample.payload.to_bytes(),
+                              sample.attachment.to_bytes())
+        if command is None:
             sys.exit("a command on the key that the server did not prove")
         answers.append(types_pb2.PlatformCommand.FromString(command))
-    states.delete(attachment=proof(b"motion/v1/end"))  # the end of the stream: the session parks
+    _, attachment = sealed(b"motion/v1/end")
+    states.delete(attachment=attachment)  # the end of the stream: the session parks
 
     parking = 0
     while True:
         sample = inbox.get(timeout=30)
         if sample.kind == zenoh.SampleKind.DELETE:
             attachment = sample.attachment.to_bytes()   # the server's proof, then the end
-            if not from_server(b"motion/v1/ended", attachment[40:], attachment[:40]):
+            end = from_server(b"motion/v1/ended", attachment[40:], attachment[:40])
+            if end is None:
                 sys.exit("an end on the key that the server did not prove")
-            ended = zenoh_pb2.SessionEnded.FromString(attachment[40:])
+            ended = zenoh_pb2.SessionEnded.FromString(end)
             break
+        if from_server(b"motion/v1/command", sample.payload.to_bytes(),
+                       sample.attachment.to_bytes()) is None:
+            sys.exit("a parking command on the key that the server did not prove")
         parking += 1
     token.undeclare()
 

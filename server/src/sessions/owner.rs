@@ -3,7 +3,8 @@
 //! Opening makes a random 32-byte session key ([`motion_proto::proof`]) that only the opener
 //! receives. gRPC calls that steer or end the session show the key itself ([`Owner::check_key`]);
 //! Zenoh messages, which every matching subscriber sees, carry a proof made with it instead
-//! ([`Owner::accept`]), fresh by its counter. Anything else is not the session's client: the
+//! ([`Owner::accept`]), fresh by its counter, and their payloads are sealed with it
+//! ([`Owner::open`], [`Owner::seal_sent`]), so what one session sends is read by nobody else. Anything else is not the session's client: the
 //! transports drop it and count it in [`Foreign`], and it never reaches the session's engine or
 //! its count of consecutive rejections — a second process on the network can neither park,
 //! steer nor close a session it did not open.
@@ -75,27 +76,33 @@ impl Owner {
         }
     }
 
-    /// True when `proof` proves `payload` for `what` with a counter above every one accepted
-    /// before for the stream (states and its end) or for closes (Zenoh). Safe from several
-    /// threads: of two messages with the same counter, one passes.
-    pub fn accept(&self, what: What, payload: &[u8], proof: Option<&[u8]>) -> bool {
-        let Some(counter) = proof.and_then(|p| self.key.check(what, &self.session_id, payload, p))
-        else {
-            return false;
-        };
+    /// The counter of `proof` when it proves `payload` (as received, sealed) for `what` with a
+    /// counter above every one accepted before for the stream (states and its end) or for
+    /// closes (Zenoh); `None` otherwise. Safe from several threads: of two messages with the
+    /// same counter, one passes.
+    pub fn accept(&self, what: What, payload: &[u8], proof: Option<&[u8]>) -> Option<u64> {
+        let counter = proof.and_then(|p| self.key.check(what, &self.session_id, payload, p))?;
         let last = match what {
             What::Close => &self.last_close,
             _ => &self.last_stream,
         };
-        last.fetch_max(counter, Ordering::AcqRel) < counter
+        (last.fetch_max(counter, Ordering::AcqRel) < counter).then_some(counter)
     }
-}
 
-impl Owner {
-    /// The proof of what the server sends: a command or the end, `payload` as sent.
-    pub fn prove_sent(&self, what: What, payload: &[u8]) -> [u8; motion_proto::proof::PROOF_LEN] {
+    /// Opens, in place, the sealed payload of the accepted message number `counter`.
+    pub fn open(&self, what: What, counter: u64, payload: &mut [u8]) {
+        self.key.apply_cipher(what, counter, payload);
+    }
+
+    /// Seals what the server sends — a command or the end — in place, and returns the proof of
+    /// the sealed bytes.
+    pub fn seal_sent(
+        &self,
+        what: What,
+        payload: &mut [u8],
+    ) -> [u8; motion_proto::proof::PROOF_LEN] {
         let counter = self.last_sent.fetch_add(1, Ordering::AcqRel) + 1;
-        self.key.prove(what, &self.session_id, counter, payload)
+        self.key.seal(what, &self.session_id, counter, payload)
     }
 }
 
@@ -124,21 +131,27 @@ mod tests {
         let owner = Owner::generate("s").expect("key");
         let key = SessionKey::from_hex(&owner.key_hex()).expect("hex");
         let first = key.prove(What::State, "s", 1, b"a");
-        assert!(owner.accept(What::State, b"a", Some(&first)));
-        assert!(!owner.accept(What::State, b"a", Some(&first)), "replayed");
+        assert_eq!(owner.accept(What::State, b"a", Some(&first)), Some(1));
+        assert_eq!(
+            owner.accept(What::State, b"a", Some(&first)),
+            None,
+            "replayed"
+        );
         let older = key.prove(What::State, "s", 1, b"b");
-        assert!(
-            !owner.accept(What::State, b"b", Some(&older)),
+        assert_eq!(
+            owner.accept(What::State, b"b", Some(&older)),
+            None,
             "counter not above"
         );
         let later = key.prove(What::End, "s", 5, &[]);
-        assert!(owner.accept(What::End, &[], Some(&later)));
+        assert_eq!(owner.accept(What::End, &[], Some(&later)), Some(5));
         // Closes count on their own: a close from another holder of the key with a lower
         // counter than the stream's passes once.
         let close = key.prove(What::Close, "s", 1, &[]);
-        assert!(owner.accept(What::Close, &[], Some(&close)));
-        assert!(
-            !owner.accept(What::Close, &[], Some(&close)),
+        assert_eq!(owner.accept(What::Close, &[], Some(&close)), Some(1));
+        assert_eq!(
+            owner.accept(What::Close, &[], Some(&close)),
+            None,
             "replayed close"
         );
         let other = Owner::generate("s").expect("key");
@@ -146,11 +159,36 @@ mod tests {
             SessionKey::from_hex(&other.key_hex())
                 .expect("hex")
                 .prove(What::State, "s", 9, b"a");
-        assert!(
-            !owner.accept(What::State, b"a", Some(&forged)),
+        assert_eq!(
+            owner.accept(What::State, b"a", Some(&forged)),
+            None,
             "another key"
         );
-        assert!(!owner.accept(What::State, b"a", None), "no proof");
+        assert_eq!(owner.accept(What::State, b"a", None), None, "no proof");
+    }
+
+    /// What the client seals the server opens, and what the server seals only the key opens.
+    #[test]
+    fn payloads_are_sealed_both_ways() {
+        let owner = Owner::generate("s").expect("key");
+        let key = SessionKey::from_hex(&owner.key_hex()).expect("hex");
+        let mut state = b"state".to_vec();
+        let proof = key.seal(What::State, "s", 1, &mut state);
+        assert_ne!(state, b"state");
+        let counter = owner
+            .accept(What::State, &state, Some(&proof))
+            .expect("fresh");
+        owner.open(What::State, counter, &mut state);
+        assert_eq!(state, b"state");
+
+        let mut command = b"command".to_vec();
+        let proof = owner.seal_sent(What::Command, &mut command);
+        assert_ne!(command, b"command");
+        let counter = key
+            .check(What::Command, "s", &command, &proof)
+            .expect("the server's");
+        key.apply_cipher(What::Command, counter, &mut command);
+        assert_eq!(command, b"command");
     }
 
     #[test]

@@ -123,7 +123,9 @@ impl SessionCall {
         match self {
             SessionCall::Close => {
                 if let Ok(owner) = registry.owner(id)
-                    && !owner.accept(motion_proto::proof::What::Close, &[], proof)
+                    && owner
+                        .accept(motion_proto::proof::What::Close, &[], proof)
+                        .is_none()
                 {
                     registry.foreign().note();
                     return Err(ServiceError::new(

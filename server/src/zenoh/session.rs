@@ -14,6 +14,11 @@
 //! confirms that no token is left on that key (so a copy of the token, declared and withdrawn
 //! by someone who saw it, parks nothing).
 //!
+//! What a session sends and receives is sealed with its key ([`motion_proto::proof`]): a state is
+//! opened once it is taken from the queue, into a buffer the session reuses; a command and the
+//! final `SessionEnded` are sealed before they go out. Any client may subscribe to a command key,
+//! but only holders of the session key read it.
+//!
 //! Nothing here ever blocks Zenoh's receiving threads (a handful serve every link of the
 //! server): states go from Zenoh's callback into the session's queue with a `try_send`, and a
 //! state that finds the queue full (a client sending far ahead of the session, or while it parks)
@@ -22,8 +27,8 @@
 //! free sends each at once, a busy one batches what waits (express, one command a batch, a link
 //! queue of 16 batches held 16 commands, and eight 1 kHz sessions on two cores lost 2–5 % of
 //! their commands in `tests/soak.rs`) — with congestion control `Drop`: a subscriber that cannot
-//! keep up loses commands, and the session never waits for it. When the session has ended, a DELETE on the command key
-//! carries its `SessionEnded` (off the async runtime, with the commands' congestion control: a
+//! keep up loses commands, and the session never waits for it. When the session has ended, a
+//! DELETE on the command key carries its `SessionEnded` (off the async runtime, with the commands' congestion control: a
 //! subscriber whose link is full may miss it, and sees the session's token go), then the
 //! session's token goes.
 
@@ -80,9 +85,14 @@ enum ClientToken {
 
 /// The state key and the client's liveliness token.
 pub struct ZenohStates {
-    /// Kept declared while the session runs; its callback feeds `states`.
+    /// Kept declared while the session runs; its callback feeds `states`, each sample with the
+    /// counter of its proof.
     _subscriber: Subscriber<()>,
-    states: mpsc::Receiver<Sample>,
+    states: mpsc::Receiver<(Sample, u64)>,
+    /// Opens the sealed states.
+    owner: Arc<Owner>,
+    /// The state being opened, reused (its capacity grows to the largest state, once).
+    opened: Vec<u8>,
     /// States that found the queue full, counted by the callback.
     overflowed: Arc<AtomicU64>,
     /// How many of those the session has refused.
@@ -102,16 +112,21 @@ fn unreadable(why: &'static str, detail: String) -> Inbound {
 }
 
 impl ZenohStates {
-    /// A sample the callback let through: on the state key, proven by the session's client.
-    fn read(&self, sample: &Sample) -> Inbound {
+    /// A sample the callback let through: on the state key, proven by the session's client as
+    /// its message number `counter`.
+    fn read(&mut self, (sample, counter): &(Sample, u64)) -> Inbound {
         if sample.kind() == SampleKind::Delete {
             return Inbound::Ended;
         }
-        let payload = sample.payload().to_bytes();
+        self.opened.clear();
+        for slice in sample.payload().slices() {
+            self.opened.extend_from_slice(slice);
+        }
+        self.owner.open(What::State, *counter, &mut self.opened);
         let decoded = if self.known.contains(sample.encoding()) {
-            decode_state(&payload, None)
+            decode_state(&self.opened, None)
         } else {
-            decode_state(&payload, Some(&sample.encoding().to_string()))
+            decode_state(&self.opened, Some(&sample.encoding().to_string()))
         };
         match decoded {
             Ok(state) => Inbound::State(state),
@@ -163,11 +178,12 @@ impl StateSource for ZenohStates {
     }
 }
 
-/// True when `sample` is from the session's client: on the exact state key `key`, with a fresh
-/// proof of the session key for what it is (a state or the end of the stream).
-fn from_client(sample: &Sample, key: &str, owner: &Owner) -> bool {
+/// The counter of `sample`'s proof when it is from the session's client: on the exact state key
+/// `key`, with a fresh proof of the session key for what it is (a state or the end of the
+/// stream); `None` otherwise.
+fn from_client(sample: &Sample, key: &str, owner: &Owner) -> Option<u64> {
     if sample.key_expr().as_str() != key {
-        return false;
+        return None;
     }
     let proof = sample.attachment().map(|a| a.to_bytes());
     let (what, payload) = match sample.kind() {
@@ -177,6 +193,14 @@ fn from_client(sample: &Sample, key: &str, owner: &Owner) -> bool {
     owner.accept(what, &payload, proof.as_deref())
 }
 
+/// The state subscriber, its queue of proven samples (each with its proof's counter) and the
+/// count of those that found the queue full.
+type QueuedStates = (
+    Subscriber<()>,
+    mpsc::Receiver<(Sample, u64)>,
+    Arc<AtomicU64>,
+);
+
 /// The client's states from Zenoh's callback into the session's queue, never waiting; anything
 /// else is dropped there and counted in the registry's [`crate::sessions::Foreign`].
 fn queue_states(
@@ -184,19 +208,19 @@ fn queue_states(
     key: String,
     owner: Arc<Owner>,
     registry: Arc<Registry>,
-) -> impl Future<Output = zenoh::Result<(Subscriber<()>, mpsc::Receiver<Sample>, Arc<AtomicU64>)>> {
+) -> impl Future<Output = zenoh::Result<QueuedStates>> {
     let (tx, rx) = mpsc::channel(STATE_QUEUE);
     let overflowed = Arc::new(AtomicU64::new(0));
-    let counter = Arc::clone(&overflowed);
+    let overflows = Arc::clone(&overflowed);
     let declaring = zenoh
         .declare_subscriber(key.clone())
         .callback(move |sample| {
-            if !from_client(&sample, &key, &owner) {
+            let Some(proof_counter) = from_client(&sample, &key, &owner) else {
                 registry.foreign().note();
                 return;
-            }
-            if let Err(mpsc::error::TrySendError::Full(_)) = tx.try_send(sample) {
-                counter.fetch_add(1, Ordering::Relaxed);
+            };
+            if let Err(mpsc::error::TrySendError::Full(_)) = tx.try_send((sample, proof_counter)) {
+                overflows.fetch_add(1, Ordering::Relaxed);
             }
         });
     async move { Ok((declaring.await?, rx, overflowed)) }
@@ -294,8 +318,8 @@ impl CommandSink for ZenohCommands {
         // A live session's (Drop): returns at once (after at most Zenoh's `wait_before_drop`
         // when a link's queue has just filled) whether or not every subscriber got it. A
         // replay's (Block) waits for room; it runs on a thread of its own.
-        let payload = command.encode_to_vec();
-        let proof = self.owner.prove_sent(What::Command, &payload).to_vec();
+        let mut payload = command.encode_to_vec();
+        let proof = self.owner.seal_sent(What::Command, &mut payload).to_vec();
         if let Err(e) = self.publisher.put(payload).attachment(proof).await
             && !self.failed
         {
@@ -424,8 +448,8 @@ impl CommandSide {
             match registry.ended(&id).await {
                 Ok(info) => {
                     // The proof, then the `SessionEnded` it proves.
-                    let ended = ended_message(status, info).encode_to_vec();
-                    let mut end = owner.prove_sent(What::Ended, &ended).to_vec();
+                    let mut ended = ended_message(status, info).encode_to_vec();
+                    let mut end = owner.seal_sent(What::Ended, &mut ended).to_vec();
                     end.extend_from_slice(&ended);
                     // A blocking put may wait for a congested subscriber: off the runtime's
                     // workers.
@@ -494,10 +518,13 @@ pub async fn attach(
     let (client_subscriber, client) = watch_client_token(zenoh, client_key.clone())
         .await
         .map_err(declare_failed(id, "the client liveliness subscriber"))?;
-    let commands = CommandSide::declare(zenoh, owner, id, CongestionControl::Drop).await?;
+    let commands =
+        CommandSide::declare(zenoh, Arc::clone(&owner), id, CongestionControl::Drop).await?;
     let source = ZenohStates {
         _subscriber: subscriber,
         states,
+        owner,
+        opened: Vec::new(),
         overflowed,
         refused_overflow: 0,
         _client_subscriber: client_subscriber,
