@@ -10,7 +10,6 @@ use std::sync::Arc;
 
 use motion_proto::v1::motion_cueing_server::MotionCueingServer;
 use tokio::net::TcpListener;
-use tokio_stream::wrappers::TcpListenerStream;
 
 use crate::auth::AuthToken;
 use crate::grpc::Service;
@@ -152,6 +151,14 @@ pub struct Options {
     pub tls: Option<TlsFiles>,
 }
 
+/// The gRPC listener's connections as accepted, each with `TCP_NODELAY`: a command is a few
+/// hundred bytes, which Nagle's algorithm would hold back until the client's delayed ACK (about
+/// 40 ms on Linux) whenever an earlier one is still unacknowledged. (tonic's own `tcp_nodelay`
+/// setting applies only to the listeners it binds.)
+fn grpc_incoming(listener: TcpListener) -> tonic::transport::server::TcpIncoming {
+    tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true))
+}
+
 /// Serves as `options` say with data in `data_dir` until `shutdown` resolves.
 pub async fn run_with(
     data_dir: &Path,
@@ -286,6 +293,10 @@ pub async fn run_with(
         };
         match rest_tls.clone() {
             None => tokio::spawn(async move {
+                use axum::serve::ListenerExt as _;
+                let listener = listener.tap_io(|stream| {
+                    let _ = stream.set_nodelay(true);
+                });
                 axum::serve(listener, app)
                     .with_graceful_shutdown(until_stopped)
                     .await
@@ -305,7 +316,7 @@ pub async fn run_with(
         .add_service(health)
         .add_service(reflection)
         .add_service(motion)
-        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), async move {
+        .serve_with_incoming_shutdown(grpc_incoming(listener), async move {
             shutdown.await;
             tracing::info!("shutting down: parking every session");
             // No storage check reports SERVING after this.
@@ -335,4 +346,28 @@ pub async fn run_with(
     store.close().await;
     tracing::info!("stopped");
     result.map_err(|e| ServeError::Transport(e.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use tokio_stream::StreamExt as _;
+
+    /// A connection the gRPC server accepts sends each write at once (no Nagle delay).
+    #[tokio::test]
+    async fn accepted_grpc_connections_have_tcp_nodelay() {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+            .await
+            .expect("binds");
+        let address = listener.local_addr().expect("address");
+        let mut incoming = super::grpc_incoming(listener);
+        let _client = tokio::net::TcpStream::connect(address)
+            .await
+            .expect("connects");
+        let accepted = incoming
+            .next()
+            .await
+            .expect("a connection")
+            .expect("accepted");
+        assert!(accepted.nodelay().expect("reads TCP_NODELAY"));
+    }
 }
