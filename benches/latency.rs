@@ -1,6 +1,9 @@
 //! Round-trip latency of one session at 1 kHz in lock-step, over gRPC against a bare tonic
-//! bidirectional echo of the same messages, and over Zenoh against a bare Zenoh ping-pong,
-//! measured in the same run on the same machine:
+//! bidirectional echo of the same messages and a raw TCP echo (the floor of a socket round trip
+//! here), and over Zenoh against two bare Zenoh ping-pongs — one whose answer goes through a task
+//! as the service's does, one answering inside the subscriber's callback as Zenoh's own
+//! `z_ping`/`z_pong` do (the floor of a Zenoh round trip here) — measured in the same run on the
+//! same machine:
 //!
 //! ```sh
 //! cargo bench -p motion-tests --bench latency
@@ -8,12 +11,14 @@
 //!
 //! Every server runs in-process on loopback (gRPC on 127.0.0.1:0, Zenoh peers on free
 //! `tcp/127.0.0.1` ports, multicast scouting off). Each stream gets a state every millisecond and
-//! waits for its command before the next (a simulator that waits for its motion answer); the four
-//! streams are interleaved a quarter period apart so all see the same machine. The baselines
+//! waits for its command before the next (a simulator that waits for its motion answer); the six
+//! streams are interleaved a sixth of a period apart so all see the same machine. The baselines
 //! answer each state with a precomputed command of the real size, through the same machinery
-//! (tonic streams; a Zenoh subscriber feeding a task that publishes express at `RealTime`), and
-//! the Zenoh clients of both paths are the same code, so each difference is what the service
-//! adds: validation, washout, envelope, kinematics, recording hand-off.
+//! (tonic streams; a Zenoh subscriber feeding a task, or its callback, that publishes at
+//! `RealTime`, not express, as the service does; length-prefixed frames on a socket with
+//! `TCP_NODELAY`, as every server socket here has), and the Zenoh clients of every Zenoh path are
+//! the same code, so each difference is what the service adds: validation, sealing and proofs,
+//! washout, envelope, kinematics, recording hand-off.
 
 use std::pin::Pin;
 use std::time::{Duration, Instant};
@@ -193,6 +198,109 @@ async fn zenoh_echo(endpoint: &str, template: v1::PlatformCommand) -> zenoh::Ses
     session
 }
 
+/// The bare Zenoh floor: a peer that answers every state on `bench/ping` with a command of the
+/// real size on `bench/pong` from inside the subscriber's callback (Zenoh's `z_pong`).
+async fn zenoh_callback_echo(endpoint: &str, template: v1::PlatformCommand) -> zenoh::Session {
+    let session = zenoh::open(zenoh_config("peer", "listen/endpoints", endpoint))
+        .await
+        .expect("joins Zenoh");
+    let pong = session
+        .declare_publisher("bench/pong")
+        .express(false)
+        .priority(Priority::RealTime)
+        .congestion_control(CongestionControl::Drop)
+        .await
+        .expect("publisher");
+    session
+        .declare_subscriber("bench/ping")
+        .callback(move |sample| {
+            let Ok(state) = v1::VehicleState::decode(sample.payload().to_bytes().as_ref()) else {
+                return;
+            };
+            let answer = v1::PlatformCommand {
+                seq: state.seq,
+                time_s: state.time_s,
+                ..template.clone()
+            };
+            let _ = pong.put(answer.encode_to_vec()).wait();
+        })
+        .background()
+        .await
+        .expect("subscribes");
+    session
+}
+
+/// The socket floor: a TCP echo on 127.0.0.1 that answers every length-prefixed state with a
+/// length-prefixed command of the real size, `TCP_NODELAY` on both ends.
+async fn tcp_echo(template: v1::PlatformCommand) -> std::net::SocketAddr {
+    use tokio::io::{AsyncReadExt as _, AsyncWriteExt as _};
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("binds");
+    let address = listener.local_addr().expect("address");
+    tokio::spawn(async move {
+        let Ok((mut stream, _)) = listener.accept().await else {
+            return;
+        };
+        let _ = stream.set_nodelay(true);
+        let mut frame = Vec::new();
+        loop {
+            let Ok(len) = stream.read_u32().await else {
+                return;
+            };
+            frame.resize(len as usize, 0);
+            if stream.read_exact(&mut frame).await.is_err() {
+                return;
+            }
+            let Ok(state) = v1::VehicleState::decode(frame.as_slice()) else {
+                return;
+            };
+            let answer = v1::PlatformCommand {
+                seq: state.seq,
+                time_s: state.time_s,
+                ..template.clone()
+            }
+            .encode_to_vec();
+            let mut out = Vec::with_capacity(4 + answer.len());
+            out.extend_from_slice(&(answer.len() as u32).to_be_bytes());
+            out.extend_from_slice(&answer);
+            if stream.write_all(&out).await.is_err() {
+                return;
+            }
+        }
+    });
+    address
+}
+
+/// A lock-step client of [`tcp_echo`].
+struct TcpLockstep(tokio::net::TcpStream);
+
+impl TcpLockstep {
+    async fn open(address: std::net::SocketAddr) -> Self {
+        let stream = tokio::net::TcpStream::connect(address)
+            .await
+            .expect("connects");
+        stream.set_nodelay(true).expect("TCP_NODELAY");
+        Self(stream)
+    }
+
+    async fn round_trip(&mut self, state: v1::VehicleState) -> f64 {
+        use tokio::io::{AsyncReadExt as _, AsyncWriteExt as _};
+        let sent = Instant::now();
+        let payload = state.encode_to_vec();
+        let mut out = Vec::with_capacity(4 + payload.len());
+        out.extend_from_slice(&(payload.len() as u32).to_be_bytes());
+        out.extend_from_slice(&payload);
+        self.0.write_all(&out).await.expect("sends");
+        let len = self.0.read_u32().await.expect("answer");
+        let mut answer = vec![0; len as usize];
+        self.0.read_exact(&mut answer).await.expect("answer");
+        let command = v1::PlatformCommand::decode(answer.as_slice()).expect("decodes");
+        assert_eq!(command.seq, state.seq, "the answer to this state");
+        sent.elapsed().as_secs_f64() * 1e6
+    }
+}
+
 /// A lock-step stream over Zenoh on `out` / `back`, by the same means as the client library:
 /// states put from a thread of their own (each sealed and proven, for a session), commands from
 /// a FIFO subscriber (checked and opened, for a session).
@@ -320,10 +428,12 @@ fn main() {
         tokio::spawn(
             tonic::transport::Server::builder()
                 .add_service(MotionCueingServer::new(Echo { command }))
-                .serve_with_incoming(tokio_stream::wrappers::TcpListenerStream::new(
-                    echo_listener,
-                )),
+                .serve_with_incoming(
+                    tonic::transport::server::TcpIncoming::from(echo_listener)
+                        .with_nodelay(Some(true)),
+                ),
         );
+        let tcp_echo_address = tcp_echo(command_template.clone()).await;
         tokio::time::sleep(Duration::from_millis(100)).await;
 
         // The Zenoh baseline, and the Zenoh clients (one per path, the same code).
@@ -356,26 +466,44 @@ fn main() {
             .expect("joins Zenoh");
         let mut zenoh_echo =
             ZenohLockstep::open(&echo_client, "bench/ping".into(), "bench/pong".into(), None).await;
+        let callback_zenoh = free_endpoint();
+        let callback_peer = zenoh_callback_echo(&callback_zenoh, command_template.clone()).await;
+        let callback_client =
+            zenoh::open(zenoh_config("client", "connect/endpoints", &callback_zenoh))
+                .await
+                .expect("joins Zenoh");
+        let mut zenoh_callback = ZenohLockstep::open(
+            &callback_client,
+            "bench/ping".into(),
+            "bench/pong".into(),
+            None,
+        )
+        .await;
+        let mut tcp = TcpLockstep::open(tcp_echo_address).await;
         tokio::time::sleep(Duration::from_millis(200)).await;
 
-        // Interleaved, so all see the same machine: each stream in lock-step at 1 kHz, a quarter
-        // period after the one before.
+        // Interleaved, so all see the same machine: each stream in lock-step at 1 kHz, a sixth
+        // of a period after the one before.
         let (mut session, mut echo) = (
             Lockstep::open(service_url).await,
             Lockstep::open(echo_url).await,
         );
-        let mut rtt: [Vec<f64>; 4] = std::array::from_fn(|_| Vec::with_capacity(SAMPLES));
+        let mut rtt: [Vec<f64>; 6] = std::array::from_fn(|_| Vec::with_capacity(SAMPLES));
         let start = tokio::time::Instant::now();
         for (k, state) in states.iter().enumerate() {
-            let slot = |n: u32| start + PERIOD * k as u32 + PERIOD * n / 4;
+            let slot = |n: u32| start + PERIOD * k as u32 + PERIOD * n / 6;
             tokio::time::sleep_until(slot(0)).await;
             rtt[0].push(session.round_trip(*state).await.0);
             tokio::time::sleep_until(slot(1)).await;
             rtt[1].push(echo.round_trip(*state).await.0);
             tokio::time::sleep_until(slot(2)).await;
-            rtt[2].push(zenoh_session.round_trip(*state).await);
+            rtt[2].push(tcp.round_trip(*state).await);
             tokio::time::sleep_until(slot(3)).await;
-            rtt[3].push(zenoh_echo.round_trip(*state).await);
+            rtt[3].push(zenoh_session.round_trip(*state).await);
+            tokio::time::sleep_until(slot(4)).await;
+            rtt[4].push(zenoh_echo.round_trip(*state).await);
+            tokio::time::sleep_until(slot(5)).await;
+            rtt[5].push(zenoh_callback.round_trip(*state).await);
         }
         session.close().await;
         echo.close().await;
@@ -383,6 +511,9 @@ fn main() {
         let _ = zenoh_service.close(&opened.session_id).await;
         let _ = echo_client.close().await;
         let _ = echo_peer.close().await;
+        drop(zenoh_callback);
+        let _ = callback_client.close().await;
+        let _ = callback_peer.close().await;
 
         let _ = stop_service.send(());
         let _ = service.await;
@@ -400,21 +531,35 @@ fn main() {
         let names = [
             "session over gRPC",
             "bare tonic echo",
+            "raw TCP echo",
             "session over Zenoh",
-            "bare Zenoh ping-pong",
+            "Zenoh ping-pong, task",
+            "Zenoh ping-pong, callback",
         ];
         for (name, row) in names.iter().zip(&rows) {
             println!("{name:<28}{:>10.1}{:>10.1}{:>10.1}", row[0], row[1], row[2]);
         }
-        for (transport, s, e) in [("gRPC", rows[0], rows[1]), ("Zenoh", rows[2], rows[3])] {
+        for (session, baseline, target) in [
+            (0, 1, Some(10.0)),
+            (0, 2, None),
+            (3, 5, Some(10.0)),
+            (3, 4, None),
+        ] {
+            let (s, e) = (rows[session], rows[baseline]);
+            let target = target.map_or(String::new(), |t| format!(" (target ≤ {t} µs)"));
             println!(
-                "{transport}: ratio {:.2} {:.2} {:.2}; p50 over the baseline {:.1} µs (target ≤ 20 µs); p99 ratio {:.2} (target ≤ 1.5)",
+                "{} over {}: ratio {:.2} {:.2} {:.2}; p50 +{:.1} µs{target}",
+                names[session],
+                names[baseline],
                 s[0] / e[0],
                 s[1] / e[1],
                 s[2] / e[2],
                 s[0] - e[0],
-                s[1] / e[1]
             );
         }
+        println!(
+            "Zenoh session p50 / gRPC session p50: {:.2} (target ≤ 1)",
+            rows[3][0] / rows[0][0]
+        );
     });
 }

@@ -1,0 +1,426 @@
+//! Capacity: how many sessions one server carries on this machine, over gRPC and over Zenoh, at
+//! 1 kHz and at 250 Hz, recording on:
+//!
+//! ```sh
+//! cargo bench -p motion-server --bench capacity
+//! cargo bench -p motion-server --bench capacity -- --seconds 2 --sessions 1,8,16 --transports grpc
+//! ```
+//!
+//! The server is the release `motion-server` binary in a process of its own (its defaults, a
+//! fresh data directory, loopback ports, `--max-sessions 4096`), so its CPU time and resident set
+//! are its own: CPU is the sum over its threads of `/proc/PID/task/*/schedstat` (nanoseconds on
+//! the CPU) across the measured window, RSS `/proc/PID/status` at its end.
+//!
+//! One client process multiplexes the N sessions: gRPC streams on one HTTP/2 connection, or
+//! Zenoh sessions on one Zenoh session, through the client library as a simulator uses it. One
+//! ticker sends every session its state at each tick of the rate (the bundled
+//! `b747_turn_entries.csv`, looped and re-timed); a reader per session notes when each state's
+//! command arrives. States never wait for commands (a simulator at its frame rate), so a server
+//! that falls behind shows as latency and, where commands are dropped, as losses. The first
+//! half second is warm-up; the window after it is measured.
+//!
+//! Per run: the round trip (state sent → its command read) p50/p99/p99.9, commands lost (states
+//! of the window without their command), states the server refused (commands flagged
+//! `rejected`), server CPU per state, the client's CPU per state and how many cores the two used
+//! together (the machine's share: near its core count, the client competes with the server and
+//! the latencies are the machine's, not the server's), server RSS. At the end, per transport and rate, the largest
+//! N with p99 < 1 ms and nothing lost. Nothing is asserted on time.
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use motion_client::{Client, Connection, maneuver, v1, zenoh::ZenohClient};
+
+/// Warm-up before the measured window.
+const WARM_UP: Duration = Duration::from_millis(500);
+
+/// The measured window's length unless `--seconds` says otherwise.
+const DEFAULT_SECONDS: f64 = 3.0;
+
+const DEFAULT_SESSIONS: &[usize] = &[1, 8, 16, 32, 64, 128];
+
+const RATES_HZ: &[f64] = &[1000.0, 250.0];
+
+/// The server under test, in its own process.
+struct Server {
+    child: Child,
+    grpc_url: String,
+    zenoh_endpoint: String,
+    data_dir: std::path::PathBuf,
+}
+
+impl Server {
+    fn start() -> Self {
+        let data_dir = std::env::temp_dir().join(format!("motion-capacity-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&data_dir);
+        let (grpc, http, zenoh) = (free_port(), free_port(), free_port());
+        let mut command = Command::new(env!("CARGO_BIN_EXE_motion-server"));
+        // The server's async worker threads, to compare (tokio reads TOKIO_WORKER_THREADS).
+        if let Ok(workers) = std::env::var("CAPACITY_SERVER_WORKERS") {
+            command.env("TOKIO_WORKER_THREADS", workers);
+        }
+        let child = command
+            .arg("serve")
+            .arg("--data-dir")
+            .arg(&data_dir)
+            .args(["--grpc-addr", &format!("127.0.0.1:{grpc}")])
+            .args(["--http-addr", &format!("127.0.0.1:{http}")])
+            .args(["--zenoh-listen", &format!("tcp/127.0.0.1:{zenoh}")])
+            .args(["--max-sessions", "4096"])
+            .env("RUST_LOG", "warn")
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("starts motion-server");
+        Self {
+            child,
+            grpc_url: format!("http://127.0.0.1:{grpc}"),
+            zenoh_endpoint: format!("tcp/127.0.0.1:{zenoh}"),
+            data_dir,
+        }
+    }
+
+    fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// Its threads' time on the CPU so far, ns.
+    fn cpu_ns(&self) -> u64 {
+        cpu_ns(&self.pid().to_string())
+    }
+
+    /// Its resident set, bytes.
+    fn rss_bytes(&self) -> u64 {
+        std::fs::read_to_string(format!("/proc/{}/status", self.pid()))
+            .unwrap_or_default()
+            .lines()
+            .find_map(|l| l.strip_prefix("VmRSS:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+            .map_or(0, |kb| kb * 1024)
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        let _ = std::fs::remove_dir_all(&self.data_dir);
+    }
+}
+
+/// The time on the CPU so far of process `pid` (`self` for this one), summed over its threads, ns.
+fn cpu_ns(pid: &str) -> u64 {
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return 0;
+    };
+    tasks
+        .flatten()
+        .filter_map(|t| std::fs::read_to_string(t.path().join("schedstat")).ok())
+        .filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+        .sum()
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("a free port")
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Transport {
+    Grpc,
+    Zenoh,
+}
+
+impl Transport {
+    fn name(self) -> &'static str {
+        match self {
+            Transport::Grpc => "gRPC",
+            Transport::Zenoh => "Zenoh",
+        }
+    }
+}
+
+async fn connect(server: &Server, transport: Transport) -> Connection {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let connected = match transport {
+            Transport::Grpc => Client::connect(server.grpc_url.clone())
+                .await
+                .map(Connection::Grpc),
+            Transport::Zenoh => ZenohClient::connect(&server.zenoh_endpoint)
+                .await
+                .map(Connection::Zenoh),
+        };
+        match connected {
+            Ok(c) => return c,
+            Err(e) if Instant::now() > deadline => panic!("the server does not answer: {e}"),
+            Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
+        }
+    }
+}
+
+/// What one run measured.
+struct Run {
+    round_trips_us: Vec<f64>,
+    lost: u64,
+    refused: u64,
+    states: u64,
+    cpu_ns: u64,
+    client_cpu_ns: u64,
+    /// The measured window as it ran, s.
+    window_s: f64,
+    rss_bytes: u64,
+}
+
+/// One session's log: when each state went out and when its command came back.
+struct Log {
+    sent: Vec<Option<Instant>>,
+    answered: Vec<Option<Instant>>,
+    refused: u64,
+}
+
+async fn run(
+    server: &Server,
+    connection: &mut Connection,
+    states: &[v1::VehicleState],
+    sessions: usize,
+    rate_hz: f64,
+    window: Duration,
+) -> Run {
+    let ticks = ((WARM_UP + window).as_secs_f64() * rate_hz).round() as usize;
+    let first_measured = (WARM_UP.as_secs_f64() * rate_hz).round() as usize;
+    let mut ids = Vec::with_capacity(sessions);
+    for _ in 0..sessions {
+        let opened = connection
+            .open(v1::OpenSessionRequest {
+                nominal_rate_hz: rate_hz,
+                watchdog_timeout_ms: 2_000,
+                ..Default::default()
+            })
+            .await
+            .expect("opens");
+        ids.push(opened.session_id);
+    }
+    let mut senders = Vec::with_capacity(sessions);
+    let mut logs = Vec::with_capacity(sessions);
+    let mut readers = Vec::with_capacity(sessions);
+    for id in &ids {
+        let (tx, mut commands) = connection.stream(id).await.expect("streams");
+        let log = Arc::new(Mutex::new(Log {
+            sent: vec![None; ticks],
+            answered: vec![None; ticks],
+            refused: 0,
+        }));
+        let noted = Arc::clone(&log);
+        readers.push(tokio::spawn(async move {
+            while let Ok(Some(command)) = commands.message().await {
+                let at = Instant::now();
+                let Ok(mut log) = noted.lock() else { return };
+                let seq = command.seq as usize;
+                if command.phase != v1::Phase::Parking as i32
+                    && seq < ticks
+                    && log.answered[seq].is_none()
+                {
+                    log.answered[seq] = Some(at);
+                    if command.rejected {
+                        log.refused += 1;
+                    }
+                }
+            }
+        }));
+        senders.push(tx);
+        logs.push(log);
+    }
+
+    let period = Duration::from_secs_f64(1.0 / rate_hz);
+    let mut ticker = tokio::time::interval(period);
+    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+    let (mut cpu_start, mut client_cpu_start) = (0, 0);
+    let mut window_start = Instant::now();
+    for k in 0..ticks {
+        ticker.tick().await;
+        if k == first_measured {
+            cpu_start = server.cpu_ns();
+            client_cpu_start = cpu_ns("self");
+            window_start = Instant::now();
+        }
+        let state = v1::VehicleState {
+            seq: k as u64,
+            time_s: k as f64 / rate_hz,
+            ..states[k % states.len()]
+        };
+        for (tx, log) in senders.iter().zip(&logs) {
+            if let Ok(mut log) = log.lock() {
+                log.sent[k] = Some(Instant::now());
+            }
+            tx.send(state).await.expect("sends");
+        }
+    }
+    // The window ends when its last states have had a little time to be answered.
+    tokio::time::sleep(Duration::from_millis(20)).await;
+    let cpu_end = server.cpu_ns();
+    let client_cpu_end = cpu_ns("self");
+    let window_s = window_start.elapsed().as_secs_f64();
+    let rss_bytes = server.rss_bytes();
+    drop(senders);
+    for reader in readers {
+        let _ = tokio::time::timeout(Duration::from_secs(60), reader).await;
+    }
+    let closing = ids.iter().map(|id| {
+        let mut connection = connection.clone();
+        async move {
+            let _ = connection.close(id).await;
+        }
+    });
+    futures::future::join_all(closing).await;
+
+    let mut round_trips_us = Vec::new();
+    let (mut lost, mut refused) = (0, 0);
+    for log in &logs {
+        let Ok(log) = log.lock() else { continue };
+        refused += log.refused;
+        for k in first_measured..ticks {
+            match (log.sent[k], log.answered[k]) {
+                (Some(sent), Some(answered)) => {
+                    round_trips_us.push(answered.duration_since(sent).as_secs_f64() * 1e6);
+                }
+                _ => lost += 1,
+            }
+        }
+    }
+    round_trips_us.sort_by(f64::total_cmp);
+    Run {
+        round_trips_us,
+        lost,
+        refused,
+        states: ((ticks - first_measured) * sessions) as u64,
+        cpu_ns: cpu_end.saturating_sub(cpu_start),
+        client_cpu_ns: client_cpu_end.saturating_sub(client_cpu_start),
+        window_s,
+        rss_bytes,
+    }
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[(((p / 100.0) * (sorted.len() - 1) as f64).round() as usize).min(sorted.len() - 1)]
+}
+
+/// `--seconds S`, `--sessions 1,8,…`, `--transports grpc,zenoh`, `--rates 1000,250`.
+struct Options {
+    window: Duration,
+    sessions: Vec<usize>,
+    transports: Vec<Transport>,
+    rates_hz: Vec<f64>,
+}
+
+fn options() -> Options {
+    let mut options = Options {
+        window: Duration::from_secs_f64(DEFAULT_SECONDS),
+        sessions: DEFAULT_SESSIONS.to_vec(),
+        transports: vec![Transport::Grpc, Transport::Zenoh],
+        rates_hz: RATES_HZ.to_vec(),
+    };
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let value = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    if let Some(s) = value("--seconds") {
+        options.window = Duration::from_secs_f64(s.parse().expect("--seconds: a number"));
+    }
+    if let Some(s) = value("--sessions") {
+        options.sessions = s
+            .split(',')
+            .map(|n| n.parse().expect("--sessions: numbers"))
+            .collect();
+    }
+    if let Some(s) = value("--rates") {
+        options.rates_hz = s
+            .split(',')
+            .map(|n| n.parse().expect("--rates: numbers"))
+            .collect();
+    }
+    if let Some(s) = value("--transports") {
+        options.transports = s
+            .split(',')
+            .map(|t| match t {
+                "grpc" => Transport::Grpc,
+                "zenoh" => Transport::Zenoh,
+                other => panic!("--transports: grpc or zenoh, not {other}"),
+            })
+            .collect();
+    }
+    options
+}
+
+fn main() {
+    let options = options();
+    let states = maneuver::read(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("../client/maneuvers/b747_turn_entries.csv"),
+    )
+    .expect("the maneuver");
+    let runtime = tokio::runtime::Runtime::new().expect("runtime");
+    let server = Server::start();
+    println!(
+        "capacity of one motion-server (pid {}), {} s windows after {} ms warm-up, recording on",
+        server.pid(),
+        options.window.as_secs_f64(),
+        WARM_UP.as_millis()
+    );
+    println!(
+        "| transport | rate | sessions | p50 µs | p99 µs | p99.9 µs | lost | refused | server CPU µs/state | client CPU µs/state | both, cores | server RSS MB |"
+    );
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let mut best = Vec::new();
+    runtime.block_on(async {
+        for &transport in &options.transports {
+            let mut connection = connect(&server, transport).await;
+            for &rate_hz in &options.rates_hz {
+                let mut largest = None;
+                for &n in &options.sessions {
+                    let r = run(&server, &mut connection, &states, n, rate_hz, options.window).await;
+                    let (p50, p99, p999) = (
+                        percentile(&r.round_trips_us, 50.0),
+                        percentile(&r.round_trips_us, 99.0),
+                        percentile(&r.round_trips_us, 99.9),
+                    );
+                    println!(
+                        "| {} | {rate_hz} Hz | {n} | {p50:.0} | {p99:.0} | {p999:.0} | {} | {} | {:.1} | {:.1} | {:.2} | {:.0} |",
+                        transport.name(),
+                        r.lost,
+                        r.refused,
+                        r.cpu_ns as f64 / 1e3 / r.states as f64,
+                        r.client_cpu_ns as f64 / 1e3 / r.states as f64,
+                        (r.cpu_ns + r.client_cpu_ns) as f64 / 1e9 / r.window_s,
+                        r.rss_bytes as f64 / 1e6
+                    );
+                    if p99 < 1_000.0 && r.lost == 0 {
+                        largest = Some(n);
+                    }
+                }
+                best.push((transport, rate_hz, largest));
+            }
+        }
+    });
+    for (transport, rate_hz, largest) in best {
+        match largest {
+            Some(n) => println!(
+                "{} at {rate_hz} Hz: largest N with p99 < 1 ms and nothing lost: {n}",
+                transport.name()
+            ),
+            None => println!(
+                "{} at {rate_hz} Hz: no N with p99 < 1 ms and nothing lost",
+                transport.name()
+            ),
+        }
+    }
+}
