@@ -237,7 +237,8 @@ async fn a_hostile_zenoh_client_cannot_park_steer_end_or_close_sessions_it_did_n
 /// With the server's own access control, a client on the Zenoh network sees no other client's
 /// states or tokens, cannot serve as the server (its queryables get no query, its replies reach
 /// no one), and what it puts on command keys or declares as a session's token reaches no one,
-/// while a monitor still reads every session's commands.
+/// while a monitor still receives every session's commands (sealed: with the session's key they
+/// prove to be the server's, each one).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_servers_access_control_keeps_a_zenoh_client_to_its_own_part() {
     let server = TestServer::start_with_zenoh_and_http("hostile-zenoh-acl").await;
@@ -279,7 +280,7 @@ async fn the_servers_access_control_keeps_a_zenoh_client_to_its_own_part() {
                 .expect("declares"),
         );
     }
-    // A monitor (no key) reads every session's commands.
+    // A monitor (with no key of its own) receives every session's commands.
     let observer = raw_session(&endpoint).await;
     let monitored = observer
         .declare_subscriber(keys::ALL_COMMANDS)

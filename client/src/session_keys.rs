@@ -53,7 +53,9 @@ impl Held {
 pub struct SessionKeys(Arc<Mutex<HashMap<String, Arc<Held>>>>);
 
 impl SessionKeys {
-    /// Keeps `key_hex` (a response's `session_key`) for session `session_id`.
+    /// Keeps `key_hex` (a response's `session_key`) for session `session_id`. A key already kept
+    /// for the session stays as it is, with its counters: sealing a state again under a counter
+    /// already used would reuse the cipher's nonce (one process sends with a key).
     pub fn keep(&self, session_id: &str, key_hex: &str) -> Result<(), ClientError> {
         let key = SessionKey::from_hex(key_hex).map_err(|e| ClientError::Decode {
             what: "session_key",
@@ -66,7 +68,7 @@ impl SessionKeys {
             received: AtomicU64::new(0),
         });
         if let Ok(mut keys) = self.0.lock() {
-            keys.insert(session_id.to_owned(), held);
+            keys.entry(session_id.to_owned()).or_insert(held);
         }
         Ok(())
     }
@@ -87,5 +89,30 @@ impl SessionKeys {
         if let Ok(mut keys) = self.0.lock() {
             keys.remove(session_id);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Keeping a session's key again leaves the one kept, counters and all: a second `keep`
+    /// that started its counter over would seal the next state under a nonce already used.
+    #[test]
+    fn keeping_a_key_again_keeps_its_counters() {
+        let keys = SessionKeys::default();
+        let hex = "ab".repeat(32);
+        keys.keep("s", &hex).expect("a key");
+        let first = keys
+            .require("s")
+            .expect("kept")
+            .seal(What::State, &mut [1, 2]);
+        keys.keep("s", &hex).expect("a key");
+        let second = keys
+            .require("s")
+            .expect("kept")
+            .seal(What::State, &mut [1, 2]);
+        assert_eq!(first[..8], 1u64.to_be_bytes());
+        assert_eq!(second[..8], 2u64.to_be_bytes());
     }
 }

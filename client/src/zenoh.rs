@@ -9,7 +9,7 @@
 //!
 //! Every state and the end are sealed and proven with the session key, and a command or end is
 //! taken only when the server proved it, freshly, and is opened then ([`motion_proto::proof`]):
-//! nobody else steers the session, ends it for the client, or reads it.
+//! nobody else steers the session, ends it for the client, or reads its stream.
 //!
 //! States go out reliably (congestion control `Block`: never dropped, the sender waits for room);
 //! commands come back as the server sends them, `Drop` under congestion: a client must read them

@@ -30,8 +30,10 @@
 //! counter (8 bytes, big-endian), the keystream from block 0 — never the same nonce twice under
 //! one key, since counters only rise. The proof is made over the sealed bytes (encrypt, then
 //! authenticate), so a receiver checks it before decrypting anything. Whoever holds the session
-//! key — its client, or a platform driver or monitor it is given to — reads the session; nobody
-//! else learns more than the sizes and times of its messages.
+//! key — its client, or a platform driver or monitor it is given to — reads the stream; another
+//! subscriber learns only the sizes and times of its messages. One process sends with a key (its
+//! counter is the nonce). The domains of sealed payloads say so (`motion/v1/sealed-…`), so a
+//! proof made over an unsealed payload, by a client of the earlier format, checks for nothing.
 //!
 //! A message without a valid, fresh proof is no message of the session's client: the server drops
 //! it and counts it server-wide (`refused_foreign` in `GET /api/v1/health`), and it never counts
@@ -84,12 +86,12 @@ impl What {
 
     fn domain(self) -> &'static [u8] {
         match self {
-            What::State => b"motion/v1/state",
+            What::State => b"motion/v1/sealed-state",
             What::End => b"motion/v1/end",
             What::Close => b"motion/v1/close",
             What::Liveliness => b"motion/v1/live",
-            What::Command => b"motion/v1/command",
-            What::Ended => b"motion/v1/ended",
+            What::Command => b"motion/v1/sealed-command",
+            What::Ended => b"motion/v1/sealed-ended",
         }
     }
 }

@@ -48,8 +48,8 @@ with zenoh.open(config) as session:
     sid = opened.session_id
     key = bytes.fromhex(opened.session_key)
     cipher_key = hmac.new(key, b"motion/v1/cipher", hashlib.sha256).digest()
-    NUMBER = {b"motion/v1/state": 1, b"motion/v1/end": 2,
-              b"motion/v1/command": 5, b"motion/v1/ended": 6}
+    NUMBER = {b"motion/v1/sealed-state": 1, b"motion/v1/end": 2,
+              b"motion/v1/sealed-command": 5, b"motion/v1/sealed-ended": 6}
     counter = 0        # this client's, over its states and the end
     last_from_server = 0
 
@@ -67,6 +67,10 @@ with zenoh.open(config) as session:
         payload = chacha20(domain, counter, payload)
         message = domain + b"\0" + sid.encode() + b"\0" + counter.to_bytes(8, "big") + payload
         return payload, counter.to_bytes(8, "big") + hmac.new(key, message, hashlib.sha256).digest()
+
+    def attachment_of(sample):
+        """A sample's attachment, None when it has none."""
+        return None if sample.attachment is None else sample.attachment.to_bytes()
 
     def from_server(domain, payload, attachment):
         """The opened payload if the server proved this command or end, fresher than any
@@ -104,11 +108,11 @@ with zenoh.open(config) as session:
             specific_force=types_pb2.Vector3(x=1.0 if k >= 20 else 0.0, y=0.0, z=-9.81),
             angular_velocity=types_pb2.Vector3(),
         )
-        payload, attachment = sealed(b"motion/v1/state", state.SerializeToString())
+        payload, attachment = sealed(b"motion/v1/sealed-state", state.SerializeToString())
         states.put(payload, attachment=attachment)
         sample = inbox.get(timeout=10)
-        command = from_server(b"motion/v1/command", sample.payload.to_bytes(),
-                              sample.attachment.to_bytes())
+        command = from_server(b"motion/v1/sealed-command", sample.payload.to_bytes(),
+                              attachment_of(sample))
         if command is None:
             sys.exit("a command on the key that the server did not prove")
         answers.append(types_pb2.PlatformCommand.FromString(command))
@@ -119,14 +123,14 @@ with zenoh.open(config) as session:
     while True:
         sample = inbox.get(timeout=30)
         if sample.kind == zenoh.SampleKind.DELETE:
-            attachment = sample.attachment.to_bytes()   # the server's proof, then the end
-            end = from_server(b"motion/v1/ended", attachment[40:], attachment[:40])
+            attachment = attachment_of(sample) or b""   # the server's proof, then the end
+            end = from_server(b"motion/v1/sealed-ended", attachment[40:], attachment[:40])
             if end is None:
                 sys.exit("an end on the key that the server did not prove")
             ended = zenoh_pb2.SessionEnded.FromString(end)
             break
-        if from_server(b"motion/v1/command", sample.payload.to_bytes(),
-                       sample.attachment.to_bytes()) is None:
+        if from_server(b"motion/v1/sealed-command", sample.payload.to_bytes(),
+                       attachment_of(sample)) is None:
             sys.exit("a parking command on the key that the server did not prove")
         parking += 1
     token.undeclare()

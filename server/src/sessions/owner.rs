@@ -4,8 +4,8 @@
 //! receives. gRPC calls that steer or end the session show the key itself ([`Owner::check_key`]);
 //! Zenoh messages, which every matching subscriber sees, carry a proof made with it instead
 //! ([`Owner::accept`]), fresh by its counter, and their payloads are sealed with it
-//! ([`Owner::open`], [`Owner::seal_sent`]), so what one session sends is read by nobody else. Anything else is not the session's client: the
-//! transports drop it and count it in [`Foreign`], and it never reaches the session's engine or
+//! ([`Owner::open`], [`Owner::seal_sent`]), so what one session's stream carries is read by
+//! nobody else. Anything else is not the session's client: the transports drop it and count it in [`Foreign`], and it never reaches the session's engine or
 //! its count of consecutive rejections — a second process on the network can neither park,
 //! steer nor close a session it did not open.
 

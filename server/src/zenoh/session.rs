@@ -28,9 +28,9 @@
 //! queue of 16 batches held 16 commands, and eight 1 kHz sessions on two cores lost 2–5 % of
 //! their commands in `tests/soak.rs`) — with congestion control `Drop`: a subscriber that cannot
 //! keep up loses commands, and the session never waits for it. When the session has ended, a
-//! DELETE on the command key carries its `SessionEnded` (off the async runtime, with the commands' congestion control: a
-//! subscriber whose link is full may miss it, and sees the session's token go), then the
-//! session's token goes.
+//! DELETE on the command key carries its `SessionEnded` (off the async runtime, with the
+//! commands' congestion control: a subscriber whose link is full may miss it, and sees the
+//! session's token go), then the session's token goes.
 
 use std::sync::Arc;
 
