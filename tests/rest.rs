@@ -114,7 +114,7 @@ async fn router_over(server: TestServer) -> (axum::Router, Arc<Registry>, common
     let store = Store::open(&data.0).await.expect("opens the database");
     let registry = Arc::new(Registry::new(store, &data.0));
     (
-        motion_server::http::router(Arc::clone(&registry), None, loopback()),
+        motion_server::http::router(Arc::clone(&registry), None, loopback(), None),
         registry,
         data,
     )
@@ -521,7 +521,7 @@ async fn the_openapi_document_lists_every_route_and_each_one_is_served() {
     let dir = common::TempDir::new("rest-openapi");
     let store = Store::open(&dir.0).await.expect("opens");
     let registry = Arc::new(Registry::new(store, &dir.0));
-    let router = motion_server::http::router(registry, None, loopback());
+    let router = motion_server::http::router(registry, None, loopback(), None);
     let doc = get(&router, "/api/v1/openapi.json").await;
     assert_eq!(doc.status, StatusCode::OK);
     let doc = doc.json();
@@ -649,7 +649,8 @@ async fn the_openapi_document_lists_every_route_and_each_one_is_served() {
             "until",
             "parent",
             "limit",
-            "cursor"
+            "cursor",
+            "scope"
         ]
     );
 }
@@ -683,7 +684,7 @@ async fn every_ref_of_the_openapi_document_resolves_and_its_operation_ids_are_un
     let dir = common::TempDir::new("rest-openapi-refs");
     let store = Store::open(&dir.0).await.expect("opens");
     let registry = Arc::new(Registry::new(store, &dir.0));
-    let router = motion_server::http::router(registry, None, loopback());
+    let router = motion_server::http::router(registry, None, loopback(), None);
     let doc = get(&router, "/api/v1/openapi.json").await.json();
 
     // Every reference is to a component of this document that exists.
@@ -833,7 +834,7 @@ async fn pages_walk_a_long_list_with_no_duplicates_or_gaps() {
         inserted.push(row.id);
     }
     let registry = Arc::new(Registry::new(store, &dir.0));
-    let router = motion_server::http::router(registry, None, loopback());
+    let router = motion_server::http::router(registry, None, loopback(), None);
     for (filter, expected) in [
         ("", inserted.clone()),
         (
@@ -868,6 +869,14 @@ async fn pages_walk_a_long_list_with_no_duplicates_or_gaps() {
         assert_eq!(seen, newest_first, "filter `{filter}`");
         assert_eq!(pages, expected.len().div_ceil(20));
     }
+    // A server not on Zenoh has no lab to list.
+    let lab = get(&router, "/api/v1/sessions?scope=network").await;
+    assert_eq!(lab.status, StatusCode::CONFLICT);
+    assert!(
+        lab.json()["detail"]
+            .as_str()
+            .is_some_and(|d| d.contains("not on Zenoh"))
+    );
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

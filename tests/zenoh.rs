@@ -450,18 +450,19 @@ async fn a_python_zenoh_client_runs_a_session() {
     assert_eq!(result["end_reason"], "the client ended its stream");
 }
 
+/// Servers that serve through each other bring their own Zenoh access control (the server's own
+/// takes every link, the one it opened to the other server too, for a client's): here one that
+/// allows everything, as on a network of trusted processes.
+fn open(c: &mut zenoh::Config) {
+    c.insert_json5(
+        "access_control",
+        "{ enabled: false, default_permission: \"allow\" }",
+    )
+    .expect("access control");
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn two_servers_on_one_zenoh_network_open_each_session_once_and_answer_for_it() {
-    // Servers that serve through each other bring their own Zenoh access control (the server's
-    // own takes every link, the one it opened to the other server too, for a client's): here
-    // one that allows everything, as on a network of trusted processes.
-    let open = |c: &mut zenoh::Config| {
-        c.insert_json5(
-            "access_control",
-            "{ enabled: false, default_permission: \"allow\" }",
-        )
-        .expect("access control");
-    };
     let first = TestServer::start_with_zenoh_config("zenoh-first", open).await;
     let first_endpoint = first.zenoh.clone().expect("zenoh");
     let second = TestServer::start_with_zenoh_config("zenoh-second", |c| {
@@ -505,6 +506,140 @@ async fn two_servers_on_one_zenoh_network_open_each_session_once_and_answer_for_
     }
     let err = client.get("no-such-session").await.expect_err("unknown");
     assert_eq!(err.status().map(|s| s.code()), Some(tonic::Code::NotFound));
+}
+
+/// A lab of two servers on one Zenoh network (the second connects to the first; no router):
+/// the REST listing of either, with `scope=network`, shows the sessions of both, newest first,
+/// each with the server that has it, and the recording is fetched from that server's REST API.
+/// Without the scope a listing is the server's own; a cursor does not page a lab listing.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_labs_listing_shows_every_servers_sessions_with_their_owner() {
+    let first = TestServer::start_with_zenoh_config_and_http("lab-first", open).await;
+    let first_endpoint = first.zenoh.clone().expect("zenoh");
+    let second = TestServer::start_with_zenoh_config_and_http("lab-second", |c| {
+        open(c);
+        c.insert_json5("connect/endpoints", &format!("[\"{first_endpoint}\"]"))
+            .expect("connect");
+    })
+    .await;
+    let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
+    // Two sessions on each server, over gRPC, streamed to their end.
+    let mut ids = [Vec::new(), Vec::new()];
+    for (k, server) in [&first, &second].into_iter().enumerate() {
+        let mut client = server.connection("grpc").await;
+        for _ in 0..2 {
+            let opened = open_default(&mut client).await;
+            let streamed = drive_lockstep(&mut client, &opened.session_id, &states[..100]).await;
+            assert!(streamed.end.is_ok(), "{:?}", streamed.end);
+            client.close(&opened.session_id).await.expect("closes");
+            ids[k].push(opened.session_id);
+        }
+    }
+    let http = reqwest::Client::new();
+    let base = |s: &TestServer| format!("http://{}", s.http.expect("REST"));
+    let get = |url: String| {
+        let http = http.clone();
+        async move {
+            let answer = http.get(&url).send().await.expect("answers");
+            let status = answer.status();
+            let body: serde_json::Value = answer.json().await.expect("JSON");
+            (status, body)
+        }
+    };
+    // Zenoh's routes between the two take a moment after they connect.
+    let mut lab = serde_json::Value::Null;
+    for _ in 0..50 {
+        let (status, body) = get(format!("{}/api/v1/sessions?scope=network", base(&first))).await;
+        assert_eq!(status, 200, "{body}");
+        lab = body;
+        if lab["sessions"].as_array().is_some_and(|s| s.len() == 4) {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let listed = lab["sessions"].as_array().expect("sessions");
+    assert_eq!(listed.len(), 4, "{lab}");
+    let servers = lab["servers"]
+        .as_array()
+        .expect("the servers that answered");
+    assert_eq!(servers.len(), 2, "{lab}");
+    assert!(lab["next_cursor"].is_null());
+    let created: Vec<&str> = listed
+        .iter()
+        .map(|s| s["created_at"].as_str().expect("created_at"))
+        .collect();
+    assert!(
+        created.windows(2).all(|w| w[0] >= w[1]),
+        "newest first: {created:?}"
+    );
+    for (k, server) in [&first, &second].into_iter().enumerate() {
+        for id in &ids[k] {
+            let row = listed
+                .iter()
+                .find(|s| s["id"] == id.as_str())
+                .unwrap_or_else(|| panic!("session {id} listed: {lab}"));
+            // The owner is named by its Zenoh id (the first server is the one asked, listed
+            // first) and its REST API, from which its recording comes.
+            assert_eq!(row["server"], servers[k], "{row}");
+            assert_eq!(row["server_url"], base(server).as_str(), "{row}");
+            assert_eq!(row["sample_count"], 100);
+            let recording = http
+                .get(format!(
+                    "{}/api/v1/sessions/{id}/recording",
+                    row["server_url"].as_str().expect("url")
+                ))
+                .send()
+                .await
+                .expect("answers");
+            assert_eq!(recording.status(), 200);
+            let bytes = recording.bytes().await.expect("the recording");
+            assert!(bytes.starts_with(b"\x89MCAP0\r\n"), "an MCAP file");
+        }
+    }
+    // The second server's own listing is its own; from it, the lab is the same four.
+    let (_, own) = get(format!("{}/api/v1/sessions", base(&second))).await;
+    assert_eq!(own["sessions"].as_array().map(Vec::len), Some(2), "{own}");
+    assert!(own.get("servers").is_none() && own["sessions"][0].get("server").is_none());
+    let (_, from_second) = get(format!("{}/api/v1/sessions?scope=network", base(&second))).await;
+    assert_eq!(
+        from_second["sessions"].as_array().map(Vec::len),
+        Some(4),
+        "{from_second}"
+    );
+    // Filters and the limit apply to every server's part, and to the whole.
+    let (_, newest) = get(format!(
+        "{}/api/v1/sessions?scope=network&limit=3&phase=parked",
+        base(&first)
+    ))
+    .await;
+    assert_eq!(
+        newest["sessions"].as_array().map(Vec::len),
+        Some(3),
+        "{newest}"
+    );
+    let (_, none) = get(format!(
+        "{}/api/v1/sessions?scope=network&pilot=nobody",
+        base(&first)
+    ))
+    .await;
+    assert_eq!(none["sessions"].as_array().map(Vec::len), Some(0), "{none}");
+    for (query, says) in [
+        (
+            "scope=network&cursor=2026-12-12T16:13:04.123456Z~4",
+            "cursor",
+        ),
+        ("scope=everywhere", "scope"),
+        ("scope=network&phase=flying", "phase"),
+    ] {
+        let (status, problem) = get(format!("{}/api/v1/sessions?{query}", base(&first))).await;
+        assert_eq!(status, 400, "{query}: {problem}");
+        assert!(
+            problem["detail"].as_str().is_some_and(|d| d.contains(says)),
+            "{query}: {problem}"
+        );
+    }
+    second.stop().await;
+    first.stop().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

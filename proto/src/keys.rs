@@ -8,6 +8,9 @@ pub const OPEN: &str = "motion/v1/sessions/open";
 /// `ReplaySessionResponse`); the replay's commands go out on its [`command`] key.
 pub const REPLAY: &str = "motion/v1/sessions/replay";
 
+/// Queryable of every server: its sessions (payload `ListSessionsRequest`, reply `SessionList`).
+pub const LIST: &str = "motion/v1/sessions/list";
+
 /// Every session's commands, for monitors.
 pub const ALL_COMMANDS: &str = "motion/v1/session/*/command";
 

@@ -22,6 +22,7 @@ pub mod campaigns;
 pub mod config_source;
 pub mod grpc;
 pub mod http;
+pub mod listing;
 pub mod memory;
 pub mod recording;
 pub mod replay;

@@ -242,20 +242,28 @@ pub async fn run_with(
         }
         None => None,
     };
+    // What the server's lab listings say of where it answers REST.
+    let rest_url = http
+        .as_ref()
+        .and_then(|l| l.local_addr().ok())
+        .map(|a| format!("{}://{a}", if tls.is_some() { "https" } else { "http" }))
+        .unwrap_or_default();
     let zenoh = match zenoh {
-        Some(config) => match ZenohTransport::start(config, Arc::clone(&registry)).await {
-            Ok(z) => {
-                // Zenoh read the user dictionary when it opened: the token need not stay on disk.
-                if auth_token.is_some() {
-                    let _ = std::fs::remove_file(data_dir.join(crate::zenoh::CREDENTIALS_FILE));
+        Some(config) => {
+            match ZenohTransport::start(config, Arc::clone(&registry), rest_url).await {
+                Ok(z) => {
+                    // Zenoh read the user dictionary when it opened: the token need not stay on disk.
+                    if auth_token.is_some() {
+                        let _ = std::fs::remove_file(data_dir.join(crate::zenoh::CREDENTIALS_FILE));
+                    }
+                    Some(z)
                 }
-                Some(z)
+                Err(e) => {
+                    store.close().await;
+                    return Err(e.into());
+                }
             }
-            Err(e) => {
-                store.close().await;
-                return Err(e.into());
-            }
-        },
+        }
         None => None,
     };
     let (health_reporter, health) = tonic_health::server::health_reporter();
@@ -286,7 +294,8 @@ pub async fn run_with(
         tracing::info!(http = %address, "serving the REST API under {}", crate::http::BASE);
         let hosts =
             crate::http::host::AllowedHosts::new(listener.local_addr().ok(), &allowed_hosts);
-        let app = crate::http::router(Arc::clone(&registry), auth_token.clone(), hosts);
+        let lab = zenoh.as_ref().map(|z| z.lab().clone());
+        let app = crate::http::router(Arc::clone(&registry), auth_token.clone(), hosts, lab);
         let mut stopped = http_stopped.clone();
         let until_stopped = async move {
             let _ = stopped.wait_for(|s| *s).await;

@@ -79,6 +79,23 @@ impl TestServer {
         Self::serve(TempDir::new(name), Some((endpoint, config))).await
     }
 
+    /// As [`Self::start_with_zenoh_config`], serving the REST API too.
+    pub async fn start_with_zenoh_config_and_http(
+        name: &str,
+        change: impl FnOnce(&mut zenoh::Config),
+    ) -> Self {
+        let (endpoint, mut config) = zenoh_on("tcp");
+        change(&mut config);
+        Self::serve_with(
+            TempDir::new(name),
+            Some((endpoint, config)),
+            true,
+            None,
+            None,
+        )
+        .await
+    }
+
     /// Starts a server that also serves the REST API on a free loopback port, requiring
     /// `token` (if any) there and over gRPC.
     pub async fn start_with_http(name: &str, token: Option<&str>) -> Self {

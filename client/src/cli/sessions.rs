@@ -89,6 +89,10 @@ pub struct ListArgs {
     /// Walk every page.
     #[arg(long)]
     all: bool,
+    /// Every server of the lab (on the server's Zenoh network), each session with its server's
+    /// REST API: the first `--limit` sessions of them all.
+    #[arg(long, conflicts_with_all = ["all", "cursor"])]
+    network: bool,
 }
 
 /// `motion-cli sessions replay` arguments.
@@ -139,6 +143,7 @@ fn table(sessions: &[Value]) -> String {
             v["parent_session_id"]
                 .as_str()
                 .map(|p| format!("replay of {p}"))
+                .or_else(|| v["server_url"].as_str().map(|u| format!("on {u}")))
                 .unwrap_or_default()
         );
     }
@@ -235,6 +240,9 @@ async fn list(rest: &RestClient, args: ListArgs) -> anyhow::Result<()> {
     .filter_map(|(k, v)| v.map(|v| (k, v)))
     .collect();
     query.push(("limit", args.limit.to_string()));
+    if args.network {
+        query.push(("scope", "network".to_owned()));
+    }
     let mut cursor = args.cursor;
     loop {
         let mut page_query = query.clone();

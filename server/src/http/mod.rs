@@ -182,11 +182,12 @@ pub fn api(registry: Arc<Registry>) -> (Router, utoipa::openapi::OpenApi) {
 }
 
 /// The whole HTTP service: the API, its document, access control and a problem for any other
-/// path.
+/// path; `lab`, when the server is on Zenoh, lets the listing ask the lab's other servers.
 pub fn router(
     registry: Arc<Registry>,
     token: Option<AuthToken>,
     allowed_hosts: host::AllowedHosts,
+    lab: Option<crate::zenoh::lab::Lab>,
 ) -> Router {
     let (api, doc) = api(registry);
     let doc = Router::new()
@@ -214,6 +215,7 @@ pub fn router(
                 crate::text::shown(request.uri().path())
             ))
         })
+        .layer(axum::Extension(lab))
         .layer(axum::middleware::from_fn_with_state(token, authorize))
         .layer(axum::middleware::from_fn(same_origin))
         .layer(axum::middleware::from_fn_with_state(

@@ -4,12 +4,11 @@
 // utoipa's `params(...)` expands to paths this lint flags.
 #![allow(unused_qualifications)]
 
-use std::collections::HashMap;
 use std::sync::Arc;
 
 use axum::Json;
 use axum::body::Bytes;
-use axum::extract::State;
+use axum::extract::{Extension, State};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use motion_cueing::presets::PresetKind;
@@ -20,14 +19,12 @@ use utoipa::{IntoParams, ToSchema};
 
 use super::problem::{ApiPath, ApiQuery, Problem};
 use super::samples::SamplesQuery;
-use crate::session::Phase;
+use crate::listing::Filters;
 use crate::sessions::{Registry, replay};
-use crate::storage::{Labels, ListCursor, ListedSession, SessionFilter, rfc3339};
+use crate::storage::{Labels, ListCursor, ListedSession};
+use crate::zenoh::lab::Lab;
 
-/// Most sessions on one page.
-pub const MAX_PAGE: u32 = 1000;
-/// Sessions on a page when `limit` is not given.
-pub const DEFAULT_PAGE: u32 = 50;
+pub use crate::listing::{DEFAULT_PAGE, MAX_PAGE};
 /// Most washouts one comparison replays.
 pub const MAX_COMPARED: usize = 8;
 
@@ -104,8 +101,16 @@ pub struct SessionJson {
     pub labels: LabelsJson,
     /// The session a replay replays.
     pub parent_session_id: Option<String>,
-    /// Whether it has a recording (`GET /sessions/{id}/recording`).
+    /// Whether it has a recording (`GET /sessions/{id}/recording`, of the server that has it).
     pub recorded: bool,
+    /// The server that has it (its Zenoh id): in a listing with `scope=network` only.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub server: Option<String>,
+    /// That server's REST API (e.g. `http://127.0.0.1:8080`: its recording is
+    /// `{server_url}/api/v1/sessions/{id}/recording`): in a listing with `scope=network` only,
+    /// absent for a server without one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub server_url: Option<String>,
 }
 
 /// One session in full.
@@ -141,6 +146,8 @@ impl From<pb::SessionInfo> for SessionDetail {
                 labels: i.labels.unwrap_or_default().into(),
                 parent_session_id: none_if_empty(i.parent_session_id),
                 recorded: !i.recording_path.is_empty(),
+                server: None,
+                server_url: None,
             },
             cueing_toml: i.cueing_toml,
             platform_toml: i.platform_toml,
@@ -154,8 +161,11 @@ impl From<pb::SessionInfo> for SessionDetail {
 pub struct SessionPage {
     /// The sessions.
     pub sessions: Vec<SessionJson>,
-    /// Pass as `cursor` for the next page; absent on the last.
+    /// Pass as `cursor` for the next page; absent on the last (and with `scope=network`).
     pub next_cursor: Option<String>,
+    /// With `scope=network`: the servers that answered, this one first (their Zenoh ids).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub servers: Option<Vec<String>>,
 }
 
 /// Filters and paging of `GET /sessions`; every filter given must match.
@@ -181,41 +191,33 @@ pub struct ListQuery {
     pub parent: Option<String>,
     /// Sessions per page, 1 to 1000 (default 50).
     pub limit: Option<u32>,
-    /// The previous page's `next_cursor`.
+    /// The previous page's `next_cursor` (this server's listing only).
     pub cursor: Option<String>,
+    /// `local` (the default): this server's sessions, page by page. `network`: the first `limit`
+    /// sessions of every server on this server's Zenoh network (the lab), newest first, each with
+    /// the server that has it; those that answer within 2 s.
+    pub scope: Option<String>,
 }
 
-fn instant(name: &str, text: Option<String>) -> Result<Option<String>, Problem> {
-    text.map(|t| {
-        time::OffsetDateTime::parse(&t, &time::format_description::well_known::Rfc3339)
-            .map(rfc3339)
-            .map_err(|e| {
-                Problem::bad_request(format!(
-                    "query parameter {name} = `{t}` is not an RFC 3339 time (e.g. 2026-12-12T08:00:00Z): {e}"
-                ))
-            })
-    })
-    .transpose()
+/// Which servers a listing covers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Scope {
+    Local,
+    Network,
 }
 
 impl ListQuery {
-    fn filter(self) -> Result<(SessionFilter, u32, Option<ListCursor>), Problem> {
-        let phase = self
-            .phase
-            .map(|p| {
-                Phase::from_name(&p.to_ascii_uppercase()).ok_or_else(|| {
-                    Problem::bad_request(format!(
-                        "query parameter phase = `{p}` is not one of ENGAGING, ACTIVE, PARKING, PARKED, FAULTED"
-                    ))
-                })
-            })
-            .transpose()?;
-        let limit = self.limit.unwrap_or(DEFAULT_PAGE);
-        if !(1..=MAX_PAGE).contains(&limit) {
-            return Err(Problem::bad_request(format!(
-                "query parameter limit = {limit} is out of range [1, {MAX_PAGE}]"
-            )));
-        }
+    fn filter(self) -> Result<(Filters, Option<ListCursor>, Scope), Problem> {
+        let scope = match self.scope.as_deref() {
+            None | Some("local") => Scope::Local,
+            Some("network") => Scope::Network,
+            Some(other) => {
+                return Err(Problem::bad_request(format!(
+                    "query parameter scope = `{}` is not one of local, network",
+                    crate::text::shown(other)
+                )));
+            }
+        };
         let cursor = self
             .cursor
             .map(|c| {
@@ -226,17 +228,24 @@ impl ListQuery {
                 })
             })
             .transpose()?;
-        let filter = SessionFilter {
-            phase,
+        if scope == Scope::Network && cursor.is_some() {
+            return Err(Problem::bad_request(
+                "query parameter cursor pages one server's listing: scope=network lists the \
+                 first `limit` sessions of every server (narrow it with since/until)",
+            ));
+        }
+        let filters = Filters {
+            phase: self.phase,
             pilot: self.pilot,
             campaign: self.campaign,
             condition: self.condition,
             task: self.task,
-            created_from: instant("since", self.since)?,
-            created_to: instant("until", self.until)?,
+            since: self.since,
+            until: self.until,
             parent: self.parent,
+            limit: self.limit,
         };
-        Ok((filter, limit, cursor))
+        Ok((filters, cursor, scope))
     }
 }
 
@@ -246,50 +255,80 @@ impl ListQuery {
     responses((status = 200, body = SessionPage), (status = 400, body = Problem, content_type = "application/problem+json")))]
 pub async fn list(
     State(registry): State<Arc<Registry>>,
+    Extension(lab): Extension<Option<Lab>>,
     ApiQuery(query): ApiQuery<ListQuery>,
 ) -> Result<Json<SessionPage>, Problem> {
-    let (filter, limit, cursor) = query.filter()?;
-    // Taken before the rows are read: a session that ends meanwhile has its stored end, one
-    // that opens meanwhile its stored row.
-    let live = registry.live_counts();
-    let running = live
-        .iter()
-        .map(|(id, (phase, ..))| (id.clone(), *phase))
-        .collect();
-    let page = registry
-        .store()
-        .list(&filter, &running, limit, cursor.as_ref())
+    let (filters, cursor, scope) = query.filter()?;
+    let (filter, limit) = filters
+        .clone()
+        .parse()
+        .map_err(|e| Problem::bad_request(format!("query parameter {e}")))?;
+    let page = crate::listing::page(&registry, &filter, limit, cursor.as_ref())
         .await
         .map_err(|e| Problem::internal("listing sessions", e))?;
+    let own = page.sessions.into_iter().map(listed_json);
+    if scope == Scope::Local {
+        return Ok(Json(SessionPage {
+            sessions: own.collect(),
+            next_cursor: page.next_cursor.map(|c| c.text()),
+            servers: None,
+        }));
+    }
+    let lab = lab.ok_or_else(|| {
+        Problem::new(
+            StatusCode::CONFLICT,
+            "scope=network lists the servers on this server's Zenoh network, and this one is \
+             not on Zenoh (--no-zenoh)",
+        )
+    })?;
+    let answers = lab
+        .others(filters)
+        .await
+        .map_err(|e| Problem::internal("asking the lab's servers", e.message))?;
+    for failure in &answers.failures {
+        tracing::warn!("a lab listing: a server answered {failure}");
+    }
+    let at = |server: &str, url: &str, mut s: SessionJson| {
+        s.server = Some(server.to_owned());
+        s.server_url = (!url.is_empty()).then(|| url.to_owned());
+        s
+    };
+    let mut sessions: Vec<SessionJson> =
+        own.map(|s| at(&lab.server(), lab.rest_url(), s)).collect();
+    let mut servers = vec![lab.server()];
+    for list in answers.lists {
+        servers.push(list.server.clone());
+        sessions.extend(
+            list.sessions
+                .into_iter()
+                .map(|i| at(&list.server, &list.rest_url, SessionDetail::from(i).session)),
+        );
+    }
+    // Newest first, as each server lists them (their times are RFC 3339 UTC, one format).
+    sessions.sort_by(|a, b| b.created_at.cmp(&a.created_at).then(a.id.cmp(&b.id)));
+    sessions.truncate(limit as usize);
     Ok(Json(SessionPage {
-        sessions: page
-            .sessions
-            .into_iter()
-            .map(|s| listed_json(s, &live))
-            .collect(),
-        next_cursor: page.next_cursor.map(|c| c.text()),
+        sessions,
+        next_cursor: None,
+        servers: Some(servers),
     }))
 }
 
-/// A listed session, with its live phase and counts while it runs (in `live`: phase, states
-/// received and refused, by id).
-fn listed_json(s: ListedSession, live: &HashMap<String, (Phase, u64, u64)>) -> SessionJson {
-    let stored = (s.phase, s.sample_count, s.rejected_count);
-    let (phase, sample_count, rejected_count) = match live.get(&s.id) {
-        Some(now) if s.ended_at.is_none() => *now,
-        _ => stored,
-    };
+/// A listed session as the API shows it.
+fn listed_json(s: ListedSession) -> SessionJson {
     SessionJson {
         created_at: s.created_at,
         ended_at: s.ended_at,
-        phase: phase.name().to_owned(),
+        phase: s.phase.name().to_owned(),
         end_reason: s.end_reason,
-        sample_count,
-        rejected_count,
+        sample_count: s.sample_count,
+        rejected_count: s.rejected_count,
         labels: s.labels.into(),
         parent_session_id: s.parent_session_id,
         recorded: s.recording_path.is_some(),
         id: s.id,
+        server: None,
+        server_url: None,
     }
 }
 

@@ -6,9 +6,10 @@
 //!
 //! - put and delete on state keys (`motion/v1/session/*/state`), which the session checks
 //!   against its key ([`motion_proto::proof`]);
-//! - query open, replay, close and info;
-//! - subscribe to command keys (its own session's, or every session's as a monitor: commands are
-//!   what the REST API serves anyone with the token, too);
+//! - query open, replay, close, info and the list of sessions;
+//! - subscribe to command keys (its own session's, or every session's as a monitor: the rules
+//!   cannot tell one session's key from another's, so commands are sealed with the session key,
+//!   [`motion_proto::proof`], and a monitor without it reads none);
 //! - hold a liveliness token on `motion/v1/live/client/*/*` and watch or ask for the server's on
 //!   `motion/v1/live/session/*`;
 //!
@@ -53,6 +54,7 @@ fn client_rules() -> Vec<Allow> {
         keys::REPLAY.to_owned(),
         keys::ANY_CLOSE.to_owned(),
         keys::ANY_INFO.to_owned(),
+        keys::LIST.to_owned(),
     ];
     let live_client = keys::LIVE_CLIENTS.to_owned();
     let live_session = keys::LIVE_SESSIONS.to_owned();

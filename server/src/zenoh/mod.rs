@@ -5,6 +5,8 @@
 //!   session starts at once ([`session::attach`]);
 //! - queryables `motion/v1/session/*/close` and `motion/v1/session/*/info`: `SessionInfo` out;
 //!   a close of a running session needs a fresh proof of its key ([`motion_proto::proof`]);
+//! - queryable `motion/v1/sessions/list`: `ListSessionsRequest` in, `SessionList` out, this
+//!   server's page of sessions ([`lab`]);
 //! - a failed query is answered with a `ServiceError` reply carrying the gRPC code.
 //!
 //! Several servers may share a Zenoh network: the open queryable is *complete*, so a client's
@@ -17,6 +19,7 @@
 
 mod access;
 mod config;
+pub mod lab;
 mod payload;
 mod session;
 
@@ -47,6 +50,8 @@ const END_WAIT: std::time::Duration = std::time::Duration::from_secs(5);
 /// The server's Zenoh side: its session and the tasks serving it.
 pub struct ZenohTransport {
     session: zenoh::Session,
+    /// The server as a member of the lab on this Zenoh network.
+    lab: lab::Lab,
     /// The queryables' loops and the queries being served.
     queries: TaskTracker,
     /// One per running session: publishes its end once it has ended.
@@ -159,13 +164,19 @@ fn session_id(query: &Query, call: &str) -> Result<String, ServiceError> {
 }
 
 impl ZenohTransport {
-    /// Joins Zenoh with `config` and serves the queryables over `registry`.
-    pub async fn start(config: zenoh::Config, registry: Arc<Registry>) -> Result<Self, ZenohError> {
+    /// Joins Zenoh with `config` and serves the queryables over `registry`; the server's REST
+    /// API answers at `rest_url` (empty: it serves none), which its list replies say.
+    pub async fn start(
+        config: zenoh::Config,
+        registry: Arc<Registry>,
+        rest_url: String,
+    ) -> Result<Self, ZenohError> {
         let listen = config.get_json("listen/endpoints").unwrap_or_default();
         let session = zenoh::open(config)
             .await
             .map_err(|e| ZenohError::new("opening the session", e))?;
         let transport = Self {
+            lab: lab::Lab::new(session.clone(), rest_url),
             session,
             queries: TaskTracker::new(),
             ends: TaskTracker::new(),
@@ -212,8 +223,24 @@ impl ZenohTransport {
                 })
                 .await?;
         }
+        let (r, member) = (Arc::clone(&registry), transport.lab.clone());
+        transport
+            .serve(keys::LIST, false, move |query| {
+                let (registry, member) = (Arc::clone(&r), member.clone());
+                async move {
+                    let payload = query.payload().map(|p| p.to_bytes().into_owned());
+                    let list = lab::answer(&registry, &member, payload.as_deref()).await;
+                    reply(query, list).await;
+                }
+            })
+            .await?;
         tracing::info!(zenoh = %listen, zid = %transport.session.zid(), "joined Zenoh");
         Ok(transport)
+    }
+
+    /// The server as a member of the lab on this Zenoh network.
+    pub fn lab(&self) -> &lab::Lab {
+        &self.lab
     }
 
     /// Serves the queryable `key`, each query in a task of its own. `complete`: this server
