@@ -133,19 +133,21 @@ impl ZenohOptions {
             None => {
                 let mut c = zenoh::Config::default();
                 set(&mut c, "mode", "\"peer\"".into())?;
+                set(
+                    &mut c,
+                    "listen/endpoints",
+                    json_list(&[DEFAULT_LISTEN.into()]),
+                )?;
+                // The most batches Zenoh queues per link for commands' priority before
+                // congestion control drops (see `session`).
+                set(
+                    &mut c,
+                    "transport/link/tx/queue/size/real_time",
+                    "16".into(),
+                )?;
                 c
             }
         };
-        // A file that names no endpoints to listen on (Zenoh's own default is every address)
-        // gets the server's default, as no file does.
-        let zenohs_default = zenoh::Config::default().get_json("listen/endpoints").ok();
-        if config.get_json("listen/endpoints").ok() == zenohs_default {
-            set(
-                &mut config,
-                "listen/endpoints",
-                json_list(&[DEFAULT_LISTEN.into()]),
-            )?;
-        }
         set(&mut config, "scouting/multicast/enabled", "false".into())?;
         // Nor does it tell peers of each other: a client reaches the service through the
         // server's endpoints (and its access control), never directly another client.
@@ -211,20 +213,6 @@ mod tests {
         assert_eq!(get(&c, "listen/endpoints"), "[\"tcp/127.0.0.1:7450\"]");
         assert_eq!(get(&c, "connect/endpoints"), "[\"tcp/127.0.0.1:7451\"]");
         assert_eq!(get(&c, "scouting/multicast/enabled"), "false");
-        // A file that names no endpoints to listen on listens where the server does by default
-        // (not on every address, Zenoh's own default).
-        std::fs::write(
-            &file,
-            "{ access_control: { enabled: false, default_permission: \"allow\" } }",
-        )
-        .expect("writes");
-        let c = ZenohOptions {
-            config_file: Some(file.clone()),
-            ..Default::default()
-        }
-        .config()
-        .expect("valid");
-        assert_eq!(get(&c, "listen/endpoints"), "[\"tcp/127.0.0.1:7447\"]");
         std::fs::write(&file, "{ mode: \"peer\", bogus_key: 1 }").expect("writes");
         let err = options.config().expect_err("unknown key");
         assert!(err.to_string().starts_with("Zenoh configuration "), "{err}");
