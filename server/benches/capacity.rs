@@ -25,6 +25,12 @@
 //! together (the machine's share: near its core count, the client competes with the server and
 //! the latencies are the machine's, not the server's), server RSS. At the end, per transport and rate, the largest
 //! N with p99 < 1 ms and nothing lost. Nothing is asserted on time.
+//!
+//! The baseline, measured first in the same run: the CPU a bare TCP echo server (a thread of its
+//! own, `TCP_NODELAY`, 4-byte length-prefixed frames of a state's and a command's size) spends
+//! per message for one lock-step client at each rate — the floor of a message-per-syscall
+//! transport on this machine, which a server answering each state as it comes cannot go under
+//! while nothing batches its writes. Each run's server CPU per state is given as a ratio to it.
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -174,6 +180,71 @@ struct Run {
     /// The measured window as it ran, s.
     window_s: f64,
     rss_bytes: u64,
+}
+
+/// The time on the CPU of the calling thread so far, ns.
+fn thread_cpu_ns() -> u64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse().ok())
+        .unwrap_or(0)
+}
+
+/// The baseline: a bare TCP echo server's CPU per message, µs, for one client in lock step at
+/// `rate_hz` for `window`.
+async fn tcp_echo_floor_us(rate_hz: f64, window: Duration) -> f64 {
+    use tokio::io::{AsyncReadExt as _, AsyncWriteExt as _};
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").expect("binds");
+    let address = listener.local_addr().expect("address");
+    let (tx, rx) = tokio::sync::oneshot::channel::<(u64, u64)>();
+    std::thread::spawn(move || {
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .expect("runtime");
+        runtime.block_on(async move {
+            listener.set_nonblocking(true).expect("non-blocking");
+            let listener = tokio::net::TcpListener::from_std(listener).expect("listener");
+            let Ok((mut stream, _)) = listener.accept().await else {
+                return;
+            };
+            let _ = stream.set_nodelay(true);
+            let mut frame = vec![0u8; 4096];
+            let mut answer = vec![0u8; 4 + 300];
+            answer[..4].copy_from_slice(&300u32.to_be_bytes());
+            let (mut messages, start) = (0u64, thread_cpu_ns());
+            while let Ok(len) = stream.read_u32().await {
+                let len = (len as usize).min(frame.len());
+                if stream.read_exact(&mut frame[..len]).await.is_err()
+                    || stream.write_all(&answer).await.is_err()
+                {
+                    break;
+                }
+                messages += 1;
+            }
+            let _ = tx.send((messages, thread_cpu_ns() - start));
+        });
+    });
+    let mut client = tokio::net::TcpStream::connect(address)
+        .await
+        .expect("connects");
+    client.set_nodelay(true).expect("TCP_NODELAY");
+    let mut state = vec![0u8; 4 + 200];
+    state[..4].copy_from_slice(&200u32.to_be_bytes());
+    let mut answer = vec![0u8; 4096];
+    let mut ticker = tokio::time::interval(Duration::from_secs_f64(1.0 / rate_hz));
+    for _ in 0..(window.as_secs_f64() * rate_hz).round() as usize {
+        ticker.tick().await;
+        client.write_all(&state).await.expect("sends");
+        let len = client.read_u32().await.expect("answer") as usize;
+        client
+            .read_exact(&mut answer[..len.min(4096)])
+            .await
+            .expect("answer");
+    }
+    drop(client);
+    let (messages, cpu_ns) = rx.await.expect("the echo's count");
+    cpu_ns as f64 / 1e3 / messages.max(1) as f64
 }
 
 /// One session's log: when each state went out and when its command came back.
@@ -377,10 +448,23 @@ fn main() {
         WARM_UP.as_millis()
     );
     println!(
-        "| transport | rate | sessions | p50 µs | p99 µs | p99.9 µs | lost | refused | server CPU µs/state | client CPU µs/state | both, cores | server RSS MB |"
+        "| transport | rate | sessions | p50 µs | p99 µs | p99.9 µs | lost | refused | server CPU µs/state | ÷ TCP echo's | client CPU µs/state | both, cores | server RSS MB |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut best = Vec::new();
+    let floors: Vec<(f64, f64)> = runtime.block_on(async {
+        let mut floors = Vec::new();
+        for &rate_hz in &options.rates_hz {
+            floors.push((rate_hz, tcp_echo_floor_us(rate_hz, options.window).await));
+        }
+        floors
+    });
+    let floor_at = |rate_hz: f64| {
+        floors
+            .iter()
+            .find(|(r, _)| *r == rate_hz)
+            .map_or(f64::NAN, |(_, f)| *f)
+    };
     runtime.block_on(async {
         for &transport in &options.transports {
             let mut connection = connect(&server, transport).await;
@@ -394,11 +478,12 @@ fn main() {
                         percentile(&r.round_trips_us, 99.9),
                     );
                     println!(
-                        "| {} | {rate_hz} Hz | {n} | {p50:.0} | {p99:.0} | {p999:.0} | {} | {} | {:.1} | {:.1} | {:.2} | {:.0} |",
+                        "| {} | {rate_hz} Hz | {n} | {p50:.0} | {p99:.0} | {p999:.0} | {} | {} | {:.1} | {:.2} | {:.1} | {:.2} | {:.0} |",
                         transport.name(),
                         r.lost,
                         r.refused,
                         r.cpu_ns as f64 / 1e3 / r.states as f64,
+                        r.cpu_ns as f64 / 1e3 / r.states as f64 / floor_at(rate_hz),
                         r.client_cpu_ns as f64 / 1e3 / r.states as f64,
                         (r.cpu_ns + r.client_cpu_ns) as f64 / 1e9 / r.window_s,
                         r.rss_bytes as f64 / 1e6
@@ -411,6 +496,11 @@ fn main() {
             }
         }
     });
+    for (rate_hz, floor) in &floors {
+        println!(
+            "baseline at {rate_hz} Hz: a bare TCP echo server spends {floor:.1} µs of CPU per message"
+        );
+    }
     for (transport, rate_hz, largest) in best {
         match largest {
             Some(n) => println!(
