@@ -405,6 +405,27 @@ async fn the_servers_access_control_keeps_a_zenoh_client_to_its_own_part() {
         commands > 400,
         "the monitor read every answer and the parking ({commands})"
     );
+    // A client may ask for the server's list of sessions (what its REST API lists), and it is
+    // the server that answers.
+    let replies = attacker
+        .get(keys::LIST)
+        .timeout(Duration::from_secs(10))
+        .await
+        .expect("asks");
+    let reply = replies.recv_async().await.expect("a reply");
+    let list = v1::SessionList::decode(
+        reply
+            .result()
+            .expect("the server's list")
+            .payload()
+            .to_bytes()
+            .as_ref(),
+    )
+    .expect("decodes");
+    assert!(
+        !list.sessions.is_empty() && !list.server.is_empty(),
+        "{list:?}"
+    );
     for fake in fakes {
         fake.undeclare().await.expect("withdraws");
     }

@@ -508,8 +508,8 @@ async fn two_servers_on_one_zenoh_network_open_each_session_once_and_answer_for_
     assert_eq!(err.status().map(|s| s.code()), Some(tonic::Code::NotFound));
 }
 
-/// A lab of two servers on one Zenoh network (the second connects to the first; no router):
-/// the REST listing of either, with `scope=network`, shows the sessions of both, newest first,
+/// A lab of three servers on one Zenoh network (each connects to those up before it; no
+/// router): the REST listing of any, with `scope=network`, shows the sessions of all, newest first,
 /// each with the server that has it, and the recording is fetched from that server's REST API.
 /// Without the scope a listing is the server's own; a cursor does not page a lab listing.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -522,13 +522,35 @@ async fn a_labs_listing_shows_every_servers_sessions_with_their_owner() {
             .expect("connect");
     })
     .await;
+    let second_endpoint = second.zenoh.clone().expect("zenoh");
+    let third = TestServer::start_with_zenoh_config_and_http("lab-third", |c| {
+        open(c);
+        c.insert_json5(
+            "connect/endpoints",
+            &format!("[\"{first_endpoint}\", \"{second_endpoint}\"]"),
+        )
+        .expect("connect");
+    })
+    .await;
+    let lab_servers = [&first, &second, &third];
     let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
-    // Two sessions on each server, over gRPC, streamed to their end.
-    let mut ids = [Vec::new(), Vec::new()];
-    for (k, server) in [&first, &second].into_iter().enumerate() {
+    // Two sessions on each server, over gRPC, streamed to their end; the second server's first
+    // one in campaign C1.
+    let mut ids = [Vec::new(), Vec::new(), Vec::new()];
+    for (k, server) in lab_servers.into_iter().enumerate() {
         let mut client = server.connection("grpc").await;
-        for _ in 0..2 {
-            let opened = open_default(&mut client).await;
+        for n in 0..2 {
+            let campaign = if (k, n) == (1, 0) { "C1" } else { "" };
+            let opened = client
+                .open(v1::OpenSessionRequest {
+                    labels: Some(v1::SessionLabels {
+                        campaign: campaign.into(),
+                        ..Default::default()
+                    }),
+                    ..open_request("moog-mb-e", "stewart-utias")
+                })
+                .await
+                .expect("opens");
             let streamed = drive_lockstep(&mut client, &opened.session_id, &states[..100]).await;
             assert!(streamed.end.is_ok(), "{:?}", streamed.end);
             client.close(&opened.session_id).await.expect("closes");
@@ -552,17 +574,17 @@ async fn a_labs_listing_shows_every_servers_sessions_with_their_owner() {
         let (status, body) = get(format!("{}/api/v1/sessions?scope=network", base(&first))).await;
         assert_eq!(status, 200, "{body}");
         lab = body;
-        if lab["sessions"].as_array().is_some_and(|s| s.len() == 4) {
+        if lab["sessions"].as_array().is_some_and(|s| s.len() == 6) {
             break;
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     let listed = lab["sessions"].as_array().expect("sessions");
-    assert_eq!(listed.len(), 4, "{lab}");
+    assert_eq!(listed.len(), 6, "{lab}");
     let servers = lab["servers"]
         .as_array()
         .expect("the servers that answered");
-    assert_eq!(servers.len(), 2, "{lab}");
+    assert_eq!(servers.len(), 3, "{lab}");
     assert!(lab["next_cursor"].is_null());
     let created: Vec<&str> = listed
         .iter()
@@ -572,16 +594,19 @@ async fn a_labs_listing_shows_every_servers_sessions_with_their_owner() {
         created.windows(2).all(|w| w[0] >= w[1]),
         "newest first: {created:?}"
     );
-    for (k, server) in [&first, &second].into_iter().enumerate() {
+    let mut named = std::collections::HashMap::new();
+    for (k, server) in lab_servers.into_iter().enumerate() {
         for id in &ids[k] {
             let row = listed
                 .iter()
                 .find(|s| s["id"] == id.as_str())
                 .unwrap_or_else(|| panic!("session {id} listed: {lab}"));
-            // The owner is named by its Zenoh id (the first server is the one asked, listed
-            // first) and its REST API, from which its recording comes.
-            assert_eq!(row["server"], servers[k], "{row}");
+            // The owner is named by its Zenoh id (the server asked is listed first), one id per
+            // server, and by its REST API, from which its recording comes.
             assert_eq!(row["server_url"], base(server).as_str(), "{row}");
+            let name = named.entry(k).or_insert_with(|| row["server"].clone());
+            assert_eq!(row["server"], *name, "{row}");
+            assert!(servers.contains(name), "{row}");
             assert_eq!(row["sample_count"], 100);
             let recording = http
                 .get(format!(
@@ -596,27 +621,58 @@ async fn a_labs_listing_shows_every_servers_sessions_with_their_owner() {
             assert!(bytes.starts_with(b"\x89MCAP0\r\n"), "an MCAP file");
         }
     }
-    // The second server's own listing is its own; from it, the lab is the same four.
+    let ids_of = |page: &serde_json::Value| -> Vec<String> {
+        page["sessions"]
+            .as_array()
+            .map(|s| s.iter().map(|s| s["id"].to_string()).collect())
+            .unwrap_or_default()
+    };
+    assert_eq!(named[&0], servers[0]);
+    assert_eq!(
+        named
+            .values()
+            .collect::<std::collections::HashSet<_>>()
+            .len(),
+        3
+    );
+    // Every listing hears every server, from any (each server replies on the same key: none of
+    // the replies may fold into another).
+    for server in [&first, &second, &third, &first, &second, &third] {
+        let (_, again) = get(format!("{}/api/v1/sessions?scope=network", base(server))).await;
+        assert_eq!(ids_of(&again), ids_of(&lab), "{again}");
+        assert_eq!(
+            again["servers"].as_array().map(Vec::len),
+            Some(3),
+            "{again}"
+        );
+    }
+    // The second server's own listing is its own.
     let (_, own) = get(format!("{}/api/v1/sessions", base(&second))).await;
     assert_eq!(own["sessions"].as_array().map(Vec::len), Some(2), "{own}");
     assert!(own.get("servers").is_none() && own["sessions"][0].get("server").is_none());
-    let (_, from_second) = get(format!("{}/api/v1/sessions?scope=network", base(&second))).await;
-    assert_eq!(
-        from_second["sessions"].as_array().map(Vec::len),
-        Some(4),
-        "{from_second}"
-    );
-    // Filters and the limit apply to every server's part, and to the whole.
+    // Filters and the limit apply to every server's part, and to the whole: the newest three of
+    // the lab; an empty label is a filter on every server (sessions without a campaign).
     let (_, newest) = get(format!(
         "{}/api/v1/sessions?scope=network&limit=3&phase=parked",
         base(&first)
     ))
     .await;
-    assert_eq!(
-        newest["sessions"].as_array().map(Vec::len),
-        Some(3),
-        "{newest}"
-    );
+    assert_eq!(ids_of(&newest), ids_of(&lab)[..3], "{newest}");
+    let quoted = |id: &str| format!("\"{id}\"");
+    let (_, no_campaign) = get(format!(
+        "{}/api/v1/sessions?scope=network&campaign=",
+        base(&first)
+    ))
+    .await;
+    let mut expected = ids_of(&lab);
+    expected.retain(|id| *id != quoted(&ids[1][0]));
+    assert_eq!(ids_of(&no_campaign), expected, "{no_campaign}");
+    let (_, c1) = get(format!(
+        "{}/api/v1/sessions?scope=network&campaign=C1",
+        base(&first)
+    ))
+    .await;
+    assert_eq!(ids_of(&c1), [quoted(&ids[1][0])], "{c1}");
     let (_, none) = get(format!(
         "{}/api/v1/sessions?scope=network&pilot=nobody",
         base(&first)
@@ -638,6 +694,7 @@ async fn a_labs_listing_shows_every_servers_sessions_with_their_owner() {
             "{query}: {problem}"
         );
     }
+    third.stop().await;
     second.stop().await;
     first.stop().await;
 }

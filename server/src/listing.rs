@@ -92,19 +92,19 @@ fn instant(name: &str, text: Option<String>) -> Result<Option<String>, String> {
 }
 
 impl From<pb::ListSessionsRequest> for Filters {
-    /// Empty fields are unset; a limit of 0 is the default.
+    /// Field for field: absent is unset, an empty label a filter on the empty label, as in the
+    /// REST query (`pilot=`).
     fn from(r: pb::ListSessionsRequest) -> Self {
-        let given = |s: String| (!s.is_empty()).then_some(s);
         Self {
-            phase: given(r.phase),
-            pilot: given(r.pilot),
-            campaign: given(r.campaign),
-            condition: given(r.condition),
-            task: given(r.task),
-            since: given(r.since),
-            until: given(r.until),
-            parent: given(r.parent),
-            limit: (r.limit != 0).then_some(r.limit),
+            phase: r.phase,
+            pilot: r.pilot,
+            campaign: r.campaign,
+            condition: r.condition,
+            task: r.task,
+            since: r.since,
+            until: r.until,
+            parent: r.parent,
+            limit: r.limit,
         }
     }
 }
@@ -112,15 +112,15 @@ impl From<pb::ListSessionsRequest> for Filters {
 impl From<Filters> for pb::ListSessionsRequest {
     fn from(f: Filters) -> Self {
         Self {
-            phase: f.phase.unwrap_or_default(),
-            pilot: f.pilot.unwrap_or_default(),
-            campaign: f.campaign.unwrap_or_default(),
-            condition: f.condition.unwrap_or_default(),
-            task: f.task.unwrap_or_default(),
-            since: f.since.unwrap_or_default(),
-            until: f.until.unwrap_or_default(),
-            parent: f.parent.unwrap_or_default(),
-            limit: f.limit.unwrap_or(0),
+            phase: f.phase,
+            pilot: f.pilot,
+            campaign: f.campaign,
+            condition: f.condition,
+            task: f.task,
+            since: f.since,
+            until: f.until,
+            parent: f.parent,
+            limit: f.limit,
         }
     }
 }

@@ -21,7 +21,7 @@ use super::problem::{ApiPath, ApiQuery, Problem};
 use super::samples::SamplesQuery;
 use crate::listing::Filters;
 use crate::sessions::{Registry, replay};
-use crate::storage::{Labels, ListCursor, ListedSession};
+use crate::storage::{Labels, ListCursor, ListedSession, SessionFilter};
 use crate::zenoh::lab::Lab;
 
 pub use crate::listing::{DEFAULT_PAGE, MAX_PAGE};
@@ -207,7 +207,10 @@ enum Scope {
 }
 
 impl ListQuery {
-    fn filter(self) -> Result<(Filters, Option<ListCursor>, Scope), Problem> {
+    /// The filters as given, as parsed (the filter and the page's length), the cursor and the
+    /// scope.
+    #[allow(clippy::type_complexity)]
+    fn filter(self) -> Result<(Filters, (SessionFilter, u32), Option<ListCursor>, Scope), Problem> {
         let scope = match self.scope.as_deref() {
             None | Some("local") => Scope::Local,
             Some("network") => Scope::Network,
@@ -218,22 +221,6 @@ impl ListQuery {
                 )));
             }
         };
-        let cursor = self
-            .cursor
-            .map(|c| {
-                ListCursor::parse(&c).ok_or_else(|| {
-                    Problem::bad_request(format!(
-                        "query parameter cursor = `{c}` is not a cursor: pass a page's next_cursor as it is"
-                    ))
-                })
-            })
-            .transpose()?;
-        if scope == Scope::Network && cursor.is_some() {
-            return Err(Problem::bad_request(
-                "query parameter cursor pages one server's listing: scope=network lists the \
-                 first `limit` sessions of every server (narrow it with since/until)",
-            ));
-        }
         let filters = Filters {
             phase: self.phase,
             pilot: self.pilot,
@@ -245,44 +232,67 @@ impl ListQuery {
             parent: self.parent,
             limit: self.limit,
         };
-        Ok((filters, cursor, scope))
+        let parsed = filters
+            .clone()
+            .parse()
+            .map_err(|e| Problem::bad_request(format!("query parameter {e}")))?;
+        let cursor = self
+            .cursor
+            .map(|c| {
+                ListCursor::parse(&c).ok_or_else(|| {
+                    Problem::bad_request(format!(
+                        "query parameter cursor = `{}` is not a cursor: pass a page's next_cursor as it is",
+                        crate::text::shown(&c)
+                    ))
+                })
+            })
+            .transpose()?;
+        if scope == Scope::Network && cursor.is_some() {
+            return Err(Problem::bad_request(
+                "query parameter cursor pages one server's listing: scope=network lists the \
+                 first `limit` sessions of every server (narrow it with since/until)",
+            ));
+        }
+        Ok((filters, parsed, cursor, scope))
     }
 }
 
 /// Lists sessions, newest first (by creation time); a running session as it is now (its live
 /// phase and counts, as `GET /sessions/{id}` shows it).
 #[utoipa::path(get, path = "/sessions", operation_id = "listSessions", tag = "sessions", params(ListQuery),
-    responses((status = 200, body = SessionPage), (status = 400, body = Problem, content_type = "application/problem+json")))]
+    responses((status = 200, body = SessionPage), (status = 400, body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "scope=network on a server not on Zenoh", body = Problem, content_type = "application/problem+json")))]
 pub async fn list(
     State(registry): State<Arc<Registry>>,
     Extension(lab): Extension<Option<Lab>>,
     ApiQuery(query): ApiQuery<ListQuery>,
 ) -> Result<Json<SessionPage>, Problem> {
-    let (filters, cursor, scope) = query.filter()?;
-    let (filter, limit) = filters
-        .clone()
-        .parse()
-        .map_err(|e| Problem::bad_request(format!("query parameter {e}")))?;
+    let (filters, (filter, limit), cursor, scope) = query.filter()?;
+    // The lab this listing covers, if it covers one.
+    let lab = match (scope, lab) {
+        (Scope::Local, _) => None,
+        (Scope::Network, Some(lab)) => Some(lab),
+        (Scope::Network, None) => {
+            return Err(Problem::new(
+                StatusCode::CONFLICT,
+                "scope=network lists the servers on this server's Zenoh network, and this one is \
+                 not on Zenoh (--no-zenoh)",
+            ));
+        }
+    };
     let page = crate::listing::page(&registry, &filter, limit, cursor.as_ref())
         .await
         .map_err(|e| Problem::internal("listing sessions", e))?;
     let own = page.sessions.into_iter().map(listed_json);
-    if scope == Scope::Local {
+    let Some(lab) = lab else {
         return Ok(Json(SessionPage {
             sessions: own.collect(),
             next_cursor: page.next_cursor.map(|c| c.text()),
             servers: None,
         }));
-    }
-    let lab = lab.ok_or_else(|| {
-        Problem::new(
-            StatusCode::CONFLICT,
-            "scope=network lists the servers on this server's Zenoh network, and this one is \
-             not on Zenoh (--no-zenoh)",
-        )
-    })?;
+    };
     let answers = lab
-        .others(filters)
+        .others(filters, limit)
         .await
         .map_err(|e| Problem::internal("asking the lab's servers", e.message))?;
     for failure in &answers.failures {

@@ -9,7 +9,8 @@ use std::time::Duration;
 use motion_proto::keys;
 use motion_proto::v1 as pb;
 use prost::Message as _;
-use zenoh::query::{QueryTarget, Reply};
+use zenoh::query::{ConsolidationMode, QueryTarget, Reply};
+use zenoh::sample::Locality;
 
 use crate::listing::{self, Filters};
 use crate::sessions::{Registry, ServiceError};
@@ -58,14 +59,19 @@ impl Lab {
         &self.rest_url
     }
 
-    /// Every other server's page of sessions for `filters`, as they reply within [`LIST_WAIT`].
-    pub async fn others(&self, filters: Filters) -> Result<Answers, ServiceError> {
+    /// Every other server's page of sessions for `filters`, as they reply within [`LIST_WAIT`],
+    /// each cut to `limit` sessions, one page per server.
+    pub async fn others(&self, filters: Filters, limit: u32) -> Result<Answers, ServiceError> {
         let request = pb::ListSessionsRequest::from(filters).encode_to_vec();
+        // Every server replies on the one key: without consolidation NONE, Zenoh would keep one
+        // reply of them all. This server's own queryable is not asked (its page is at hand).
         let replies = self
             .zenoh
             .get(keys::LIST)
             .payload(request)
             .target(QueryTarget::All)
+            .consolidation(ConsolidationMode::None)
+            .allowed_destination(Locality::Remote)
             .timeout(LIST_WAIT)
             .await
             .map_err(|e| ServiceError::internal("asking the lab's servers", e))?;
@@ -74,7 +80,11 @@ impl Lab {
         while let Ok(reply) = replies.recv_async().await {
             match read(&reply) {
                 Ok(list) if list.server == own => {}
-                Ok(list) => answers.lists.push(list),
+                Ok(list) if answers.lists.iter().any(|l| l.server == list.server) => {}
+                Ok(mut list) => {
+                    list.sessions.truncate(limit as usize);
+                    answers.lists.push(list);
+                }
                 Err(e) => answers.failures.push(e),
             }
         }
@@ -87,21 +97,32 @@ fn read(reply: &Reply) -> Result<pb::SessionList, String> {
     match reply.result() {
         Ok(sample) => pb::SessionList::decode(sample.payload().to_bytes().as_ref())
             .map_err(|e| format!("a SessionList that does not decode: {e}")),
-        Err(e) => Err(
-            pb::ServiceError::decode(e.payload().to_bytes().as_ref()).map_or_else(
-                |d| format!("an error that does not decode: {d}"),
-                |e| e.message,
-            ),
-        ),
+        // A server's ServiceError, or Zenoh's own words (its timeout is the text `Timeout`).
+        Err(e) => {
+            let bytes = e.payload().to_bytes();
+            Err(pb::ServiceError::decode(bytes.as_ref()).map_or_else(
+                |_| crate::text::shown(&String::from_utf8_lossy(&bytes)),
+                |e| crate::text::shown(&e.message),
+            ))
+        }
     }
 }
 
-/// This server's answer to a list query with `payload` (none: every session, the default page).
+/// This server's answer to a list query on `key` with `payload` (none: every session, the
+/// default page); a query on any other key (a wildcard that covers this one) is refused.
 pub async fn answer(
     registry: &Registry,
     lab: &Lab,
+    key: &str,
     payload: Option<&[u8]>,
 ) -> Result<pb::SessionList, ServiceError> {
+    if key != keys::LIST {
+        return Err(ServiceError::invalid_argument(format!(
+            "`{}` is not {}: ask for the list on its own key",
+            crate::text::shown(key),
+            keys::LIST
+        )));
+    }
     let request = match payload {
         Some(bytes) if !bytes.is_empty() => pb::ListSessionsRequest::decode(bytes)
             .map_err(|e| ServiceError::invalid_argument(format!("a ListSessionsRequest: {e}")))?,

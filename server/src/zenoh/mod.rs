@@ -229,7 +229,8 @@ impl ZenohTransport {
                 let (registry, member) = (Arc::clone(&r), member.clone());
                 async move {
                     let payload = query.payload().map(|p| p.to_bytes().into_owned());
-                    let list = lab::answer(&registry, &member, payload.as_deref()).await;
+                    let key = query.key_expr().as_str().to_owned();
+                    let list = lab::answer(&registry, &member, &key, payload.as_deref()).await;
                     reply(query, list).await;
                 }
             })
