@@ -1,6 +1,6 @@
 //! Plots of a session (`motion-cli plot`): what the vehicle asked of the pilot against what the
 //! platform gave them, and how close the platform came to its limits — the first look at a
-//! recording (DESIGN.md §10) without Foxglove or Python.
+//! recording without Foxglove or Python.
 //!
 //! [`render`] draws one figure from a recording's [`Sample`]s, a grid of panels with time (the
 //! samples' `time_s`, s) along every x axis:

@@ -1,4 +1,4 @@
-//! Input conditioning (DESIGN.md §4, step 2): scaling and soft limiting.
+//! Input conditioning (step 2 of the pipeline, see the crate docs): scaling and soft limiting.
 //!
 //! Specific force is conditioned as its deviation from 1 g, `f − f_ref` with
 //! `f_ref = (0, 0, −g)`, so scaling never removes gravity: a scale of 0.5 halves a 0.3 g

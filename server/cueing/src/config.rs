@@ -120,7 +120,7 @@ fn check_all(
         .try_for_each(|(i, &v)| check(key, Some(i), v, ok(v), bound))
 }
 
-/// Bounds on incoming vehicle samples (DESIGN.md §4, step 1). Table `[input]`, optional.
+/// Bounds on incoming vehicle samples (step 1 of the pipeline). Table `[input]`, optional.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct InputBounds {

@@ -1,6 +1,6 @@
 //! The six platform degrees of freedom and per-DOF vectors.
 //!
-//! Order and units follow DESIGN.md §3: x, y, z in the platform fixed frame I (x forward, y right,
+//! Order and units: x, y, z in the platform fixed frame I (x forward, y right,
 //! z down; m, m/s, m/s²) and roll, pitch, yaw as Z-Y-X Euler angles (rad, rad/s, rad/s²).
 
 /// One value per degree of freedom, indexed by [`Dof`] (`x, y, z, roll, pitch, yaw`).

@@ -1,4 +1,4 @@
-//! The fidelity report (DESIGN.md §7): how well the simulated cues match the vehicle's.
+//! The fidelity report: how well the simulated cues match the vehicle's.
 //!
 //! Per channel (fx, fy, fz in m/s²; p, q, r in rad/s) over the accepted samples: RMS and maximum
 //! absolute error of simulated against vehicle cue at the same instant (a sample's simulated cues

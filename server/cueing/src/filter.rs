@@ -4,7 +4,7 @@
 //! (zero-order hold on `(t_{k-1}, t_k]`) and advances the state with the exact solution of the
 //! continuous system for that interval, `x_k = Φ(dt)·x_{k-1} + Γ(dt)·u_k`. The coefficients are
 //! recomputed only when `dt` changes by more than [`SAME_STEP`] (relative), so a regular stream
-//! costs one multiply-add per state, and an irregular one stays exact (DESIGN.md §4). The
+//! costs one multiply-add per state, and an irregular one stays exact. The
 //! tolerance absorbs the last-bit jitter of steps computed as differences of time stamps
 //! (`0.0150 − 0.0100` is not exactly `0.0100 − 0.0050` in binary); reusing coefficients for a step
 //! that differs by 1e-9 shifts the filter's time base by at most that fraction and keeps its fixed

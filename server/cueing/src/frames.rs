@@ -1,4 +1,4 @@
-//! Frames and Euler-angle kinematics (DESIGN.md §3; Schmidt & Conrad 1970, sec. 2.2–2.3).
+//! Frames and Euler-angle kinematics (Schmidt & Conrad 1970, sec. 2.2–2.3).
 //!
 //! Orientation is roll φ, pitch θ, yaw ψ in the Z-Y-X sequence: `R_IS = Rz(ψ)·Ry(θ)·Rx(φ)` maps
 //! platform-frame vectors into the fixed frame I (x forward, y right, z down). Specific force felt
@@ -161,7 +161,7 @@ mod tests {
 
     #[test]
     fn tilt_gives_the_design_signs() {
-        // DESIGN §3: f_x = g·sinθ (pitch up), f_y = −g·sinφ·cosθ.
+        // The signs of the module docs: f_x = g·sinθ (pitch up), f_y = −g·sinφ·cosθ.
         let (phi, theta) = (0.1, 0.2);
         let f = Attitude::new(&[phi, theta, 0.4])
             .fixed_from_platform()

@@ -1,4 +1,4 @@
-//! Vehicle samples and their validation (DESIGN.md §4, step 1).
+//! Vehicle samples and their validation (step 1 of the pipeline, see the crate docs).
 //!
 //! A sample is refused — never fed to the filters — when a number is not finite, a magnitude is
 //! out of its configured bound, or its time does not advance by a step inside

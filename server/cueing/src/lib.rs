@@ -6,7 +6,7 @@
 //! depends on nalgebra and serde only — no I/O, no clocks, no async — so the same samples and
 //! configuration give bit-identical commands live, replayed or in a test.
 //!
-//! The pipeline (DESIGN.md §4) and where each stage lives:
+//! The pipeline and where each stage lives:
 //! [`input`] validation → [`condition`] scaling and soft limits → [`washout`] (classical:
 //! [`washout::classical`], built from [`filter`]s) → [`envelope`] (per-DOF limits, braking
 //! boundary, actuator stroke) → [`platform`] kinematics → [`cues`] → [`fidelity`] (with the

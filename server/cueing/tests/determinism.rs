@@ -1,4 +1,4 @@
-//! Same input and configuration → bit-identical commands (DESIGN.md §4), including across
+//! Same input and configuration → bit-identical commands, including across
 //! refused samples and irregular steps.
 
 mod common;

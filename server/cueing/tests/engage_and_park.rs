@@ -1,4 +1,4 @@
-//! Engaging from neutral and parking back to it (DESIGN.md §8), through the envelope.
+//! Engaging from neutral and parking back to it, through the envelope.
 
 mod common;
 

@@ -1,4 +1,4 @@
-//! A step allocates nothing (DESIGN.md §4): a counting global allocator sees zero allocations
+//! A step allocates nothing: a counting global allocator sees zero allocations
 //! over thousands of steps, accepted and refused, limited and not.
 #![allow(unsafe_code)] // a global allocator is unsafe by definition; it only forwards to System.
 

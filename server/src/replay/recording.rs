@@ -3,7 +3,7 @@
 //! configurations the commands are bit-identical to the recorded ones.
 //!
 //! The configurations and session parameters come from the recording's `session` metadata,
-//! written when the session opened (DESIGN.md §10).
+//! written when the session opened (the README's Where data lives).
 
 use std::collections::BTreeMap;
 

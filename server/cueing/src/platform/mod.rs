@@ -1,4 +1,4 @@
-//! Platforms: per-DOF limits, kinematics and the pilot-head offset (DESIGN.md §6).
+//! Platforms: per-DOF limits, kinematics and the pilot-head offset.
 
 pub mod centrifuge;
 pub mod gimbal;

@@ -10,7 +10,7 @@
 //!   (3rd order) without drift.
 //! - **Tilt coordination** (boxes 5–6): the conditioned `f_x`, `f_y` (body axes) pass a 2nd-order
 //!   low-pass `ω²/(s² + 2ζωs + ω²)` and become tilt angles `θ = asin(f_x/g)`,
-//!   `φ = −asin(f_y/(g·cos θ))` (DESIGN.md §3 signs), each moved toward its target at no more
+//!   `φ = −asin(f_y/(g·cos θ))` ([`crate::frames`]' signs), each moved toward its target at no more
 //!   than the tilt-rate limit so the rotation stays below the perception threshold.
 //! - **Rotational** (boxes 7–10): the conditioned body rates become Euler-angle rates at the
 //!   current orientation (`T_s` of Pouliot box 8), pass a 2nd-order high-pass and are integrated

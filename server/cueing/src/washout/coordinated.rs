@@ -14,7 +14,7 @@
 //!   product — tilting the cab until g lies along `f*` — nulls the drive acceleration too.
 //! - Each horizontal component passes the shaping network `K1 + K2/s + K3/s²` (Fig. 4.7); the
 //!   outputs are washout rates about the fixed frame's axes (the x acceleration pitches the cab
-//!   up, the y acceleration rolls it left, with DESIGN §3 signs), transformed to cab axes and
+//!   up, the y acceleration rolls it left, with [`crate::frames`]' signs), transformed to cab axes and
 //!   added to the scaled aircraft body rates `K_ω·ω_c`. The gimbal (here Euler-angle) rates follow
 //!   from the body rates through the attitude's rate matrix (eq. 2.6 for a gimbal cab). Linearised
 //!   (Fig. 4.8), the pitch loop is `s³ + g·K1·s² + g·K2·s + g·K3`: a step force `f` gives a drive

@@ -1,4 +1,4 @@
-//! Washout (motion-cueing) algorithms: one trait, one type per algorithm (DESIGN.md §5).
+//! Washout (motion-cueing) algorithms: one trait, one type per algorithm.
 //!
 //! A washout turns a validated vehicle sample into the *desired* platform pose at the motion
 //! reference point, step by step: a trajectory of poses, whose rates are their differences (the
