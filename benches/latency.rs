@@ -32,7 +32,7 @@ use prost::Message as _;
 use tonic::{Request, Response, Status, Streaming};
 use zenoh::Wait as _;
 use zenoh::handlers::{FifoChannel, FifoChannelHandler};
-use zenoh::pubsub::Subscriber;
+use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::Sample;
 
@@ -167,32 +167,17 @@ fn free_endpoint() -> String {
 /// real size on `bench/pong`, as the service's session does (subscriber → task → `RealTime`
 /// put, not express, as the service's commands go out).
 async fn zenoh_echo(endpoint: &str, template: v1::PlatformCommand) -> zenoh::Session {
-    let session = zenoh::open(zenoh_config("peer", "listen/endpoints", endpoint))
-        .await
-        .expect("joins Zenoh");
+    let (session, pong) = pong_peer(endpoint).await;
     let pings = session
         .declare_subscriber("bench/ping")
         .with(FifoChannel::new(256))
         .await
         .expect("subscribes");
-    let pong = session
-        .declare_publisher("bench/pong")
-        .express(false)
-        .priority(Priority::RealTime)
-        .congestion_control(CongestionControl::Drop)
-        .await
-        .expect("publisher");
     tokio::spawn(async move {
         while let Ok(sample) = pings.recv_async().await {
-            let Ok(state) = v1::VehicleState::decode(sample.payload().to_bytes().as_ref()) else {
-                continue;
-            };
-            let answer = v1::PlatformCommand {
-                seq: state.seq,
-                time_s: state.time_s,
-                ..template.clone()
-            };
-            let _ = pong.put(answer.encode_to_vec()).await;
+            if let Some(answer) = answer_to(&template, &sample.payload().to_bytes()) {
+                let _ = pong.put(answer).await;
+            }
         }
     });
     session
@@ -201,6 +186,23 @@ async fn zenoh_echo(endpoint: &str, template: v1::PlatformCommand) -> zenoh::Ses
 /// The bare Zenoh floor: a peer that answers every state on `bench/ping` with a command of the
 /// real size on `bench/pong` from inside the subscriber's callback (Zenoh's `z_pong`).
 async fn zenoh_callback_echo(endpoint: &str, template: v1::PlatformCommand) -> zenoh::Session {
+    let (session, pong) = pong_peer(endpoint).await;
+    session
+        .declare_subscriber("bench/ping")
+        .callback(move |sample| {
+            if let Some(answer) = answer_to(&template, &sample.payload().to_bytes()) {
+                let _ = pong.put(answer).wait();
+            }
+        })
+        .background()
+        .await
+        .expect("subscribes");
+    session
+}
+
+/// A Zenoh baseline's peer, listening on `endpoint`, and its publisher on `bench/pong`, which
+/// answers as the service's commands go out (`RealTime`, not express, `Drop`).
+async fn pong_peer(endpoint: &str) -> (zenoh::Session, Publisher<'static>) {
     let session = zenoh::open(zenoh_config("peer", "listen/endpoints", endpoint))
         .await
         .expect("joins Zenoh");
@@ -211,23 +213,19 @@ async fn zenoh_callback_echo(endpoint: &str, template: v1::PlatformCommand) -> z
         .congestion_control(CongestionControl::Drop)
         .await
         .expect("publisher");
-    session
-        .declare_subscriber("bench/ping")
-        .callback(move |sample| {
-            let Ok(state) = v1::VehicleState::decode(sample.payload().to_bytes().as_ref()) else {
-                return;
-            };
-            let answer = v1::PlatformCommand {
-                seq: state.seq,
-                time_s: state.time_s,
-                ..template.clone()
-            };
-            let _ = pong.put(answer.encode_to_vec()).wait();
-        })
-        .background()
-        .await
-        .expect("subscribes");
-    session
+    (session, pong)
+}
+
+/// A baseline's answer to the encoded state `payload`: `template` with the state's `seq` and
+/// time, encoded; `None` for a payload that is not a state.
+fn answer_to(template: &v1::PlatformCommand, payload: &[u8]) -> Option<Vec<u8>> {
+    let state = v1::VehicleState::decode(payload).ok()?;
+    let answer = v1::PlatformCommand {
+        seq: state.seq,
+        time_s: state.time_s,
+        ..template.clone()
+    };
+    Some(answer.encode_to_vec())
 }
 
 /// The socket floor: a TCP echo on 127.0.0.1 that answers every length-prefixed state with a
@@ -252,15 +250,9 @@ async fn tcp_echo(template: v1::PlatformCommand) -> std::net::SocketAddr {
             if stream.read_exact(&mut frame).await.is_err() {
                 return;
             }
-            let Ok(state) = v1::VehicleState::decode(frame.as_slice()) else {
+            let Some(answer) = answer_to(&template, &frame) else {
                 return;
             };
-            let answer = v1::PlatformCommand {
-                seq: state.seq,
-                time_s: state.time_s,
-                ..template.clone()
-            }
-            .encode_to_vec();
             let mut out = Vec::with_capacity(4 + answer.len());
             out.extend_from_slice(&(answer.len() as u32).to_be_bytes());
             out.extend_from_slice(&answer);
@@ -357,19 +349,13 @@ impl ZenohLockstep {
         let sent = Instant::now();
         self.tx.send(state).await.expect("sends");
         let sample = self.back.recv_async().await.expect("answer");
-        let mut bytes = sample.payload().to_bytes().into_owned();
-        if let Some(key) = &self.key {
-            let proof = sample.attachment().map(|a| a.to_bytes());
-            assert!(
-                key.from_server(
-                    motion_proto::proof::What::Command,
-                    &mut bytes,
-                    proof.as_deref()
-                ),
-                "the server's command"
-            );
+        let command = match &self.key {
+            Some(key) => {
+                motion_client::zenoh::read_command(key, &sample).expect("the server's command")
+            }
+            None => v1::PlatformCommand::decode(sample.payload().to_bytes().as_ref()),
         }
-        let command = v1::PlatformCommand::decode(bytes.as_slice()).expect("decodes");
+        .expect("decodes");
         assert_eq!(command.seq, state.seq, "the answer to this state");
         sent.elapsed().as_secs_f64() * 1e6
     }

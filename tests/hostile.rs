@@ -820,14 +820,7 @@ async fn a_wildcard_liveliness_token_hides_no_clients_loss() {
         .expect("token");
     let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
     for state in &states[..100] {
-        common::put_state(
-            &simulator,
-            &id,
-            &key,
-            state.encode_to_vec(),
-            Default::default(),
-        )
-        .await;
+        common::put_vehicle_state(&simulator, &id, &key, state).await;
     }
     tokio::time::sleep(Duration::from_millis(200)).await;
     simulator.close().await.expect("vanishes");

@@ -224,14 +224,7 @@ async fn eight_sessions_at_1_khz_for_30_s_beside_misbehaving_clients() {
             for k in 0..2_000 {
                 tick.tick().await;
                 let state = state(k);
-                common::put_state(
-                    &simulator,
-                    &id,
-                    &key,
-                    state.encode_to_vec(),
-                    Default::default(),
-                )
-                .await;
+                common::put_vehicle_state(&simulator, &id, &key, &state).await;
             }
             drop(token);
             simulator.close().await.expect("vanishes");

@@ -226,14 +226,7 @@ async fn a_client_whose_liveliness_token_disappears_is_parked() {
         .expect("subscribes");
     let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
     for state in &states[..300] {
-        common::put_state(
-            &simulator,
-            &id,
-            &key,
-            state.encode_to_vec(),
-            Default::default(),
-        )
-        .await;
+        common::put_vehicle_state(&simulator, &id, &key, state).await;
         let sample = commands.recv_async().await.expect("command");
         let command = common::open_command(&key, &sample);
         assert_eq!(command.seq, state.seq);
@@ -450,23 +443,16 @@ async fn a_python_zenoh_client_runs_a_session() {
     assert_eq!(result["end_reason"], "the client ended its stream");
 }
 
-/// Servers that serve through each other bring their own Zenoh access control (the server's own
-/// takes every link, the one it opened to the other server too, for a client's): here one that
-/// allows everything, as on a network of trusted processes.
-fn open(c: &mut zenoh::Config) {
-    c.insert_json5(
-        "access_control",
-        "{ enabled: false, default_permission: \"allow\" }",
-    )
-    .expect("access control");
-}
-
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn two_servers_on_one_zenoh_network_open_each_session_once_and_answer_for_it() {
-    let first = TestServer::start_with_zenoh_config("zenoh-first", open).await;
+    // Servers that serve through each other bring their own Zenoh access control (the server's
+    // own takes every link, the one it opened to the other server too, for a client's): here one
+    // that allows everything, as on a network of trusted processes.
+    let first =
+        TestServer::start_with_zenoh_config("zenoh-first", common::open_access_control).await;
     let first_endpoint = first.zenoh.clone().expect("zenoh");
     let second = TestServer::start_with_zenoh_config("zenoh-second", |c| {
-        open(c);
+        common::open_access_control(c);
         c.insert_json5("connect/endpoints", &format!("[\"{first_endpoint}\"]"))
             .expect("connect");
     })
@@ -514,17 +500,19 @@ async fn two_servers_on_one_zenoh_network_open_each_session_once_and_answer_for_
 /// Without the scope a listing is the server's own; a cursor does not page a lab listing.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_labs_listing_shows_every_servers_sessions_with_their_owner() {
-    let first = TestServer::start_with_zenoh_config_and_http("lab-first", open).await;
+    let first =
+        TestServer::start_with_zenoh_config_and_http("lab-first", common::open_access_control)
+            .await;
     let first_endpoint = first.zenoh.clone().expect("zenoh");
     let second = TestServer::start_with_zenoh_config_and_http("lab-second", |c| {
-        open(c);
+        common::open_access_control(c);
         c.insert_json5("connect/endpoints", &format!("[\"{first_endpoint}\"]"))
             .expect("connect");
     })
     .await;
     let second_endpoint = second.zenoh.clone().expect("zenoh");
     let third = TestServer::start_with_zenoh_config_and_http("lab-third", |c| {
-        open(c);
+        common::open_access_control(c);
         c.insert_json5(
             "connect/endpoints",
             &format!("[\"{first_endpoint}\", \"{second_endpoint}\"]"),

@@ -498,6 +498,20 @@ pub struct ZenohCommands {
     refused: u64,
 }
 
+/// The command `sample` (a put on a session's command key) carries, when the server sealed and
+/// proved it, fresher than any `key` took before: opened and decoded. `None`: it is not the
+/// server's (drop it). For the client's own stream, and for a monitor or platform driver given
+/// the session's key (its own copy: each command is taken once per copy).
+pub fn read_command(
+    key: &crate::session_keys::Held,
+    sample: &Sample,
+) -> Option<Result<v1::PlatformCommand, prost::DecodeError>> {
+    let mut bytes = sample.payload().to_bytes().into_owned();
+    let proof = sample.attachment().map(|a| a.to_bytes());
+    key.from_server(What::Command, &mut bytes, proof.as_deref())
+        .then(|| v1::PlatformCommand::decode(bytes.as_slice()))
+}
+
 impl ZenohCommands {
     /// Samples on the command key that were not the server's, dropped so far.
     pub fn refused(&self) -> u64 {
@@ -510,20 +524,10 @@ impl ZenohCommands {
         sample: &Sample,
     ) -> Option<Result<Option<v1::PlatformCommand>, tonic::Status>> {
         if sample.kind() == SampleKind::Put {
-            let mut bytes = sample.payload().to_bytes().into_owned();
-            let proof = sample.attachment().map(|a| a.to_bytes());
-            if !self
-                .held
-                .from_server(What::Command, &mut bytes, proof.as_deref())
-            {
-                return None;
-            }
             return Some(
-                v1::PlatformCommand::decode(bytes.as_ref())
-                    .map(Some)
-                    .map_err(|e| {
-                        tonic::Status::data_loss(format!("a command did not decode: {e}"))
-                    }),
+                read_command(&self.held, sample)?.map(Some).map_err(|e| {
+                    tonic::Status::data_loss(format!("a command did not decode: {e}"))
+                }),
             );
         }
         // The end: the proof, then the `SessionEnded` it proves.

@@ -104,15 +104,7 @@ impl TestServer {
 
     /// A server that serves Zenoh (as [`Self::start_with_zenoh`]) and the REST API.
     pub async fn start_with_zenoh_and_http(name: &str) -> Self {
-        let (endpoint, config) = zenoh_on("tcp");
-        Self::serve_with(
-            TempDir::new(name),
-            Some((endpoint, config)),
-            true,
-            None,
-            None,
-        )
-        .await
+        Self::start_with_zenoh_config_and_http(name, |_| {}).await
     }
 
     /// A server that serves Zenoh and the REST API and requires `token` on every transport.
@@ -133,21 +125,7 @@ impl TestServer {
     /// session's keys alone must withstand, as behind a router whose rules let clients see
     /// each other.
     pub async fn start_with_open_zenoh_and_http(name: &str) -> Self {
-        let (endpoint, mut config) = zenoh_on("tcp");
-        config
-            .insert_json5(
-                "access_control",
-                "{ enabled: false, default_permission: \"allow\" }",
-            )
-            .expect("access control");
-        Self::serve_with(
-            TempDir::new(name),
-            Some((endpoint, config)),
-            true,
-            None,
-            None,
-        )
-        .await
+        Self::start_with_zenoh_config_and_http(name, open_access_control).await
     }
 
     /// As [`Self::start_with_http`], on an existing data directory (a restart).
@@ -638,17 +616,27 @@ pub fn open_command(
     key: &motion_client::session_keys::Held,
     sample: &zenoh::sample::Sample,
 ) -> v1::PlatformCommand {
-    let mut bytes = sample.payload().to_bytes().into_owned();
-    let proof = sample.attachment().map(|a| a.to_bytes());
-    assert!(
-        key.from_server(
-            motion_proto::proof::What::Command,
-            &mut bytes,
-            proof.as_deref()
-        ),
-        "a command the server sealed and proved"
-    );
-    prost::Message::decode(bytes.as_slice()).expect("decodes")
+    motion_client::zenoh::read_command(key, sample)
+        .expect("a command the server sealed and proved")
+        .expect("decodes")
+}
+
+/// Puts `state` on session `id`'s state key from a raw Zenoh session, as the client library does
+/// (sealed and proven with `key`, Zenoh's default encoding).
+pub async fn put_vehicle_state(
+    zenoh: &zenoh::Session,
+    id: &str,
+    key: &motion_client::session_keys::Held,
+    state: &v1::VehicleState,
+) {
+    put_state(
+        zenoh,
+        id,
+        key,
+        prost::Message::encode_to_vec(state),
+        Default::default(),
+    )
+    .await;
 }
 
 /// Puts `payload` on session `id`'s state key from a raw Zenoh session, sealed and proven with
@@ -669,6 +657,18 @@ pub async fn put_state(
         .attachment(proof)
         .await
         .expect("puts");
+}
+
+/// A Zenoh access control that allows everything (an `access_control` section of its own, which
+/// the server keeps): servers that serve through each other, or a router whose rules let
+/// clients see each other.
+pub fn open_access_control(config: &mut zenoh::Config) {
+    config
+        .insert_json5(
+            "access_control",
+            "{ enabled: false, default_permission: \"allow\" }",
+        )
+        .expect("access control");
 }
 
 /// Runs the Python client `tests/python/SCRIPT` against `server` (it compiles the protos into a
