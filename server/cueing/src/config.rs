@@ -17,6 +17,7 @@ mod centrifuge;
 mod classical;
 mod coordinated;
 mod gimbal;
+mod ground;
 mod hexapod;
 mod motion;
 mod spherical;
@@ -29,6 +30,7 @@ pub use coordinated::{
     ShapingNetwork, TiltLimits,
 };
 pub use gimbal::{GimbalConfig, GimbalGeometry};
+pub use ground::{BrakeFilter, Change, GroundConfig, LongitudinalScale, Roughness, ThrottleLag};
 pub use hexapod::{HexapodConfig, HexapodGeometry};
 use motion::validate_motion;
 pub use motion::{
@@ -243,6 +245,17 @@ impl CueingConfig {
             CueingConfig::Classical(c) => &c.input,
             CueingConfig::Coordinated(c) => &c.input,
             CueingConfig::Spherical(c) => &c.input,
+        }
+    }
+
+    /// The ground regime, if the washout has one (`[ground]`; the spherical washout has none),
+    /// with the washout's own scale on the longitudinal specific force `f_x` (its deviation from
+    /// 1 g), which the regime's `longitudinal_scale` replaces on the ground.
+    pub fn ground(&self) -> Option<(&GroundConfig, f64)> {
+        match self {
+            CueingConfig::Classical(c) => c.ground.as_ref().map(|g| (g, c.translational.scale[0])),
+            CueingConfig::Coordinated(c) => c.ground.as_ref().map(|g| (g, c.force.scale[0])),
+            CueingConfig::Spherical(_) => None,
         }
     }
 

@@ -1,6 +1,7 @@
 //! The engine: one session's cueing pipeline, one sample at a time.
 //!
-//! validate → washout (which conditions its input) at its location, blended while engaging →
+//! validate → ground regime ([`crate::ground`], when the washout has one) → washout (which
+//! conditions its input) at its location, blended while engaging →
 //! placement on the platform's active DOF ([`crate::placement`]) → envelope → kinematics →
 //! simulated cues → fidelity. The first accepted sample only sets the clock: it is answered with
 //! the neutral pose. `step` allocates nothing, reads no clock and no randomness, so the same
@@ -24,6 +25,7 @@ use crate::cues::{CueModel, Cues};
 use crate::dof::Dof6;
 use crate::envelope::{Envelope, Enveloped, LimitFlags};
 use crate::fidelity::{FidelityAccumulator, FidelityReport, Observation};
+use crate::ground::GroundRegime;
 use crate::input::{RejectReason, Validator, VehicleSample};
 use crate::placement::Placement;
 use crate::platform::JointPositions;
@@ -101,6 +103,7 @@ impl Blend {
 pub struct Engine {
     validator: Validator,
     washout: Box<dyn Washout>,
+    ground: Option<GroundRegime>,
     placement: Placement,
     envelope: Envelope,
     /// The servo pose's own envelope, on a platform with lead compensation.
@@ -119,6 +122,9 @@ impl Engine {
         let placement = Placement::new(platform.motion(), platform.pilot_head_m());
         let platform = Platform::new(platform);
         let washout = washout::from_config(cueing, &platform)?;
+        let ground = cueing
+            .ground()
+            .map(|(ground, scale)| GroundRegime::new(ground, scale, &platform));
         let cue_model = CueModel::new(platform.pilot_head_m, 0.0);
         let neutral = [0.0; 6];
         let envelope = Envelope::new(&platform);
@@ -138,6 +144,7 @@ impl Engine {
         Ok(Self {
             validator: Validator::new(cueing.input_bounds().clone()),
             washout,
+            ground,
             placement,
             envelope,
             servo_envelope,
@@ -174,6 +181,9 @@ impl Engine {
         let at_washout_point = self.placement.vehicle_at_washout_point(sample, dt);
         let command = match dt {
             None => {
+                if let Some(ground) = &mut self.ground {
+                    ground.start(sample);
+                }
                 self.cue_model.restart_at(sample.time_s);
                 Command {
                     time_s: sample.time_s,
@@ -182,7 +192,15 @@ impl Engine {
                 }
             }
             Some(dt_s) => {
-                let at_washout_point = self.washout.step(&at_washout_point, dt_s);
+                let at_washout_point = match &mut self.ground {
+                    Some(ground) => {
+                        let input = ground.condition(&at_washout_point, dt_s);
+                        self.washout
+                            .set_translational_gain(ground.translational_gain());
+                        ground.finish(self.washout.step(&input, dt_s))
+                    }
+                    None => self.washout.step(&at_washout_point, dt_s),
+                };
                 let desired = self
                     .placement
                     .reference_pose(&blend.apply(&at_washout_point));
@@ -321,6 +339,12 @@ impl Engine {
     /// The fidelity report so far.
     pub fn report(&self) -> FidelityReport {
         self.fidelity.report()
+    }
+
+    /// True while a ground regime is in force (`[ground]`, `on_ground` confirmed); false
+    /// without one.
+    pub fn on_ground(&self) -> bool {
+        self.ground.as_ref().is_some_and(GroundRegime::on_ground)
     }
 
     /// The platform model.

@@ -24,6 +24,7 @@ pub mod envelope;
 pub mod fidelity;
 pub mod filter;
 pub mod frames;
+pub mod ground;
 pub mod input;
 pub mod placement;
 pub mod platform;

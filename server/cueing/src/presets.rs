@@ -71,6 +71,16 @@ const PRESETS: &[Preset] = &[
     },
     Preset {
         kind: PresetKind::Cueing,
+        name: "classical-langley",
+        toml: include_str!("../presets/cueing/classical-langley.toml"),
+    },
+    Preset {
+        kind: PresetKind::Cueing,
+        name: "classical-langley-ground",
+        toml: include_str!("../presets/cueing/classical-langley-ground.toml"),
+    },
+    Preset {
+        kind: PresetKind::Cueing,
         name: "fixed-base",
         toml: include_str!("../presets/cueing/fixed-base.toml"),
     },

@@ -51,6 +51,9 @@ fn run(cueing: &str) -> Vec<Vec<u64>> {
             if k % 97 == 0 {
                 s.specific_force.x = f64::NAN;
             }
+            // On and off the ground every 700 samples, at a changing speed.
+            s.on_ground = (k / 700) % 2 == 1;
+            s.ground_speed_m_s = 40.0 + 10.0 * phase.sin();
             bits(&engine.step(&s))
         })
         .collect()

@@ -26,6 +26,15 @@ const PAIRS: &[(&str, &[&str])] = &[
     ("fixed-base", HEXAPODS_AND_SERIAL),
     ("spherical-desdemona", &["desdemona"]),
     ("spherical-desdemona-g-load", &["desdemona"]),
+    (
+        "classical-langley",
+        &["langley-vms", "stewart-utias", "sph-utias"],
+    ),
+    ("classical-langley-ground", HEXAPODS_AND_SERIAL),
+    (
+        "coordinated-ames+ground",
+        &["langley-vms", "stewart-utias", "ames-aamg"],
+    ),
 ];
 
 const HEXAPODS_AND_SERIAL: &[&str] = &[
@@ -83,11 +92,29 @@ fn platform_text(name: &str) -> String {
     }
 }
 
+/// A cueing preset's TOML; `coordinated-ames+ground` is the coordinated washout with the ground
+/// regime of `classical-langley-ground`.
+fn cueing_text(name: &str) -> String {
+    match name.strip_suffix("+ground") {
+        Some(base) => {
+            let ground = find(PresetKind::Cueing, "classical-langley-ground")
+                .expect("preset")
+                .toml;
+            let section = &ground[ground.find("[ground]").expect("a ground section")..];
+            format!(
+                "{}\n{section}",
+                find(PresetKind::Cueing, base).expect("preset").toml
+            )
+        }
+        None => find(PresetKind::Cueing, name)
+            .expect("preset")
+            .toml
+            .to_owned(),
+    }
+}
+
 fn engine(cueing: &str, platform: &str) -> Engine {
-    common::engine(
-        find(PresetKind::Cueing, cueing).expect("preset").toml,
-        &platform_text(platform),
-    )
+    common::engine(&cueing_text(cueing), &platform_text(platform))
 }
 
 /// The command's reported velocity and acceleration are the pose's divided differences from the
@@ -432,14 +459,18 @@ fn samples() -> impl Strategy<Value = Vec<VehicleSample>> {
             time_step(),
             [wild(), wild(), wild()],
             [wild(), wild(), wild()],
+            // On and off the ground in runs (a ground regime switches and fairs), at any speed.
+            prop_oneof![8 => Just(None), 1 => any::<bool>().prop_map(Some)],
+            wild(),
         ),
         1..300,
     )
     .prop_map(|steps| {
+        let mut on_ground = false;
         let mut t = 0.0;
         steps
             .into_iter()
-            .map(|(dt, force, rate)| {
+            .map(|(dt, force, rate, switch, ground_speed_m_s)| {
                 // A NaN step makes this sample's time NaN without poisoning the rest.
                 let time_s = if dt.is_nan() {
                     f64::NAN
@@ -450,6 +481,9 @@ fn samples() -> impl Strategy<Value = Vec<VehicleSample>> {
                 let mut s = VehicleSample::at_rest(time_s);
                 s.specific_force = force.into();
                 s.angular_velocity = rate.into();
+                on_ground = switch.unwrap_or(on_ground);
+                s.on_ground = on_ground;
+                s.ground_speed_m_s = ground_speed_m_s;
                 s
             })
             .collect()

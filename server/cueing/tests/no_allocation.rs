@@ -47,6 +47,7 @@ fn steps_allocate_nothing() {
         .chain([
             ("spherical-desdemona", "desdemona"),
             ("spherical-desdemona-g-load", "desdemona"),
+            ("classical-langley-ground", "langley-vms"),
         ]);
     for (cueing, platform) in runs {
         let mut engine = Engine::new(
@@ -68,6 +69,9 @@ fn steps_allocate_nothing() {
             if k % 101 == 0 {
                 s.angular_velocity.y = f64::NAN;
             }
+            // On and off the ground every 3 s (a ground regime switches, fairs and roughens).
+            s.on_ground = (k / 600) % 2 == 1;
+            s.ground_speed_m_s = 40.0;
             let c = engine.step(&s);
             limited += u32::from(!c.flags.is_empty());
             rejected += u32::from(c.rejection.is_some());

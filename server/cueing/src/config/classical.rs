@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{ConfigError, InputBounds, check, check_all};
+use super::{ConfigError, GroundConfig, InputBounds, check, check_all};
 
 /// Classical washout parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -21,6 +21,9 @@ pub struct ClassicalConfig {
     pub tilt: TiltConfig,
     /// Rotational channel, per axis roll, pitch, yaw.
     pub rotational: RotationalConfig,
+    /// The ground regime; absent, the washout runs as in flight on the ground too.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground: Option<GroundConfig>,
 }
 
 /// `[translational]`: conditioning and the high-pass of the specific force, per axis `[x, y, z]`.
@@ -107,6 +110,9 @@ impl ClassicalConfig {
             tilt.rate_limit_deg_s > 0.0,
             "must be > 0",
         )?;
+        if let Some(ground) = &self.ground {
+            ground.validate(t.scale[0])?;
+        }
         let r = &self.rotational;
         check_all("rotational.scale", &r.scale, |v| v >= 0.0, "must be >= 0")?;
         check_all("rotational.limit", &r.limit, |v| v > 0.0, "must be > 0")?;

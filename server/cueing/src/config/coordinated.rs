@@ -3,7 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{ConfigError, InputBounds, check, check_all};
+use super::{ConfigError, GroundConfig, InputBounds, check, check_all};
 use crate::frames::STANDARD_GRAVITY;
 use crate::washout::coordinated::MAX_TILT_RAD;
 
@@ -33,6 +33,9 @@ pub struct CoordinatedConfig {
     /// loop has none); absent, the loop's rotation is unlimited and the envelope alone limits it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tilt_limits: Option<TiltLimits>,
+    /// The ground regime; absent, the washout runs as in flight on the ground too.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground: Option<GroundConfig>,
 }
 
 /// `[tilt_limits]`: the roll and pitch the loop commands move at most this fast and accelerate at
@@ -105,6 +108,9 @@ impl CoordinatedConfig {
         let f = &self.force;
         check_all("force.scale", &f.scale, |v| v >= 0.0, "must be >= 0")?;
         check_all("force.limit", &f.limit, |v| v > 0.0, "must be > 0")?;
+        if let Some(ground) = &self.ground {
+            ground.validate(f.scale[0])?;
+        }
         // The sustained tilt `atan(|f|/g)` must stay inside the washout's tilt clamp.
         let horizontal = f.limit[0].hypot(f.limit[1]);
         let reachable = STANDARD_GRAVITY * MAX_TILT_RAD.tan();

@@ -42,6 +42,8 @@ pub struct Classical {
     rotational: [SecondOrder; 3],
     /// Simulator orientation after the last step.
     attitude: Attitude,
+    /// Scale on the translational channel's input ([`Washout::set_translational_gain`]).
+    translational_gain: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -74,6 +76,7 @@ impl Classical {
             tilt,
             rotational: std::array::from_fn(|i| SecondOrder::new(r.hp_omega[i], r.hp_zeta[i])),
             attitude: Attitude::neutral(),
+            translational_gain: 1.0,
         }
     }
 }
@@ -120,8 +123,9 @@ impl Washout for Classical {
         self.attitude = Attitude::new(&[pose[3], pose[4], pose[5]]);
 
         // Translational channel, in the fixed frame at this step's orientation.
-        let accel_in_fixed: Vector3<f64> =
-            self.attitude.fixed_from_platform() * force + gravity_in_fixed();
+        let accel_in_fixed: Vector3<f64> = (self.attitude.fixed_from_platform() * force
+            + gravity_in_fixed())
+            * self.translational_gain;
         for i in 0..3 {
             let u = match &mut self.translational_break[i] {
                 Some(b) => b.step_high_pass(accel_in_fixed[i], dt_s),
@@ -132,5 +136,9 @@ impl Washout for Classical {
                 .high_pass_double_integral;
         }
         pose
+    }
+
+    fn set_translational_gain(&mut self, gain: f64) {
+        self.translational_gain = gain;
     }
 }

@@ -103,6 +103,9 @@ pub struct Coordinated {
     attitude: Attitude,
     /// The networks' washout rates about the fixed frame's axes, applied next step, rad/s.
     washout_in_fixed: Vector3<f64>,
+    /// Scale on the drives' input ([`Washout::set_translational_gain`]); the networks keep the
+    /// whole cross product, so the tilt still nulls it.
+    translational_gain: f64,
 }
 
 impl Coordinated {
@@ -126,6 +129,7 @@ impl Coordinated {
             }),
             attitude: Attitude::neutral(),
             washout_in_fixed: Vector3::zeros(),
+            translational_gain: 1.0,
         }
     }
 }
@@ -179,7 +183,7 @@ impl Washout for Coordinated {
             Vector3::new(cross.x, cross.y, 0.0) + fixed_from_platform.column(2) * normal;
         for (i, drive) in self.drives.iter_mut().enumerate() {
             pose[i] = drive
-                .step(accel_in_fixed[i], dt_s)
+                .step(accel_in_fixed[i] * self.translational_gain, dt_s)
                 .high_pass_double_integral;
         }
         let pitch_washout = self.tilt_feedback[0].step(cross.x, dt_s);
@@ -187,5 +191,9 @@ impl Washout for Coordinated {
         let yaw_washout = self.yaw_feedback.step(self.euler_rad[2], dt_s);
         self.washout_in_fixed = Vector3::new(-roll_washout, pitch_washout, -yaw_washout);
         pose
+    }
+
+    fn set_translational_gain(&mut self, gain: f64) {
+        self.translational_gain = gain;
     }
 }

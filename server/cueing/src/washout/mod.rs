@@ -20,6 +20,13 @@ pub trait Washout: Send {
     /// Advances by `dt_s` (> 0) with a validated sample and returns the desired pose relative to
     /// neutral: `[x, y, z]` in I (m), `[roll, pitch, yaw]` Z-Y-X Euler angles (rad).
     fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> Dof6;
+
+    /// Scales the input of the translational channel from the next step on: 1 in flight, taken
+    /// to 0 by a ground regime that turns the translations off ([`crate::ground`]), so the
+    /// channel's filters come to rest on the ground and start from rest at lift-off. Only a
+    /// washout whose configuration has a `[ground]` section is asked; the default, for the
+    /// others (the spherical washout), keeps the channel as it is.
+    fn set_translational_gain(&mut self, _gain: f64) {}
 }
 
 /// Builds the washout a configuration describes for `platform`. Only the spherical washout

@@ -40,7 +40,8 @@ pub fn surge(time_s: f64, fx: f64) -> VehicleSample {
     s
 }
 
-/// The samples of a bundled maneuver (`client/maneuvers/*.csv`: `t, fx, fy, fz, p, q, r, …`).
+/// The samples of a bundled maneuver (`client/maneuvers/*.csv`: `t, fx, fy, fz, p, q, r, phi,
+/// theta, psi, on_ground, ground_speed`).
 pub fn maneuver_samples(csv: &str) -> Vec<VehicleSample> {
     csv.lines()
         .skip(1)
@@ -52,6 +53,9 @@ pub fn maneuver_samples(csv: &str) -> Vec<VehicleSample> {
             let mut s = VehicleSample::at_rest(v[0]);
             s.specific_force = [v[1], v[2], v[3]].into();
             s.angular_velocity = [v[4], v[5], v[6]].into();
+            s.attitude = Some([v[7], v[8], v[9]]);
+            s.on_ground = v[10] != 0.0;
+            s.ground_speed_m_s = v[11];
             s
         })
         .collect()
