@@ -56,6 +56,16 @@ fn bench(c: &mut Criterion) {
             "desdemona",
         ),
         ("engine_step_classical_desdemona", "moog-mb-e", "desdemona"),
+        (
+            "engine_step_adaptive_stewart",
+            "adaptive-langley",
+            "stewart-utias",
+        ),
+        (
+            "engine_step_classical_langley_ground_vms",
+            "classical-langley-ground",
+            "langley-vms",
+        ),
     ] {
         group.bench_function(name, |b| {
             b.iter_batched_ref(
@@ -80,6 +90,7 @@ fn bench(c: &mut Criterion) {
             "stewart-utias",
         ),
         ("washout_only_spherical", "spherical-desdemona", "desdemona"),
+        ("washout_only_adaptive", "adaptive-langley", "stewart-utias"),
     ] {
         let config = cueing_config(cueing);
         let platform = Platform::new(&platform_config(platform));

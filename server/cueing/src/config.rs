@@ -13,6 +13,7 @@
 
 use serde::{Deserialize, Serialize};
 
+mod adaptive;
 mod centrifuge;
 mod classical;
 mod coordinated;
@@ -21,6 +22,10 @@ mod ground;
 mod hexapod;
 mod motion;
 mod spherical;
+pub use adaptive::{
+    AdaptiveConfig, AdaptiveParameter, CoordinatedChannel, InputConditioning, TiltBounds, TiltLaw,
+    VerticalChannel, YawChannel,
+};
 pub use centrifuge::{
     ANGULAR_JOINTS, CentrifugeConfig, CentrifugeGeometry, ENDLESS_DEG, JointRateLimits,
 };
@@ -198,6 +203,9 @@ impl InputBounds {
 /// A washout configuration; the `algorithm` key selects the variant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "algorithm", rename_all = "kebab-case")]
+// One per session, built once: the adaptive washout's parameter tables inline cost nothing that
+// boxing would save.
+#[allow(clippy::large_enum_variant)]
 pub enum CueingConfig {
     /// Classical washout (Reid & Nahon, as in Pouliot et al. Fig. 2).
     Classical(ClassicalConfig),
@@ -206,10 +214,13 @@ pub enum CueingConfig {
     Coordinated(CoordinatedConfig),
     /// Spherical washout for a centrifuge platform (Wentink et al. 2005, Fig. 3).
     Spherical(SphericalConfig),
+    /// Steepest-descent adaptive washout after Parrish et al. (1975) as far as the 1983
+    /// ground-handling paper documents it; the tilt law is this project's reconstruction.
+    Adaptive(AdaptiveConfig),
 }
 
 /// The `algorithm` values [`CueingConfig::from_toml`] knows.
-pub const ALGORITHMS: &[&str] = &["classical", "coordinated", "spherical"];
+pub const ALGORITHMS: &[&str] = &["classical", "coordinated", "spherical", "adaptive"];
 
 impl CueingConfig {
     /// Parses and validates a cueing TOML document.
@@ -219,6 +230,7 @@ impl CueingConfig {
             "classical" => CueingConfig::Classical(parse(&rest)?),
             "coordinated" => CueingConfig::Coordinated(parse(&rest)?),
             "spherical" => CueingConfig::Spherical(parse(&rest)?),
+            "adaptive" => CueingConfig::Adaptive(parse(&rest)?),
             other => return Err(unknown_tag("algorithm", other, ALGORITHMS)),
         };
         config.validate()?;
@@ -236,6 +248,7 @@ impl CueingConfig {
             CueingConfig::Classical(c) => c.validate(),
             CueingConfig::Coordinated(c) => c.validate(),
             CueingConfig::Spherical(c) => c.validate(),
+            CueingConfig::Adaptive(c) => c.validate(),
         }
     }
 
@@ -245,6 +258,7 @@ impl CueingConfig {
             CueingConfig::Classical(c) => &c.input,
             CueingConfig::Coordinated(c) => &c.input,
             CueingConfig::Spherical(c) => &c.input,
+            CueingConfig::Adaptive(c) => &c.input,
         }
     }
 
@@ -256,6 +270,10 @@ impl CueingConfig {
             CueingConfig::Classical(c) => c.ground.as_ref().map(|g| (g, c.translational.scale[0])),
             CueingConfig::Coordinated(c) => c.ground.as_ref().map(|g| (g, c.force.scale[0])),
             CueingConfig::Spherical(_) => None,
+            CueingConfig::Adaptive(c) => c
+                .ground
+                .as_ref()
+                .map(|g| (g, c.input_conditioning.scale[0])),
         }
     }
 
@@ -265,6 +283,7 @@ impl CueingConfig {
             CueingConfig::Classical(c) => c.description.as_deref(),
             CueingConfig::Coordinated(c) => c.description.as_deref(),
             CueingConfig::Spherical(c) => c.description.as_deref(),
+            CueingConfig::Adaptive(c) => c.description.as_deref(),
         }
     }
 }

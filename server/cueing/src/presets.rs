@@ -81,6 +81,11 @@ const PRESETS: &[Preset] = &[
     },
     Preset {
         kind: PresetKind::Cueing,
+        name: "adaptive-langley",
+        toml: include_str!("../presets/cueing/adaptive-langley.toml"),
+    },
+    Preset {
+        kind: PresetKind::Cueing,
         name: "fixed-base",
         toml: include_str!("../presets/cueing/fixed-base.toml"),
     },

@@ -1,7 +1,8 @@
 //! The ground regime (Langley, NASA TP 1983, "Ground Regime", "Runway Roughness", "Fairing of
 //! Parameters") judged on the commands it emits: the `classical-langley-ground` preset on the
-//! `langley-vms` platform, on the bundled 737 landing, take-off and rollout (JSBSim, 200 Hz) and
-//! on synthetic samples whose answer is known in closed form.
+//! `langley-vms` platform — and its `[ground]` section on the adaptive and the coordinated
+//! washouts — on the bundled 737 landing, take-off and rollout (JSBSim, 200 Hz) and on synthetic
+//! samples whose answer is known in closed form.
 
 mod common;
 
@@ -13,17 +14,42 @@ const FLIGHT: &str = "classical-langley";
 /// One knot, m/s.
 const KNOT_M_S: f64 = 1852.0 / 3600.0;
 
-fn platform_text() -> &'static str {
-    find(PresetKind::Platform, "langley-vms")
-        .expect("preset")
-        .toml
+/// The Langley VMS, where the study ran.
+const VMS: &str = "langley-vms";
+
+fn platform_text(name: &str) -> &'static str {
+    find(PresetKind::Platform, name).expect("preset").toml
+}
+
+/// The washouts with the ground regime: the preset, and its `[ground]` section on the others.
+/// (The coordinated preset's tilt, 30 °/s and 200 °/s², is sized for larger bases than the
+/// VMS: it runs on the UTIAS hexapod, whose rotations allow 34 °/s and 400 °/s².)
+const WITH_GROUND: [(&str, &str); 3] = [
+    (GROUND, VMS),
+    ("adaptive-langley+ground", VMS),
+    ("coordinated-ames+ground", "stewart-utias"),
+];
+
+/// A cueing preset's TOML; `NAME+ground` is the preset with `classical-langley-ground`'s
+/// `[ground]` section.
+fn cueing_text(name: &str) -> String {
+    let preset = |name: &str| find(PresetKind::Cueing, name).expect("preset").toml;
+    match name.strip_suffix("+ground") {
+        Some(base) => {
+            let ground = preset(GROUND);
+            let section = &ground[ground.find("[ground]").expect("a ground section")..];
+            format!("{}\n{section}", preset(base))
+        }
+        None => preset(name).to_owned(),
+    }
+}
+
+fn engine_on(cueing: &str, platform: &str) -> Engine {
+    common::engine(&cueing_text(cueing), platform_text(platform))
 }
 
 fn engine(cueing: &str) -> Engine {
-    common::engine(
-        find(PresetKind::Cueing, cueing).expect("preset").toml,
-        platform_text(),
-    )
+    engine_on(cueing, VMS)
 }
 
 fn bundled(name: &str) -> Vec<VehicleSample> {
@@ -34,15 +60,15 @@ fn bundled(name: &str) -> Vec<VehicleSample> {
     common::maneuver_samples(&std::fs::read_to_string(path).expect("bundled maneuver"))
 }
 
-fn fly(cueing: &str, samples: &[VehicleSample]) -> Vec<Command> {
-    let mut engine = engine(cueing);
+fn fly(cueing: &str, platform: &str, samples: &[VehicleSample]) -> Vec<Command> {
+    let mut engine = engine_on(cueing, platform);
     samples.iter().map(|s| engine.step(s)).collect()
 }
 
-/// The pose's own finite differences inside the VMS limits (Fig. 1), to rounding: velocity
+/// The pose's own finite differences inside the platform's limits, to rounding: velocity
 /// `(p_k − p_{k−1})/dt`, acceleration the difference of two velocities over the mean step.
-fn assert_inside(commands: &[Command], what: &str) {
-    let (position, velocity, acceleration) = PlatformConfig::from_toml(platform_text())
+fn assert_inside(commands: &[Command], platform: &str, what: &str) {
+    let (position, velocity, acceleration) = PlatformConfig::from_toml(platform_text(platform))
         .expect("valid")
         .limits()
         .si();
@@ -102,36 +128,39 @@ fn touchdowns(samples: &[VehicleSample]) -> Vec<f64> {
 }
 
 /// The 737 touches down at 2.975 s, bounces off the ground from 3.495 to 3.955 s and rolls
-/// out. From 0.5 s after the first touch the translations are 0 but for the runway roughness
-/// (0.57 mm per actuator, 0.66 mm of heave on this base: under 1 mm); the switch steps nothing
-/// (no command is limited from 0.5 s before to 1.5 s after it, so the washout's own motion
-/// was inside); every command is inside; and without the ground regime the same landing moves
-/// the base by centimetres on the ground.
+/// out. For the classical, the adaptive and the coordinated washout with the ground regime: from
+/// 0.5 s after the first touch the translations are 0 but for the runway roughness (0.57 mm
+/// per actuator, 0.66 mm of heave on the VMS: under 1 mm); the switch steps nothing (no command
+/// is limited from 0.5 s before to 1.5 s after it, so the washout's own motion was inside);
+/// every finite difference is inside. Without the ground regime the same landing moves the base
+/// by centimetres on the ground.
 #[test]
 fn landing_translations_are_off_half_a_second_after_touchdown_and_nothing_steps() {
     let samples = bundled("b737_landing");
     let touchdown_s = touchdowns(&samples)[0];
     assert!((touchdown_s - 2.975).abs() < 1e-9, "{touchdown_s}");
-    let commands = fly(GROUND, &samples);
-    assert_inside(&commands, "landing");
-    let on_ground: Vec<Command> = commands
-        .iter()
-        .filter(|c| c.time_s >= touchdown_s + 0.5)
-        .copied()
-        .collect();
-    let largest = largest_translation(&on_ground);
-    assert!(largest <= 1e-3, "{largest} m of translation on the ground");
-    for c in &commands {
-        if (touchdown_s - 0.5..=touchdown_s + 1.5).contains(&c.time_s) {
-            assert!(
-                c.flags.is_empty(),
-                "limited at {}: {:#b}",
-                c.time_s,
-                c.flags.0
-            );
-        }
+    for (cueing, platform) in WITH_GROUND {
+        let commands = fly(cueing, platform, &samples);
+        assert_inside(&commands, platform, cueing);
+        let on_ground: Vec<Command> = commands
+            .iter()
+            .filter(|c| c.time_s >= touchdown_s + 0.5)
+            .copied()
+            .collect();
+        let largest = largest_translation(&on_ground);
+        assert!(
+            largest <= 1e-3,
+            "{cueing}: {largest} m of translation on the ground"
+        );
+        let limited: Vec<f64> = commands
+            .iter()
+            .filter(|c| (touchdown_s - 0.5..=touchdown_s + 1.5).contains(&c.time_s))
+            .filter(|c| !c.flags.is_empty())
+            .map(|c| c.time_s)
+            .collect();
+        assert!(limited.is_empty(), "{cueing}: limited at {limited:?}");
     }
-    let without: Vec<Command> = fly(FLIGHT, &samples)
+    let without: Vec<Command> = fly(FLIGHT, VMS, &samples)
         .into_iter()
         .filter(|c| c.time_s >= touchdown_s + 0.5)
         .collect();
@@ -157,7 +186,7 @@ fn take_off_brings_the_translations_back_after_lift_off_without_a_step() {
         let confirmed = s.time_s - lift_off_s >= 1.0;
         assert_eq!(engine.on_ground(), !confirmed, "at {}", s.time_s);
     }
-    assert_inside(&commands, "take-off");
+    assert_inside(&commands, VMS, "take-off");
     let (rolling, flying): (Vec<Command>, Vec<Command>) =
         commands.iter().partition(|c| c.time_s < lift_off_s + 1.0);
     assert!(largest_translation(&rolling) <= 1e-3);
@@ -180,8 +209,8 @@ fn take_off_brings_the_translations_back_after_lift_off_without_a_step() {
 fn rollout_stays_on_the_rotations() {
     let samples = bundled("b737_ground_rollout");
     assert!(samples.iter().all(|s| s.on_ground));
-    let commands = fly(GROUND, &samples);
-    assert_inside(&commands, "rollout");
+    let commands = fly(GROUND, VMS, &samples);
+    assert_inside(&commands, VMS, "rollout");
     let largest = largest_translation(&commands);
     assert!(largest <= 1e-3, "{largest}");
 }

@@ -92,8 +92,8 @@ fn platform_text(name: &str) -> String {
     }
 }
 
-/// A cueing preset's TOML; `coordinated-ames+ground` is the coordinated washout with the ground
-/// regime of `classical-langley-ground`.
+/// A cueing preset's TOML; `NAME+ground` is the preset with the ground regime of
+/// `classical-langley-ground`.
 fn cueing_text(name: &str) -> String {
     match name.strip_suffix("+ground") {
         Some(base) => {

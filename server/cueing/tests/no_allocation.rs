@@ -48,6 +48,7 @@ fn steps_allocate_nothing() {
             ("spherical-desdemona", "desdemona"),
             ("spherical-desdemona-g-load", "desdemona"),
             ("classical-langley-ground", "langley-vms"),
+            ("adaptive-langley", "langley-vms"),
         ]);
     for (cueing, platform) in runs {
         let mut engine = Engine::new(

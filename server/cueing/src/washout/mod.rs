@@ -5,6 +5,7 @@
 //! envelope judges positions alone, as the servos follow them). It knows nothing of the
 //! platform's limits: the envelope that follows is the last word on what is commanded.
 
+pub mod adaptive;
 pub mod classical;
 pub mod coordinated;
 pub mod spherical;
@@ -39,6 +40,7 @@ pub fn from_config(
     Ok(match config {
         CueingConfig::Classical(c) => Box::new(classical::Classical::new(c)),
         CueingConfig::Coordinated(c) => Box::new(coordinated::Coordinated::new(c)),
+        CueingConfig::Adaptive(c) => Box::new(adaptive::Adaptive::new(c)),
         CueingConfig::Spherical(c) => {
             let Kinematics::Centrifuge(centrifuge) = &platform.kinematics else {
                 return Err(ConfigError::Inconsistent {

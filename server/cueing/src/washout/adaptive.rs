@@ -1,0 +1,492 @@
+//! Steepest-descent adaptive washout after Parrish, Dieudonne & Martin (1975) as far as the 1983
+//! ground-handling paper documents it (Langley, NASA TP 1983: the principle in "Motion System",
+//! the parameters in Table II); **the tilt law is this project's reconstruction**. The defining
+//! equations are in Parrish et al. (J. Aircraft 12(1), 1975) and NASA TN D-7350, which this
+//! project does not have: this is not "Parrish's algorithm", it is the structure the 1983 paper's
+//! text and Table II imply, built so each unknown is a documented choice.
+//!
+//! What the paper states: the parameters change continuously to minimise a cost by steepest
+//! descent, and the cues stay inside the base's envelope; sustained forces come from tilt reached
+//! below the rotation threshold, onsets from translation; a rate pulse through the adaptive
+//! first-order filter ends without the reversed rate a linear washout gives (Fig. 3); an aileron
+//! pulse's roll-acceleration reversal is largely ignored (Fig. 4). What Table II implies (its
+//! parameters' units): second-order translational washouts with an adaptive input gain, costs in
+//! squared specific force, dimensionless adaptive parameters with restoring terms and limits.
+//!
+//! Per step, with `u` the conditioned force (the deviation from 1 g, `u' =
+//! S·u₁·tanh(u/u₁)` per DOF: slope `S` near zero, saturating at `S·u₁` — the paper's breakpoint
+//! `u₁` and scale `S`, whose exact shape it does not give) and `ω'` the conditioned aircraft
+//! Euler rate of the channel's angle:
+//!
+//! - **Coordinated channels** (surge–pitch, sway–roll; `s` = +1 for pitch, which presents
+//!   `+g·θ` of f_x, −1 for roll, which presents `−g·φ` of f_y):
+//!   - translation `ẍ = δ·u − d·ẋ − e·x` (exact discretisation, [`crate::filter`]);
+//!   - tilt: one of the three laws Table II's units admit ([`TiltLaw`]), less a return of the
+//!     angle, `min(k_r·|θ|, r_max)` toward 0, and with its force-driven part held to
+//!     `max_coordination_deg_s` (both this project's, below the rotation thresholds);
+//!   - cost `J = ½·[ε² + W·(ω' − θ̇)² + b·x² + c·ẋ²]`, `ε = u − (ẍ + s·g·θ)` the specific-force
+//!     error;
+//!   - update `ṗ = −K·∂J/∂p + K_i·(p(0) − p)`, held in `[min, max]`, for `p = δ, λ`. The gradient
+//!     comes from sensitivity states integrated with `p` held: `σ = ∂x/∂δ` through the same
+//!     second-order system driven by `u`, and `∂θ/∂λ` through the tilt law's own derivative.
+//! - **Vertical**: `z̈ = η_z·u − d·ż − e·z`, `J = ½·[(u − z̈)² + b·z² + c·ż²]`.
+//! - **Yaw**: `ψ̇ = η_ψ·ω' − k·ψ`, `J = ½·[(ω' − ψ̇)² + b·ψ²]`.
+//!
+//! The updates are explicit Euler steps at the sample rate (the paper ran at 32 Hz; its
+//! integration scheme is not given). The pose is `[x, y, z, φ, θ, ψ]`; every state is finite
+//! whatever the input, since the conditioning bounds every input and each parameter is clamped.
+
+use nalgebra::Vector3;
+
+use crate::config::{AdaptiveConfig, AdaptiveParameter, CoordinatedChannel, TiltLaw};
+use crate::dof::Dof6;
+use crate::filter::{SecondOrder, SecondOrderOutput};
+use crate::frames::{Attitude, STANDARD_GRAVITY, specific_force_at_rest};
+use crate::input::VehicleSample;
+use crate::washout::Washout;
+
+/// The largest roll and pitch the washout's own angles may take, rad (60°): the Euler-rate
+/// transform stays regular.
+const MAX_TILT_RAD: f64 = std::f64::consts::FRAC_PI_3;
+
+/// One adaptive parameter and its update law.
+#[derive(Debug, Clone, PartialEq)]
+struct Parameter {
+    value: f64,
+    initial: f64,
+    gain: f64,
+    restoring: f64,
+    min: f64,
+    max: f64,
+}
+
+impl Parameter {
+    fn new(config: &AdaptiveParameter) -> Self {
+        Self {
+            value: config.initial,
+            initial: config.initial,
+            gain: config.gain,
+            restoring: config.restoring,
+            min: config.min,
+            max: config.max,
+        }
+    }
+
+    /// One steepest-descent step with the restoring term, clamped.
+    fn update(&mut self, gradient: f64, dt_s: f64) {
+        let rate = -self.gain * gradient + self.restoring * (self.initial - self.value);
+        let next = self.value + rate * dt_s;
+        // max/min rather than clamp: a NaN step keeps the value inside.
+        self.value = next.max(self.min).min(self.max);
+        if !self.value.is_finite() {
+            self.value = self.initial;
+        }
+    }
+}
+
+/// A second-order translation `ẍ = p·u − d·ẋ − e·x` and its sensitivity to `p`.
+#[derive(Debug, Clone, PartialEq)]
+struct Translation {
+    motion: SecondOrder,
+    sensitivity: SecondOrder,
+}
+
+impl Translation {
+    fn new(damping: f64, stiffness: f64) -> Self {
+        let omega = stiffness.sqrt();
+        let zeta = damping / (2.0 * omega);
+        Self {
+            motion: SecondOrder::new(omega, zeta),
+            sensitivity: SecondOrder::new(omega, zeta),
+        }
+    }
+
+    /// `(motion, ∂motion/∂p)` after a step with gain `p` on input `u`.
+    fn step(&mut self, p: f64, u: f64, dt_s: f64) -> (SecondOrderOutput, SecondOrderOutput) {
+        (
+            self.motion.step(p * u, dt_s),
+            self.sensitivity.step(u, dt_s),
+        )
+    }
+}
+
+/// `∂J/∂p` of a second-order channel: `−ε·σ̈ + b·x·σ + c·ẋ·σ̇`.
+fn translation_gradient(
+    error: f64,
+    motion: &SecondOrderOutput,
+    sensitivity: &SecondOrderOutput,
+    position_penalty: f64,
+    velocity_penalty: f64,
+) -> f64 {
+    -error * sensitivity.high_pass
+        + position_penalty
+            * motion.high_pass_double_integral
+            * sensitivity.high_pass_double_integral
+        + velocity_penalty * motion.high_pass_integral * sensitivity.high_pass_integral
+}
+
+/// A coordinated channel: translation and tilt.
+#[derive(Debug, Clone, PartialEq)]
+struct Coordinated {
+    /// +1 for pitch (presents `+g·θ`), −1 for roll (presents `−g·φ`).
+    sign: f64,
+    rate_weight: f64,
+    position_penalty: f64,
+    velocity_penalty: f64,
+    coordination: f64,
+    translation: Translation,
+    lambda: Parameter,
+    delta: Parameter,
+    angle_rad: f64,
+    /// `∂θ/∂λ`, rad.
+    angle_sensitivity: f64,
+    /// The force-driven part of the last step's tilt rate, rad/s.
+    coordination_rad_s: f64,
+}
+
+/// The tilt law and the bounds on its force-driven part, rad/s and rad/s².
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Bounds {
+    law: TiltLaw,
+    max_coordination_rad_s: f64,
+    max_coordination_acceleration_rad_s2: f64,
+}
+
+impl Coordinated {
+    fn new(config: &CoordinatedChannel, sign: f64) -> Self {
+        Self {
+            sign,
+            rate_weight: config.rate_weight,
+            position_penalty: config.position_penalty,
+            velocity_penalty: config.velocity_penalty,
+            coordination: config.coordination,
+            translation: Translation::new(config.damping, config.stiffness),
+            lambda: Parameter::new(&config.lambda),
+            delta: Parameter::new(&config.delta),
+            angle_rad: 0.0,
+            angle_sensitivity: 0.0,
+            coordination_rad_s: 0.0,
+        }
+    }
+
+    /// Advances with conditioned force `u` (m/s²) and aircraft Euler rate `rate` (rad/s), the
+    /// translation's input scaled by `translational_gain`; returns the translation, m.
+    fn step(
+        &mut self,
+        u: f64,
+        rate: f64,
+        translational_gain: f64,
+        bounds: &Bounds,
+        dt_s: f64,
+    ) -> f64 {
+        // The tilt law, its force-driven part bounded, and ∂θ/∂λ.
+        let lambda = self.lambda.value;
+        let force_rate = self.sign * self.coordination * u;
+        let g = STANDARD_GRAVITY;
+        let first_order = self.coordination * (lambda * self.sign * u - g * self.angle_rad);
+        // (the aircraft-rate part, the force-driven part, ∂θ̇/∂λ, ∂θ̇/∂θ)
+        let (rate_part, wanted, d_rate_d_lambda, d_rate_d_angle) = match bounds.law {
+            TiltLaw::ForceGain => (rate, lambda * force_rate, force_rate, 0.0),
+            TiltLaw::FirstOrderTilt => (0.0, first_order, force_rate, -self.coordination * g),
+            TiltLaw::RateAndForceGain => {
+                (lambda * rate, lambda * force_rate, rate + force_rate, 0.0)
+            }
+            TiltLaw::RateGainAndFirstOrderTilt => (
+                lambda * rate,
+                first_order,
+                rate + force_rate,
+                -self.coordination * g,
+            ),
+        };
+        // max/min rather than clamp, whose bounds must not be NaN.
+        let change = bounds.max_coordination_acceleration_rad_s2 * dt_s;
+        self.coordination_rad_s = wanted
+            .max(self.coordination_rad_s - change)
+            .min(self.coordination_rad_s + change)
+            .max(-bounds.max_coordination_rad_s)
+            .min(bounds.max_coordination_rad_s);
+        let angle_rate = rate_part + self.coordination_rad_s;
+        self.angle_rad = (self.angle_rad + angle_rate * dt_s).clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
+        self.angle_sensitivity +=
+            (d_rate_d_lambda + d_rate_d_angle * self.angle_sensitivity) * dt_s;
+
+        // The translation presents what the tilt does not.
+        let residual = (u - self.sign * g * self.angle_rad) * translational_gain;
+        let (motion, sensitivity) = self.translation.step(self.delta.value, residual, dt_s);
+
+        // The cost's gradients.
+        let error = u - (motion.high_pass + self.sign * g * self.angle_rad);
+        let rate_error = rate - angle_rate;
+        let d_j_d_delta = translation_gradient(
+            error,
+            &motion,
+            &sensitivity,
+            self.position_penalty,
+            self.velocity_penalty,
+        );
+        let d_j_d_lambda = -error * self.sign * g * self.angle_sensitivity
+            - self.rate_weight * rate_error * d_rate_d_lambda;
+        self.delta.update(d_j_d_delta, dt_s);
+        self.lambda.update(d_j_d_lambda, dt_s);
+        motion.high_pass_double_integral
+    }
+}
+
+/// The heave channel.
+#[derive(Debug, Clone, PartialEq)]
+struct Vertical {
+    position_penalty: f64,
+    velocity_penalty: f64,
+    translation: Translation,
+    eta: Parameter,
+}
+
+/// The yaw channel.
+#[derive(Debug, Clone, PartialEq)]
+struct Yaw {
+    position_penalty: f64,
+    washout_rad_s: f64,
+    eta: Parameter,
+    angle_rad: f64,
+    /// `∂ψ/∂η`, rad.
+    sensitivity: f64,
+}
+
+/// Adaptive washout state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Adaptive {
+    breakpoint: [f64; 6],
+    scale: [f64; 6],
+    bounds: Bounds,
+    longitudinal: Coordinated,
+    lateral: Coordinated,
+    vertical: Vertical,
+    yaw: Yaw,
+    translational_gain: f64,
+    attitude: Attitude,
+}
+
+/// The adaptive parameters' current values.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AdaptiveParameters {
+    /// `λ_x`, `δ_x`.
+    pub longitudinal: [f64; 2],
+    /// `λ_y`, `δ_y`.
+    pub lateral: [f64; 2],
+    /// `η_z`.
+    pub vertical: f64,
+    /// `η_ψ`.
+    pub yaw: f64,
+}
+
+impl Adaptive {
+    /// From a validated configuration, at neutral with every parameter at its initial value.
+    pub fn new(config: &AdaptiveConfig) -> Self {
+        let v = &config.vertical;
+        Self {
+            breakpoint: config.input_conditioning.breakpoint,
+            scale: config.input_conditioning.scale,
+            bounds: Bounds {
+                law: config.tilt_law,
+                max_coordination_rad_s: config.tilt.max_coordination_deg_s.to_radians(),
+                max_coordination_acceleration_rad_s2: config
+                    .tilt
+                    .max_coordination_acceleration_deg_s2
+                    .to_radians(),
+            },
+            longitudinal: Coordinated::new(&config.longitudinal, 1.0),
+            lateral: Coordinated::new(&config.lateral, -1.0),
+            vertical: Vertical {
+                position_penalty: v.position_penalty,
+                velocity_penalty: v.velocity_penalty,
+                translation: Translation::new(v.damping, v.stiffness),
+                eta: Parameter::new(&v.eta),
+            },
+            yaw: Yaw {
+                position_penalty: config.yaw.position_penalty,
+                washout_rad_s: config.yaw.washout_rad_s,
+                eta: Parameter::new(&config.yaw.eta),
+                angle_rad: 0.0,
+                sensitivity: 0.0,
+            },
+            translational_gain: 1.0,
+            attitude: Attitude::neutral(),
+        }
+    }
+
+    /// The adaptive parameters now.
+    pub fn parameters(&self) -> AdaptiveParameters {
+        AdaptiveParameters {
+            longitudinal: [
+                self.longitudinal.lambda.value,
+                self.longitudinal.delta.value,
+            ],
+            lateral: [self.lateral.lambda.value, self.lateral.delta.value],
+            vertical: self.vertical.eta.value,
+            yaw: self.yaw.eta.value,
+        }
+    }
+
+    /// `S·u₁·tanh(u/u₁)` for DOF `i`.
+    fn condition(&self, i: usize, u: f64) -> f64 {
+        self.scale[i] * self.breakpoint[i] * (u / self.breakpoint[i]).tanh()
+    }
+}
+
+impl Washout for Adaptive {
+    fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> Dof6 {
+        let deviation: Vector3<f64> = sample.specific_force - specific_force_at_rest();
+        let force: [f64; 3] = std::array::from_fn(|i| self.condition(i, deviation[i]));
+        let body_rates = Vector3::from_fn(|i, _| self.condition(3 + i, sample.angular_velocity[i]));
+        let [roll_rate, pitch_rate, yaw_rate] =
+            self.attitude.euler_rates_from_body_rates(&body_rates);
+        let gain = self.translational_gain;
+
+        let x = self
+            .longitudinal
+            .step(force[0], pitch_rate, gain, &self.bounds, dt_s);
+        let y = self
+            .lateral
+            .step(force[1], roll_rate, gain, &self.bounds, dt_s);
+
+        let v = &mut self.vertical;
+        let (motion, sensitivity) = v.translation.step(v.eta.value, force[2] * gain, dt_s);
+        let error = force[2] - motion.high_pass;
+        v.eta.update(
+            translation_gradient(
+                error,
+                &motion,
+                &sensitivity,
+                v.position_penalty,
+                v.velocity_penalty,
+            ),
+            dt_s,
+        );
+        let z = motion.high_pass_double_integral;
+
+        let w = &mut self.yaw;
+        let yaw_rate_out = w.eta.value * yaw_rate - w.washout_rad_s * w.angle_rad;
+        w.angle_rad += yaw_rate_out * dt_s;
+        w.sensitivity += (yaw_rate - w.washout_rad_s * w.sensitivity) * dt_s;
+        let gradient = -(yaw_rate - yaw_rate_out) * yaw_rate
+            + w.position_penalty * w.angle_rad * w.sensitivity;
+        w.eta.update(gradient, dt_s);
+
+        let pose = [
+            x,
+            y,
+            z,
+            self.lateral.angle_rad,
+            self.longitudinal.angle_rad,
+            self.yaw.angle_rad,
+        ];
+        self.attitude = Attitude::new(&[pose[3], pose[4], pose[5]]);
+        pose
+    }
+
+    fn set_translational_gain(&mut self, gain: f64) {
+        self.translational_gain = gain;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::CueingConfig;
+    use crate::presets::{PresetKind, find};
+
+    fn preset() -> AdaptiveConfig {
+        let text = find(PresetKind::Cueing, "adaptive-langley")
+            .expect("preset")
+            .toml;
+        let Ok(CueingConfig::Adaptive(c)) = CueingConfig::from_toml(text) else {
+            panic!("adaptive-langley is adaptive");
+        };
+        c
+    }
+
+    /// A channel with its parameters frozen at `lambda`, `delta`, run over a gentle force and
+    /// rate input (the coordination bounds never bind), returning its last translation and
+    /// angle and their sensitivities.
+    fn frozen_run(lambda: f64, delta: f64) -> (f64, f64, Coordinated) {
+        let config = preset();
+        let mut channel = Coordinated::new(&config.longitudinal, 1.0);
+        for p in [&mut channel.lambda, &mut channel.delta] {
+            p.gain = 0.0;
+            p.restoring = 0.0;
+            p.min = -10.0;
+            p.max = 10.0;
+        }
+        channel.lambda.value = lambda;
+        channel.delta.value = delta;
+        let bounds = Bounds {
+            law: TiltLaw::RateGainAndFirstOrderTilt,
+            max_coordination_rad_s: 1.0,
+            max_coordination_acceleration_rad_s2: 100.0,
+        };
+        let mut x = 0.0;
+        for k in 0..1000u32 {
+            let t = f64::from(k) * 0.005;
+            x = channel.step(0.05 * t.sin(), 0.01 * (2.0 * t).cos(), 1.0, &bounds, 0.005);
+        }
+        (x, channel.angle_rad, channel)
+    }
+
+    /// The gradient rests on sensitivity states: each is the derivative it stands for, to the
+    /// finite difference's own error (h = 1e-6: 1e-6 relative).
+    #[test]
+    fn the_sensitivities_are_the_derivatives_of_the_motion() {
+        let (lambda, delta, h) = (0.8, 0.5, 1e-6);
+        let (x, angle, channel) = frozen_run(lambda, delta);
+        let (x_delta, _, _) = frozen_run(lambda, delta + h);
+        let (_, angle_lambda, _) = frozen_run(lambda + h, delta);
+        let d_x_d_delta = (x_delta - x) / h;
+        let sigma = channel
+            .translation
+            .sensitivity
+            .output(0.0)
+            .high_pass_double_integral;
+        assert!(
+            (sigma - d_x_d_delta).abs() <= 1e-6 * d_x_d_delta.abs(),
+            "{sigma} vs {d_x_d_delta}"
+        );
+        let d_angle_d_lambda = (angle_lambda - angle) / h;
+        assert!(
+            (channel.angle_sensitivity - d_angle_d_lambda).abs() <= 1e-6 * d_angle_d_lambda.abs(),
+            "{} vs {d_angle_d_lambda}",
+            channel.angle_sensitivity
+        );
+    }
+
+    /// With its gain frozen, the vertical channel is `z̈ = η·u − d·ż − e·z`: a held
+    /// `u` ≈ 0.41 m/s² (the conditioned 1 m/s²) settles at `η·u/e` (0.5 · 0.41 / 0.81), the
+    /// second-order system's fixed point, to rounding.
+    #[test]
+    fn a_frozen_vertical_channel_settles_where_the_second_order_system_does() {
+        let mut config = preset();
+        config.vertical.eta.gain = 0.0;
+        let mut washout = Adaptive::new(&config);
+        let mut sample = VehicleSample::at_rest(0.0);
+        sample.specific_force.z += 1.0;
+        let mut z = 0.0;
+        for _ in 0..20_000 {
+            z = washout.step(&sample, 0.005)[2];
+        }
+        let c = &config.input_conditioning;
+        let u = c.scale[2] * c.breakpoint[2] * (1.0 / c.breakpoint[2]).tanh();
+        let expected = config.vertical.eta.initial * u / config.vertical.stiffness;
+        assert!((z - expected).abs() < 1e-9, "{z} vs {expected}");
+    }
+
+    /// A parameter never leaves its limits and is not poisoned by a NaN gradient.
+    #[test]
+    fn a_parameter_stays_inside_its_limits() {
+        let mut p = Parameter::new(&preset().longitudinal.lambda);
+        p.update(-1e12, 0.01);
+        assert_eq!(p.value, p.max);
+        p.update(1e12, 0.01);
+        assert_eq!(p.value, p.min);
+        p.update(f64::NAN, 0.01);
+        assert!((p.min..=p.max).contains(&p.value));
+    }
+}
