@@ -23,8 +23,9 @@ mod hexapod;
 mod motion;
 mod spherical;
 pub use adaptive::{
-    AdaptiveConfig, AdaptiveParameter, CoordinatedChannel, InputConditioning, TiltBounds, TiltLaw,
-    VerticalChannel, YawChannel,
+    AdaptiveConfig, AdaptiveParameter, ChannelField, CoordinatedChannel, GroundParameter,
+    InputConditioning, ParameterField, ParameterKey, TiltBounds, TiltLaw, VerticalChannel,
+    YawChannel,
 };
 pub use centrifuge::{
     ANGULAR_JOINTS, CentrifugeConfig, CentrifugeGeometry, ENDLESS_DEG, JointRateLimits,

@@ -195,8 +195,7 @@ impl Engine {
                 let at_washout_point = match &mut self.ground {
                     Some(ground) => {
                         let input = ground.condition(&at_washout_point, dt_s);
-                        self.washout
-                            .set_translational_gain(ground.translational_gain());
+                        self.washout.set_ground(&ground.weights());
                         ground.finish(self.washout.step(&input, dt_s))
                     }
                     None => self.washout.step(&at_washout_point, dt_s),

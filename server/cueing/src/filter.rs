@@ -126,6 +126,17 @@ impl SecondOrder {
         }
     }
 
+    /// Gives the section a new natural frequency and damping, keeping its two states (the
+    /// double integral and the integral of the high-pass output: a washout's position and
+    /// velocity stay where they are). The next step computes its coefficients afresh.
+    pub fn retune(&mut self, omega_rad_s: f64, zeta: f64) {
+        if (omega_rad_s, zeta) != (self.omega_rad_s, self.zeta) {
+            self.omega_rad_s = omega_rad_s;
+            self.zeta = zeta;
+            self.cache.dt_s = 0.0;
+        }
+    }
+
     /// Advances by `dt_s` with input `u` held over the interval.
     pub fn step(&mut self, u: f64, dt_s: f64) -> SecondOrderOutput {
         if !same_step(self.cache.dt_s, dt_s) {

@@ -51,6 +51,7 @@ use crate::dof::Dof6;
 use crate::filter::{FirstOrder, SecondOrder};
 use crate::input::VehicleSample;
 use crate::platform::Platform;
+use crate::washout::GroundWeights;
 
 /// One knot, m/s.
 pub const KNOT_M_S: f64 = 1852.0 / 3600.0;
@@ -207,6 +208,17 @@ impl GroundRegime {
             1.0 - self.faired()
         } else {
             1.0
+        }
+    }
+
+    /// Where the regime stands, for the washout ([`Washout::set_ground`]).
+    ///
+    /// [`Washout::set_ground`]: crate::washout::Washout::set_ground
+    pub fn weights(&self) -> GroundWeights {
+        GroundWeights {
+            translational_gain: self.translational_gain(),
+            faired: self.faired(),
+            instant: self.weight(Change::Instant),
         }
     }
 

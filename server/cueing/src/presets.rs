@@ -86,6 +86,11 @@ const PRESETS: &[Preset] = &[
     },
     Preset {
         kind: PresetKind::Cueing,
+        name: "adaptive-langley-ground",
+        toml: include_str!("../presets/cueing/adaptive-langley-ground.toml"),
+    },
+    Preset {
+        kind: PresetKind::Cueing,
         name: "fixed-base",
         toml: include_str!("../presets/cueing/fixed-base.toml"),
     },

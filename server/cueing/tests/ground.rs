@@ -1,7 +1,7 @@
 //! The ground regime (Langley, NASA TP 1983, "Ground Regime", "Runway Roughness", "Fairing of
 //! Parameters") judged on the commands it emits: the `classical-langley-ground` preset on the
-//! `langley-vms` platform — and its `[ground]` section on the adaptive and the coordinated
-//! washouts — on the bundled 737 landing, take-off and rollout (JSBSim, 200 Hz) and on synthetic
+//! `langley-vms` platform, the adaptive `adaptive-langley-ground` and the coordinated washout with
+//! the same `[ground]` section — on the bundled 737 landing, take-off and rollout (JSBSim, 200 Hz) and on synthetic
 //! samples whose answer is known in closed form.
 
 mod common;
@@ -26,7 +26,7 @@ fn platform_text(name: &str) -> &'static str {
 /// VMS: it runs on the UTIAS hexapod, whose rotations allow 34 °/s and 400 °/s².)
 const WITH_GROUND: [(&str, &str); 3] = [
     (GROUND, VMS),
-    ("adaptive-langley+ground", VMS),
+    ("adaptive-langley-ground", VMS),
     ("coordinated-ames+ground", "stewart-utias"),
 ];
 
@@ -321,4 +321,29 @@ fn runway_roughness_has_the_papers_amplitude_and_frequency_on_every_leg() {
             );
         }
     }
+}
+
+/// Table II's ground column favours tilt in the sway–roll channel (λ_y(0) 0.2 → 0.4, γ_y
+/// doubled, K_λ,y six times): a lateral force held for 20 s on the ground is presented by roll
+/// more than twice as much as the same force in flight.
+#[test]
+fn the_adaptive_washout_presents_a_lateral_force_by_more_roll_on_the_ground() {
+    let roll_after = |on_ground: bool| {
+        let mut engine = engine("adaptive-langley-ground");
+        let mut last = None;
+        for k in 0..4000 {
+            let mut s = on_ground_at(f64::from(k) * 0.005, 0.0, 0.0);
+            s.on_ground = on_ground;
+            s.specific_force.y = 1.0;
+            last = Some(engine.step(&s));
+        }
+        last.expect("stepped").pose[3]
+    };
+    let (ground, flight) = (roll_after(true), roll_after(false));
+    // A rightward force is presented by a roll to the left (−g·φ = f_y).
+    assert!(ground < 0.0 && flight < 0.0, "{ground}, {flight}");
+    assert!(
+        ground < 2.0 * flight,
+        "on the ground {ground} rad, in flight {flight} rad"
+    );
 }

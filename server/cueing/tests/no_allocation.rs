@@ -49,6 +49,7 @@ fn steps_allocate_nothing() {
             ("spherical-desdemona-g-load", "desdemona"),
             ("classical-langley-ground", "langley-vms"),
             ("adaptive-langley", "langley-vms"),
+            ("adaptive-langley-ground", "langley-vms"),
         ]);
     for (cueing, platform) in runs {
         let mut engine = Engine::new(

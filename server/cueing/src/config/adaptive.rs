@@ -5,7 +5,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{ConfigError, GroundConfig, InputBounds, check, check_all};
+use super::{Change, ConfigError, GroundConfig, InputBounds, check, check_all};
 
 /// Adaptive washout parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -34,6 +34,137 @@ pub struct AdaptiveConfig {
     /// The ground regime; absent, the washout runs as in flight on the ground too.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ground: Option<GroundConfig>,
+    /// The washout's own parameters on the ground (Table II's ground column), each faired or set
+    /// at once as the ground regime switches; needs `[ground]`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub ground_parameters: Vec<GroundParameter>,
+}
+
+/// `[[ground_parameters]]`: one parameter's value on the ground.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GroundParameter {
+    /// The parameter, as its key in this file: `input_conditioning.breakpoint[0]` … `[5]`, or
+    /// `longitudinal.` / `lateral.` followed by `rate_weight`, `position_penalty`,
+    /// `velocity_penalty`, `damping`, `stiffness`, `coordination`, or `lambda.` / `delta.`
+    /// followed by `initial`, `gain` or `restoring`.
+    pub key: String,
+    /// Its value on the ground.
+    pub value: f64,
+    /// Faired over the regime's `fair_s` (Table II's `*`) or set at once (`†`).
+    pub change: Change,
+}
+
+/// A parameter `[[ground_parameters]]` may change.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParameterKey {
+    /// `input_conditioning.breakpoint[i]`.
+    Breakpoint(usize),
+    /// A field of `[longitudinal]` (`lateral` false) or `[lateral]`.
+    Channel {
+        /// The sway–roll channel.
+        lateral: bool,
+        /// Which field.
+        field: ChannelField,
+    },
+}
+
+/// A field of a coordinated channel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ChannelField {
+    /// `rate_weight`
+    RateWeight,
+    /// `position_penalty`
+    PositionPenalty,
+    /// `velocity_penalty`
+    VelocityPenalty,
+    /// `damping`
+    Damping,
+    /// `stiffness`
+    Stiffness,
+    /// `coordination`
+    Coordination,
+    /// `lambda.initial`, `lambda.gain`, `lambda.restoring`
+    Lambda(ParameterField),
+    /// `delta.initial`, `delta.gain`, `delta.restoring`
+    Delta(ParameterField),
+}
+
+/// A field of an adaptive parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ParameterField {
+    /// `initial`
+    Initial,
+    /// `gain`
+    Gain,
+    /// `restoring`
+    Restoring,
+}
+
+impl ParameterKey {
+    /// The key a `[[ground_parameters]]` entry names, if it is one that may change.
+    pub fn parse(key: &str) -> Option<Self> {
+        if let Some(index) = key
+            .strip_prefix("input_conditioning.breakpoint[")
+            .and_then(|rest| rest.strip_suffix(']'))
+        {
+            return index
+                .parse()
+                .ok()
+                .filter(|i| *i < 6)
+                .map(ParameterKey::Breakpoint);
+        }
+        let (channel, field) = key.split_once('.')?;
+        let lateral = match channel {
+            "longitudinal" => false,
+            "lateral" => true,
+            _ => return None,
+        };
+        let parameter = |name: &str| match name {
+            "initial" => Some(ParameterField::Initial),
+            "gain" => Some(ParameterField::Gain),
+            "restoring" => Some(ParameterField::Restoring),
+            _ => None,
+        };
+        let field = match field.split_once('.') {
+            Some(("lambda", name)) => ChannelField::Lambda(parameter(name)?),
+            Some(("delta", name)) => ChannelField::Delta(parameter(name)?),
+            Some(_) => return None,
+            None => match field {
+                "rate_weight" => ChannelField::RateWeight,
+                "position_penalty" => ChannelField::PositionPenalty,
+                "velocity_penalty" => ChannelField::VelocityPenalty,
+                "damping" => ChannelField::Damping,
+                "stiffness" => ChannelField::Stiffness,
+                "coordination" => ChannelField::Coordination,
+                _ => return None,
+            },
+        };
+        Some(ParameterKey::Channel { lateral, field })
+    }
+}
+
+impl CoordinatedChannel {
+    /// The value of `field`.
+    pub fn field_mut(&mut self, field: ChannelField) -> &mut f64 {
+        fn of(p: &mut AdaptiveParameter, f: ParameterField) -> &mut f64 {
+            match f {
+                ParameterField::Initial => &mut p.initial,
+                ParameterField::Gain => &mut p.gain,
+                ParameterField::Restoring => &mut p.restoring,
+            }
+        }
+        match field {
+            ChannelField::RateWeight => &mut self.rate_weight,
+            ChannelField::PositionPenalty => &mut self.position_penalty,
+            ChannelField::VelocityPenalty => &mut self.velocity_penalty,
+            ChannelField::Damping => &mut self.damping,
+            ChannelField::Stiffness => &mut self.stiffness,
+            ChannelField::Coordination => &mut self.coordination,
+            ChannelField::Lambda(f) => of(&mut self.lambda, f),
+            ChannelField::Delta(f) => of(&mut self.delta, f),
+        }
+    }
 }
 
 /// The three tilt laws the paper's Table II admits (the notes' E4): the rate of a coordinated
@@ -247,7 +378,66 @@ impl AdaptiveConfig {
         if let Some(ground) = &self.ground {
             ground.validate(c.scale[0])?;
         }
-        Ok(())
+        self.validate_ground_parameters()
+    }
+
+    /// The value at `key` in this configuration.
+    pub fn parameter_mut(&mut self, key: ParameterKey) -> &mut f64 {
+        match key {
+            ParameterKey::Breakpoint(i) => &mut self.input_conditioning.breakpoint[i],
+            ParameterKey::Channel { lateral, field } => {
+                let channel = if lateral {
+                    &mut self.lateral
+                } else {
+                    &mut self.longitudinal
+                };
+                channel.field_mut(field)
+            }
+        }
+    }
+
+    /// The configuration with every `[[ground_parameters]]` value in place (and none left).
+    pub fn on_the_ground(&self) -> AdaptiveConfig {
+        let mut ground = self.clone();
+        ground.ground_parameters.clear();
+        for p in &self.ground_parameters {
+            if let Some(key) = ParameterKey::parse(&p.key) {
+                *ground.parameter_mut(key) = p.value;
+            }
+        }
+        ground
+    }
+
+    /// Each ground parameter names a parameter that may change, once, with a `[ground]` section
+    /// to switch it, and the configuration on the ground passes every check too.
+    fn validate_ground_parameters(&self) -> Result<(), ConfigError> {
+        if self.ground_parameters.is_empty() {
+            return Ok(());
+        }
+        let inconsistent = |message: String| ConfigError::Inconsistent {
+            key: "ground_parameters".into(),
+            message,
+        };
+        if self.ground.is_none() {
+            return Err(inconsistent(
+                "needs a [ground] section, whose regime switches them".into(),
+            ));
+        }
+        for (i, p) in self.ground_parameters.iter().enumerate() {
+            if ParameterKey::parse(&p.key).is_none() {
+                return Err(inconsistent(format!(
+                    "`{}` is not a parameter that may change on the ground (see the \
+                     configuration reference)",
+                    p.key
+                )));
+            }
+            if self.ground_parameters[..i].iter().any(|q| q.key == p.key) {
+                return Err(inconsistent(format!("`{}` is given twice", p.key)));
+            }
+        }
+        self.on_the_ground()
+            .validate()
+            .map_err(|e| inconsistent(format!("on the ground: {e}")))
     }
 }
 
@@ -293,5 +483,52 @@ mod tests {
             err.to_string().contains("rate-gain-and-first-order-tilt"),
             "{err}"
         );
+    }
+
+    fn ground_text() -> &'static str {
+        find(PresetKind::Cueing, "adaptive-langley-ground")
+            .expect("preset")
+            .toml
+    }
+
+    fn ground_parameters_error(text: &str) -> String {
+        match CueingConfig::from_toml(text) {
+            Err(ConfigError::Inconsistent { key, message }) if key == "ground_parameters" => {
+                message
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn ground_parameters_are_checked_on_the_ground_too() {
+        let config = CueingConfig::from_toml(ground_text()).expect("valid");
+        let again = CueingConfig::from_toml(&config.to_toml().expect("renders")).expect("reads");
+        assert_eq!(again, config);
+
+        let unknown = ground_text().replace(
+            "key = \"lateral.coordination\"",
+            "key = \"lateral.coordinaton\"",
+        );
+        assert!(ground_parameters_error(&unknown).contains("`lateral.coordinaton`"));
+
+        let twice = ground_text().replace(
+            "key = \"lateral.velocity_penalty\"",
+            "key = \"lateral.position_penalty\"",
+        );
+        assert!(ground_parameters_error(&twice).contains("given twice"));
+
+        let negative = ground_text().replace("value = 0.707", "value = -0.707");
+        let message = ground_parameters_error(&negative);
+        assert!(
+            message.starts_with("on the ground: lateral.damping = -0.707"),
+            "{message}"
+        );
+
+        let without_regime = format!(
+            "{}\n[[ground_parameters]]\nkey = \"lateral.damping\"\nvalue = 0.7\nchange = \"instant\"\n",
+            text()
+        );
+        assert!(ground_parameters_error(&without_regime).contains("needs a [ground] section"));
     }
 }

@@ -38,12 +38,15 @@
 
 use nalgebra::Vector3;
 
-use crate::config::{AdaptiveConfig, AdaptiveParameter, CoordinatedChannel, TiltLaw};
+use crate::config::{
+    AdaptiveConfig, AdaptiveParameter, Change, ChannelField, CoordinatedChannel, ParameterField,
+    ParameterKey, TiltLaw,
+};
 use crate::dof::Dof6;
 use crate::filter::{SecondOrder, SecondOrderOutput};
 use crate::frames::{Attitude, STANDARD_GRAVITY, specific_force_at_rest};
 use crate::input::VehicleSample;
-use crate::washout::Washout;
+use crate::washout::{GroundWeights, Washout};
 
 /// The largest roll and pitch the washout's own angles may take, rad (60°): the Euler-rate
 /// transform stays regular.
@@ -87,18 +90,36 @@ impl Parameter {
 /// A second-order translation `ẍ = p·u − d·ẋ − e·x` and its sensitivity to `p`.
 #[derive(Debug, Clone, PartialEq)]
 struct Translation {
+    damping: f64,
+    stiffness: f64,
     motion: SecondOrder,
     sensitivity: SecondOrder,
 }
 
+/// `(ω, ζ)` of `s² + d·s + e`.
+fn omega_zeta(damping: f64, stiffness: f64) -> (f64, f64) {
+    let omega = stiffness.sqrt();
+    (omega, damping / (2.0 * omega))
+}
+
 impl Translation {
     fn new(damping: f64, stiffness: f64) -> Self {
-        let omega = stiffness.sqrt();
-        let zeta = damping / (2.0 * omega);
+        let (omega, zeta) = omega_zeta(damping, stiffness);
         Self {
+            damping,
+            stiffness,
             motion: SecondOrder::new(omega, zeta),
             sensitivity: SecondOrder::new(omega, zeta),
         }
+    }
+
+    /// New `d` and `e`, the position and velocity kept.
+    fn retune(&mut self, damping: f64, stiffness: f64) {
+        self.damping = damping;
+        self.stiffness = stiffness;
+        let (omega, zeta) = omega_zeta(damping, stiffness);
+        self.motion.retune(omega, zeta);
+        self.sensitivity.retune(omega, zeta);
     }
 
     /// `(motion, ∂motion/∂p)` after a step with gain `p` on input `u`.
@@ -166,6 +187,29 @@ impl Coordinated {
             angle_rad: 0.0,
             angle_sensitivity: 0.0,
             coordination_rad_s: 0.0,
+        }
+    }
+
+    /// Sets `field` to `value`.
+    fn set(&mut self, field: ChannelField, value: f64) {
+        fn of(p: &mut Parameter, f: ParameterField, value: f64) {
+            match f {
+                ParameterField::Initial => p.initial = value,
+                ParameterField::Gain => p.gain = value,
+                ParameterField::Restoring => p.restoring = value,
+            }
+        }
+        let t = &mut self.translation;
+        match field {
+            ChannelField::RateWeight => self.rate_weight = value,
+            ChannelField::PositionPenalty => self.position_penalty = value,
+            ChannelField::VelocityPenalty => self.velocity_penalty = value,
+            ChannelField::Coordination => self.coordination = value,
+            ChannelField::Damping if value != t.damping => t.retune(value, t.stiffness),
+            ChannelField::Stiffness if value != t.stiffness => t.retune(t.damping, value),
+            ChannelField::Damping | ChannelField::Stiffness => {}
+            ChannelField::Lambda(f) => of(&mut self.lambda, f, value),
+            ChannelField::Delta(f) => of(&mut self.delta, f, value),
         }
     }
 
@@ -262,8 +306,19 @@ pub struct Adaptive {
     lateral: Coordinated,
     vertical: Vertical,
     yaw: Yaw,
-    translational_gain: f64,
+    /// The parameters that change on the ground.
+    ground_parameters: Vec<GroundParameter>,
+    ground: GroundWeights,
     attitude: Attitude,
+}
+
+/// A parameter's flight and ground values.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct GroundParameter {
+    key: ParameterKey,
+    flight: f64,
+    ground: f64,
+    change: Change,
 }
 
 /// The adaptive parameters' current values.
@@ -283,6 +338,7 @@ impl Adaptive {
     /// From a validated configuration, at neutral with every parameter at its initial value.
     pub fn new(config: &AdaptiveConfig) -> Self {
         let v = &config.vertical;
+        let mut flight = config.clone();
         Self {
             breakpoint: config.input_conditioning.breakpoint,
             scale: config.input_conditioning.scale,
@@ -309,8 +365,37 @@ impl Adaptive {
                 angle_rad: 0.0,
                 sensitivity: 0.0,
             },
-            translational_gain: 1.0,
+            ground_parameters: config
+                .ground_parameters
+                .iter()
+                .filter_map(|p| {
+                    let key = ParameterKey::parse(&p.key)?;
+                    let flight = *flight.parameter_mut(key);
+                    Some(GroundParameter {
+                        key,
+                        flight,
+                        ground: p.value,
+                        change: p.change,
+                    })
+                })
+                .collect(),
+            ground: GroundWeights::FLIGHT,
             attitude: Attitude::neutral(),
+        }
+    }
+
+    /// Sets `key` to `value`.
+    fn set(&mut self, key: ParameterKey, value: f64) {
+        match key {
+            ParameterKey::Breakpoint(i) => self.breakpoint[i] = value,
+            ParameterKey::Channel { lateral, field } => {
+                let channel = if lateral {
+                    &mut self.lateral
+                } else {
+                    &mut self.longitudinal
+                };
+                channel.set(field, value);
+            }
         }
     }
 
@@ -340,7 +425,7 @@ impl Washout for Adaptive {
         let body_rates = Vector3::from_fn(|i, _| self.condition(3 + i, sample.angular_velocity[i]));
         let [roll_rate, pitch_rate, yaw_rate] =
             self.attitude.euler_rates_from_body_rates(&body_rates);
-        let gain = self.translational_gain;
+        let gain = self.ground.translational_gain;
 
         let x = self
             .longitudinal
@@ -384,8 +469,16 @@ impl Washout for Adaptive {
         pose
     }
 
-    fn set_translational_gain(&mut self, gain: f64) {
-        self.translational_gain = gain;
+    fn set_ground(&mut self, ground: &GroundWeights) {
+        self.ground = *ground;
+        for i in 0..self.ground_parameters.len() {
+            let p = self.ground_parameters[i];
+            let weight = match p.change {
+                Change::Faired => ground.faired,
+                Change::Instant => ground.instant,
+            };
+            self.set(p.key, p.flight + (p.ground - p.flight) * weight);
+        }
     }
 }
 
@@ -488,5 +581,67 @@ mod tests {
         assert_eq!(p.value, p.min);
         p.update(f64::NAN, 0.01);
         assert!((p.min..=p.max).contains(&p.value));
+    }
+
+    fn ground_preset() -> AdaptiveConfig {
+        let text = find(PresetKind::Cueing, "adaptive-langley-ground")
+            .expect("preset")
+            .toml;
+        let Ok(CueingConfig::Adaptive(c)) = CueingConfig::from_toml(text) else {
+            panic!("adaptive-langley-ground is adaptive");
+        };
+        c
+    }
+
+    /// A faired ground parameter is the weighted mean of its two values, an instant one is
+    /// either, and the flight weights bring back the flight values exactly; a retuned
+    /// translation keeps its position and velocity.
+    #[test]
+    fn ground_weights_set_the_ground_column() {
+        let config = ground_preset();
+        let mut washout = Adaptive::new(&config);
+        let mut sample = VehicleSample::at_rest(0.0);
+        sample.specific_force.y = 1.0;
+        for _ in 0..200 {
+            washout.step(&sample, 0.005);
+        }
+        let before = washout.lateral.translation.motion.output(0.0);
+        washout.set_ground(&GroundWeights {
+            translational_gain: 1.0,
+            faired: 0.5,
+            instant: 1.0,
+        });
+        // Faired: b_y halfway from 0.1 to 0.01; γ_y from 0.0328 to 0.0656. Instant: d_y, e_y
+        // and λ_y(0) at their ground values.
+        assert!((washout.lateral.position_penalty - 0.055).abs() < 1e-15);
+        assert!((washout.lateral.coordination - 0.0492).abs() < 1e-15);
+        assert_eq!(washout.lateral.translation.damping, 0.707);
+        assert_eq!(washout.lateral.translation.stiffness, 0.25);
+        assert_eq!(washout.lateral.lambda.initial, 0.4);
+        assert_eq!(washout.breakpoint[2], 4.572);
+        let after = washout.lateral.translation.motion.output(0.0);
+        assert_eq!(
+            (before.high_pass_double_integral, before.high_pass_integral),
+            (after.high_pass_double_integral, after.high_pass_integral)
+        );
+        washout.set_ground(&GroundWeights::FLIGHT);
+        let flight = Adaptive::new(&preset());
+        assert_eq!(
+            washout.lateral.position_penalty,
+            flight.lateral.position_penalty
+        );
+        assert_eq!(
+            washout.lateral.translation.damping,
+            flight.lateral.translation.damping
+        );
+        assert_eq!(
+            washout.lateral.lambda.initial,
+            flight.lateral.lambda.initial
+        );
+        assert_eq!(washout.breakpoint, flight.breakpoint);
+        assert_eq!(
+            washout.longitudinal.lambda.gain,
+            flight.longitudinal.lambda.gain
+        );
     }
 }

@@ -28,7 +28,7 @@ use crate::dof::Dof6;
 use crate::filter::{FirstOrder, SecondOrder};
 use crate::frames::{Attitude, STANDARD_GRAVITY, gravity_in_fixed};
 use crate::input::VehicleSample;
-use crate::washout::Washout;
+use crate::washout::{GroundWeights, Washout};
 
 /// Classical washout state.
 #[derive(Debug, Clone, PartialEq)]
@@ -42,7 +42,7 @@ pub struct Classical {
     rotational: [SecondOrder; 3],
     /// Simulator orientation after the last step.
     attitude: Attitude,
-    /// Scale on the translational channel's input ([`Washout::set_translational_gain`]).
+    /// Scale on the translational channel's input ([`Washout::set_ground`]).
     translational_gain: f64,
 }
 
@@ -138,7 +138,7 @@ impl Washout for Classical {
         pose
     }
 
-    fn set_translational_gain(&mut self, gain: f64) {
-        self.translational_gain = gain;
+    fn set_ground(&mut self, ground: &GroundWeights) {
+        self.translational_gain = ground.translational_gain;
     }
 }

@@ -54,7 +54,7 @@ use crate::dof::Dof6;
 use crate::filter::SecondOrder;
 use crate::frames::{Attitude, STANDARD_GRAVITY};
 use crate::input::VehicleSample;
-use crate::washout::Washout;
+use crate::washout::{GroundWeights, Washout};
 
 /// The largest roll and pitch the washout's own attitude may take, rad (60°).
 pub const MAX_TILT_RAD: f64 = std::f64::consts::FRAC_PI_3;
@@ -103,7 +103,7 @@ pub struct Coordinated {
     attitude: Attitude,
     /// The networks' washout rates about the fixed frame's axes, applied next step, rad/s.
     washout_in_fixed: Vector3<f64>,
-    /// Scale on the drives' input ([`Washout::set_translational_gain`]); the networks keep the
+    /// Scale on the drives' input ([`Washout::set_ground`]); the networks keep the
     /// whole cross product, so the tilt still nulls it.
     translational_gain: f64,
 }
@@ -193,7 +193,7 @@ impl Washout for Coordinated {
         pose
     }
 
-    fn set_translational_gain(&mut self, gain: f64) {
-        self.translational_gain = gain;
+    fn set_ground(&mut self, ground: &GroundWeights) {
+        self.translational_gain = ground.translational_gain;
     }
 }

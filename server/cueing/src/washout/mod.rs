@@ -22,12 +22,34 @@ pub trait Washout: Send {
     /// neutral: `[x, y, z]` in I (m), `[roll, pitch, yaw]` Z-Y-X Euler angles (rad).
     fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> Dof6;
 
-    /// Scales the input of the translational channel from the next step on: 1 in flight, taken
-    /// to 0 by a ground regime that turns the translations off ([`crate::ground`]), so the
-    /// channel's filters come to rest on the ground and start from rest at lift-off. Only a
-    /// washout whose configuration has a `[ground]` section is asked; the default, for the
-    /// others (the spherical washout), keeps the channel as it is.
-    fn set_translational_gain(&mut self, _gain: f64) {}
+    /// Where a ground regime stands ([`crate::ground`]), from the next step on: the gain on the
+    /// translational channel's input (1 in flight, taken to 0 when the translations are off on
+    /// the ground, so the channel's filters come to rest there and start from rest at lift-off),
+    /// and the weights of the washout's own ground parameters. Only a washout whose
+    /// configuration has a `[ground]` section is told; the default, for the others (the
+    /// spherical washout), ignores it.
+    fn set_ground(&mut self, _ground: &GroundWeights) {}
+}
+
+/// Where a ground regime stands, for the washout it wraps.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GroundWeights {
+    /// Gain on the translational channel's input: 1 in flight, 0 on the ground with the
+    /// translations off, faired between.
+    pub translational_gain: f64,
+    /// Weight of a faired parameter's ground value, 0 (flight) to 1 (ground).
+    pub faired: f64,
+    /// Weight of an instantly set parameter's ground value: 0 or 1.
+    pub instant: f64,
+}
+
+impl GroundWeights {
+    /// In flight, or without a ground regime.
+    pub const FLIGHT: GroundWeights = GroundWeights {
+        translational_gain: 1.0,
+        faired: 0.0,
+        instant: 0.0,
+    };
 }
 
 /// Builds the washout a configuration describes for `platform`. Only the spherical washout
