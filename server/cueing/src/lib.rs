@@ -7,8 +7,9 @@
 //! same samples and configuration give bit-identical commands live, replayed or in a test.
 //!
 //! The pipeline and where each stage lives:
-//! [`input`] validation → [`condition`] scaling and soft limits → [`washout`] (classical:
-//! [`washout::classical`], built from [`filter`]s) → [`envelope`] (per-DOF limits, braking
+//! [`input`] validation → [`ground`] regime (when configured) → [`condition`] scaling and soft
+//! limits → [`washout`] (classical: [`washout::classical`], built from [`filter`]s; coordinated,
+//! spherical, adaptive) → [`envelope`] (per-DOF limits, braking
 //! boundary, actuator stroke) → [`platform`] kinematics → [`cues`] → [`fidelity`] (with the
 //! [`vestibular`] models for perceived cues). [`engine`]
 //! strings them together; [`config`] and [`presets`] describe them in TOML; [`report_table`]
