@@ -30,22 +30,8 @@ const WITH_GROUND: [(&str, &str); 3] = [
     ("coordinated-ames+ground", "stewart-utias"),
 ];
 
-/// A cueing preset's TOML; `NAME+ground` is the preset with `classical-langley-ground`'s
-/// `[ground]` section.
-fn cueing_text(name: &str) -> String {
-    let preset = |name: &str| find(PresetKind::Cueing, name).expect("preset").toml;
-    match name.strip_suffix("+ground") {
-        Some(base) => {
-            let ground = preset(GROUND);
-            let section = &ground[ground.find("[ground]").expect("a ground section")..];
-            format!("{}\n{section}", preset(base))
-        }
-        None => preset(name).to_owned(),
-    }
-}
-
 fn engine_on(cueing: &str, platform: &str) -> Engine {
-    common::engine(&cueing_text(cueing), platform_text(platform))
+    common::engine(&common::cueing_text(cueing), platform_text(platform))
 }
 
 fn engine(cueing: &str) -> Engine {

@@ -92,29 +92,8 @@ fn platform_text(name: &str) -> String {
     }
 }
 
-/// A cueing preset's TOML; `NAME+ground` is the preset with the ground regime of
-/// `classical-langley-ground`.
-fn cueing_text(name: &str) -> String {
-    match name.strip_suffix("+ground") {
-        Some(base) => {
-            let ground = find(PresetKind::Cueing, "classical-langley-ground")
-                .expect("preset")
-                .toml;
-            let section = &ground[ground.find("[ground]").expect("a ground section")..];
-            format!(
-                "{}\n{section}",
-                find(PresetKind::Cueing, base).expect("preset").toml
-            )
-        }
-        None => find(PresetKind::Cueing, name)
-            .expect("preset")
-            .toml
-            .to_owned(),
-    }
-}
-
 fn engine(cueing: &str, platform: &str) -> Engine {
-    common::engine(&cueing_text(cueing), &platform_text(platform))
+    common::engine(&common::cueing_text(cueing), &platform_text(platform))
 }
 
 /// The command's reported velocity and acceleration are the pose's divided differences from the

@@ -446,10 +446,12 @@ mod tests {
     use crate::config::{ConfigError, CueingConfig};
     use crate::presets::{PresetKind, find};
 
+    fn preset(name: &str) -> &'static str {
+        find(PresetKind::Cueing, name).expect("preset").toml
+    }
+
     fn text() -> &'static str {
-        find(PresetKind::Cueing, "adaptive-langley")
-            .expect("preset")
-            .toml
+        preset("adaptive-langley")
     }
 
     #[test]
@@ -486,9 +488,7 @@ mod tests {
     }
 
     fn ground_text() -> &'static str {
-        find(PresetKind::Cueing, "adaptive-langley-ground")
-            .expect("preset")
-            .toml
+        preset("adaptive-langley-ground")
     }
 
     fn ground_parameters_error(text: &str) -> String {

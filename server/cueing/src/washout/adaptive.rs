@@ -488,14 +488,16 @@ mod tests {
     use crate::config::CueingConfig;
     use crate::presets::{PresetKind, find};
 
-    fn preset() -> AdaptiveConfig {
-        let text = find(PresetKind::Cueing, "adaptive-langley")
-            .expect("preset")
-            .toml;
+    fn adaptive_preset(name: &str) -> AdaptiveConfig {
+        let text = find(PresetKind::Cueing, name).expect("preset").toml;
         let Ok(CueingConfig::Adaptive(c)) = CueingConfig::from_toml(text) else {
-            panic!("adaptive-langley is adaptive");
+            panic!("{name} is adaptive");
         };
         c
+    }
+
+    fn preset() -> AdaptiveConfig {
+        adaptive_preset("adaptive-langley")
     }
 
     /// A channel with its parameters frozen at `lambda`, `delta`, run over a gentle force and
@@ -583,22 +585,12 @@ mod tests {
         assert!((p.min..=p.max).contains(&p.value));
     }
 
-    fn ground_preset() -> AdaptiveConfig {
-        let text = find(PresetKind::Cueing, "adaptive-langley-ground")
-            .expect("preset")
-            .toml;
-        let Ok(CueingConfig::Adaptive(c)) = CueingConfig::from_toml(text) else {
-            panic!("adaptive-langley-ground is adaptive");
-        };
-        c
-    }
-
     /// A faired ground parameter is the weighted mean of its two values, an instant one is
     /// either, and the flight weights bring back the flight values exactly; a retuned
     /// translation keeps its position and velocity.
     #[test]
     fn ground_weights_set_the_ground_column() {
-        let config = ground_preset();
+        let config = adaptive_preset("adaptive-langley-ground");
         let mut washout = Adaptive::new(&config);
         let mut sample = VehicleSample::at_rest(0.0);
         sample.specific_force.y = 1.0;

@@ -14,6 +14,20 @@ pub fn preset_with(kind: PresetKind, name: &str, edits: &[(&str, &str)]) -> Stri
     text
 }
 
+/// A cueing preset's TOML; `NAME+ground` is the preset with the `[ground]` section of
+/// `classical-langley-ground`.
+pub fn cueing_text(name: &str) -> String {
+    let preset = |name: &str| find(PresetKind::Cueing, name).expect("preset").toml;
+    match name.strip_suffix("+ground") {
+        Some(base) => {
+            let ground = preset("classical-langley-ground");
+            let section = &ground[ground.find("[ground]").expect("a ground section")..];
+            format!("{}\n{section}", preset(base))
+        }
+        None => preset(name).to_owned(),
+    }
+}
+
 /// An engine from cueing and platform TOML.
 pub fn engine(cueing: &str, platform: &str) -> Engine {
     Engine::new(
