@@ -18,14 +18,16 @@
 //! - **Translations off** ("only the rotational degrees of freedom were used once the aircraft
 //!   had landed", with "the translational gain parameters fixed at zero"): the washout's
 //!   translational input and its translational output are both faded to 0 over `fair_s`, so the
-//!   translations are 0 from `fair_s` after the switch and the channel's filters are at rest
-//!   when lift-off fades them back in. Never at once: a step in position is one no platform can
+//!   translations are 0 from `fair_s` after the switch, and after a ground phase of a few of the
+//!   channel's time constants its filters are at rest when lift-off fades them back in (after a
+//!   shorter one, what is left of them is faded in with the rest). Never at once: a step in position is one no platform can
 //!   follow.
 //! - **Longitudinal input scale** (0.5 when the aircraft accelerates, 1.0 when it decelerates,
-//!   "requested by the pilots" for braking): `f_x` is multiplied by the ground scale over the
-//!   washout's own before the washout's conditioning, so on the ground the washout scales `f_x`
-//!   by `accelerating` while `f_x > 0` and by `decelerating` while `f_x < 0`. The product is
-//!   continuous where `f_x` changes sign.
+//!   "requested by the pilots" for braking): the washout's own scale on `f_x` is multiplied by
+//!   the ground scale over it ([`GroundWeights::longitudinal_scale_ratio`]), so on the ground the
+//!   washout scales `f_x` by `accelerating` while `f_x > 0` and by `decelerating` while
+//!   `f_x < 0`, its soft limit or breakpoint unchanged. The scaled force is continuous where
+//!   `f_x` changes sign.
 //! - **Runway roughness** ("Runway Roughness"): the paper adds `RR = 0.00057 m ·
 //!   sin[(k₀ + 0.1·V_g)·t]` (V_g in knots, k₀'s digit illegible) to each of the six actuator
 //!   drive signals. Here the phase is the integral of that frequency, `φ̇ = k₀ + 0.1·V_g`: the
@@ -34,7 +36,9 @@
 //!   along the platform's heave axis, so `RR` enters the washout's pose as the heave that
 //!   extends every leg of a hexapod by `RR` at neutral (the heave drive itself on other
 //!   platforms), *before* the envelope, which judges it like any other motion: added after the
-//!   envelope it could take an actuator past a limit the envelope had just reached.
+//!   envelope it could take an actuator past a limit the envelope had just reached. It is always
+//!   faired in and out (the paper marks no change for it), so lift-off takes it away without a
+//!   step. With a platform's lead compensation the servo pose leads it as any other motion.
 //! - **Brake and throttle dynamics** ("Problems of Braking", "Problems of Reverse Thrust"): the
 //!   paper added a 2nd-order low pass (ζ 0.707, 4 rad/s) between the brake pedals and the gear
 //!   model and a 0.2 s lag between the throttles and the engine models of its aircraft
@@ -72,8 +76,10 @@ pub struct GroundRegime {
     throttle_lag: Option<FirstOrder>,
     /// The confirmed regime: true on the ground.
     on_ground: bool,
-    /// Since when the samples' `on_ground` has disagreed with the confirmed regime, s.
-    disagreeing_since_s: Option<f64>,
+    /// How long the samples' `on_ground` has disagreed with the confirmed regime, s.
+    disagreeing_for_s: Option<f64>,
+    /// This step's scale on `f_x` over the washout's own.
+    longitudinal_ratio: f64,
     /// How far the faired parameters are toward their ground values, 0 (flight) to 1 (ground),
     /// linear in time.
     fairing: f64,
@@ -94,7 +100,6 @@ struct RunwayRoughness {
     base_rad_s: f64,
     per_knot_rad_s: f64,
     max_ground_speed_kt: f64,
-    change: Change,
     phase_rad: f64,
 }
 
@@ -118,7 +123,6 @@ impl GroundRegime {
                 base_rad_s: r.base_rad_s,
                 per_knot_rad_s: r.per_knot_rad_s,
                 max_ground_speed_kt: r.max_ground_speed_kt,
-                change: r.change,
                 phase_rad: 0.0,
             }),
             brake_filter: config
@@ -130,7 +134,8 @@ impl GroundRegime {
                 .as_ref()
                 .map(|t| FirstOrder::new(1.0 / t.time_constant_s)),
             on_ground: false,
-            disagreeing_since_s: None,
+            disagreeing_for_s: None,
+            longitudinal_ratio: 1.0,
             fairing: 0.0,
         }
     }
@@ -138,7 +143,7 @@ impl GroundRegime {
     /// Starts at the first accepted sample, in its regime, with nothing to fair.
     pub fn start(&mut self, sample: &VehicleSample) {
         self.on_ground = sample.on_ground;
-        self.disagreeing_since_s = None;
+        self.disagreeing_for_s = None;
         self.fairing = if sample.on_ground { 1.0 } else { 0.0 };
     }
 
@@ -147,11 +152,10 @@ impl GroundRegime {
         self.on_ground
     }
 
-    /// Advances by `dt_s` with an accepted sample and returns the sample the washout gets: `f_x`
-    /// through the input filters and the longitudinal scale.
+    /// Advances by `dt_s` with an accepted sample and returns the sample the washout gets (`f_x`
+    /// through the input filters); [`GroundRegime::weights`] then says how the washout scales it.
     pub fn condition(&mut self, sample: &VehicleSample, dt_s: f64) -> VehicleSample {
-        self.confirm(sample);
-        let target = if self.on_ground { 1.0 } else { 0.0 };
+        self.confirm(sample, dt_s);
         let step = dt_s / self.fair_s;
         self.fairing = if self.on_ground {
             (self.fairing + step).min(1.0)
@@ -169,7 +173,7 @@ impl GroundRegime {
             filtered = lag.step_low_pass(filtered, dt_s);
         }
         let f_x = raw + (filtered - raw) * faired;
-        let ratio = match self.longitudinal {
+        self.longitudinal_ratio = match self.longitudinal {
             Some(l) => {
                 let ground = if f_x > 0.0 {
                     l.accelerating
@@ -183,12 +187,8 @@ impl GroundRegime {
 
         if let Some(r) = &mut self.roughness {
             let speed_kt = (sample.ground_speed_m_s.abs() / KNOT_M_S).min(r.max_ground_speed_kt);
-            let weight = match r.change {
-                Change::Faired => faired,
-                Change::Instant => target,
-            };
-            // In flight the phase waits at 0, so roughness set at once starts without a step.
-            r.phase_rad = if weight > 0.0 {
+            // In flight the phase waits at 0.
+            r.phase_rad = if faired > 0.0 {
                 (r.phase_rad + (r.base_rad_s + r.per_knot_rad_s * speed_kt) * dt_s)
                     .rem_euclid(std::f64::consts::TAU)
             } else {
@@ -197,7 +197,7 @@ impl GroundRegime {
         }
 
         let mut out = *sample;
-        out.specific_force.x = f_x * ratio;
+        out.specific_force.x = f_x;
         out
     }
 
@@ -217,6 +217,7 @@ impl GroundRegime {
     pub fn weights(&self) -> GroundWeights {
         GroundWeights {
             translational_gain: self.translational_gain(),
+            longitudinal_scale_ratio: self.longitudinal_ratio,
             faired: self.faired(),
             instant: self.weight(Change::Instant),
         }
@@ -231,27 +232,33 @@ impl GroundRegime {
             }
         }
         if let Some(r) = &self.roughness {
-            pose[2] += self.weight(r.change) * r.heave_amplitude_m * r.phase_rad.sin();
+            pose[2] += self.faired() * r.heave_amplitude_m * r.phase_rad.sin();
         }
         pose
     }
 
-    /// Moves the confirmed regime to the samples' once they have disagreed with it long enough.
-    fn confirm(&mut self, sample: &VehicleSample) {
+    /// Moves the confirmed regime to the samples' once they have disagreed with it long enough,
+    /// counted in accepted steps (not time stamps, which a simulator reset sends back).
+    fn confirm(&mut self, sample: &VehicleSample, dt_s: f64) {
         if sample.on_ground == self.on_ground {
-            self.disagreeing_since_s = None;
+            self.disagreeing_for_s = None;
             return;
         }
-        let since = *self.disagreeing_since_s.get_or_insert(sample.time_s);
+        let elapsed = match self.disagreeing_for_s {
+            Some(s) => s + dt_s,
+            None => 0.0,
+        };
         let needed = if sample.on_ground {
             self.touchdown_confirm_s
         } else {
             self.liftoff_confirm_s
         };
-        // 1 ns of slack for time stamps that are sums of steps (0.11 − 0.01 is 0.09999…).
-        if sample.time_s - since + CONFIRM_SLACK_S >= needed {
+        // 1 ns of slack for sums of steps (0.01 + … + 0.01 is not exactly 0.1).
+        if elapsed + CONFIRM_SLACK_S >= needed {
             self.on_ground = sample.on_ground;
-            self.disagreeing_since_s = None;
+            self.disagreeing_for_s = None;
+        } else {
+            self.disagreeing_for_s = Some(elapsed);
         }
     }
 
@@ -328,23 +335,28 @@ mod tests {
         s
     }
 
-    /// On the ground `f_x` is scaled by the ground scale over the washout's own (0.5 here): ×1
-    /// accelerating, ×2 decelerating; in flight it passes untouched.
+    /// On the ground the washout's scale on `f_x` (0.5 here) is multiplied by the ground scale
+    /// over it: ×1 accelerating, ×2 decelerating; in flight ×1; `f_x` itself passes untouched.
     #[test]
     fn the_longitudinal_scale_replaces_the_washouts_by_the_sign_of_f_x() {
         let mut regime = GroundRegime::new(&config(), 0.5, &platform());
         regime.start(&sample(0.0, 0.0, true));
         // Twice over: a regime that is where it should be stays there.
-        for (k, (f_x, expected)) in [(1.0, 1.0), (-1.0, -2.0), (0.0, 0.0), (-1.0, -2.0)]
+        for (k, (f_x, ratio)) in [(1.0, 1.0), (-1.0, 2.0), (0.0, 2.0), (-1.0, 2.0)]
             .into_iter()
             .enumerate()
         {
             let out = regime.condition(&sample(0.01 * (k + 1) as f64, f_x, true), 0.01);
-            assert_eq!(out.specific_force.x, expected, "f_x {f_x}");
+            assert_eq!(out.specific_force.x, f_x);
+            assert_eq!(
+                regime.weights().longitudinal_scale_ratio,
+                ratio,
+                "f_x {f_x}"
+            );
         }
         regime.start(&sample(1.0, 0.0, false));
-        let out = regime.condition(&sample(1.01, -1.0, false), 0.01);
-        assert_eq!(out.specific_force.x, -1.0);
+        regime.condition(&sample(1.01, -1.0, false), 0.01);
+        assert_eq!(regime.weights().longitudinal_scale_ratio, 1.0);
     }
 
     /// A bounce shorter than `liftoff_confirm_s` keeps the ground regime; a lift-off that lasts
@@ -393,8 +405,8 @@ mod tests {
         regime.start(&sample(0.0, 0.0, false));
         for k in 1..=100u32 {
             let t = f64::from(k) * 0.01;
-            let out = regime.condition(&sample(t, -1.0, true), 0.01);
-            assert_eq!(out.specific_force.x, -2.0, "at {t}");
+            regime.condition(&sample(t, -1.0, true), 0.01);
+            assert_eq!(regime.weights().longitudinal_scale_ratio, 2.0, "at {t}");
             let r = (t / 0.5).min(1.0);
             let expected = 0.5 * (1.0 + (std::f64::consts::PI * r).cos());
             assert!(
@@ -412,8 +424,7 @@ mod tests {
         (1..=400u32)
             .map(|k| {
                 let out = regime.condition(&sample(f64::from(k) * 0.005, -1.0, true), 0.005);
-                // The ground scale doubles a deceleration: undo it to read the filter.
-                out.specific_force.x / 2.0
+                out.specific_force.x
             })
             .collect()
     }

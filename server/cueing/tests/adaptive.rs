@@ -1,7 +1,8 @@
 //! The adaptive washout (`algorithm = "adaptive"`) judged on what the Langley ground-handling
 //! paper (NASA TP 1983) says the steepest-descent adaptive washout does, to choose its tilt law
-//! among the candidates Table II admits: each claim is a function, run on every candidate; the
-//! preset's law passes them all and every other candidate fails at least one. Rates are the
+//! among the three candidates Table II admits and this project's combination of two of them:
+//! each claim is a function, run on every candidate; the preset's law passes them all and every
+//! other candidate fails at least one. Rates are the
 //! washout's own angles' finite differences; thresholds are Machado & Góes Table 1 (roll 3.0 °/s,
 //! pitch 3.6 °/s).
 
@@ -82,7 +83,9 @@ fn min(values: impl IntoIterator<Item = f64>) -> f64 {
 }
 
 /// Fig. 3: a 1 s pulse of 0.1 rad/s in roll, then in pitch, is presented (at least 80 % of the
-/// initial gain's share) and ends without a reversed rate above the threshold.
+/// initial gain's share) and ends without a reversed rate above the threshold. (After the pulse
+/// only the force-driven part of the tilt rate is left, which `[tilt]` holds to 2.5 °/s: the
+/// reversal half holds for every law; the presenting half tells them apart.)
 fn rate_pulses_end_without_a_reversed_cue(law: TiltLaw) -> Result<(), String> {
     let initial = config(law, true);
     for (axis, dof, gain, threshold) in [
@@ -237,7 +240,8 @@ fn a_linear_first_order_washout_reverses_above_the_threshold() {
 
 /// The adaptation shrinks the motion as it grows and relaxes back: a 2 m/s² lateral block for
 /// 5 s moves the base less than the same washout with its adaptive gains frozen, δ_y falls
-/// below its initial value while it lasts, and 60 s later every parameter is back within 1 %.
+/// below its initial value while it lasts, and 60 s later all six parameters are back within
+/// 1 %.
 #[test]
 fn the_adaptation_shrinks_large_motion_and_relaxes_back() {
     let block = |t: f64| {
@@ -267,6 +271,8 @@ fn the_adaptation_shrinks_large_motion_and_relaxes_back() {
         (last.lateral[1], initial.lateral.delta.initial),
         (last.longitudinal[0], initial.longitudinal.lambda.initial),
         (last.longitudinal[1], initial.longitudinal.delta.initial),
+        (last.vertical, initial.vertical.eta.initial),
+        (last.yaw, initial.yaw.eta.initial),
     ] {
         assert!(
             (now - at_start).abs() <= 0.01 * at_start,

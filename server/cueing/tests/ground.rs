@@ -243,10 +243,11 @@ fn the_longitudinal_scale_follows_the_sign_of_the_force_on_the_ground() {
     }
 }
 
-/// Lift-off restores the flight washout exactly: after 10 s at rest on the ground, 1.0 s of air
-/// to confirm and 0.5 s of fairing, a surge step gives the same surge and pitch, to rounding,
-/// as an engine that was in flight all along (the translational filters came to rest on the
-/// ground, and the roughness only ever moved the heave).
+/// Lift-off restores the flight parameters exactly: after 10 s at rest on the ground (which
+/// leaves the filters as they were, so only the parameters can differ), 1.0 s of air to confirm
+/// and 0.5 s of fairing, a surge step gives the same surge and pitch, to rounding, as an engine
+/// that was in flight all along: the translational gain, the longitudinal scale and the
+/// roughness are the flight ones again.
 #[test]
 fn lift_off_restores_the_flight_washout() {
     let mut landed = engine(GROUND);

@@ -35,6 +35,11 @@ const PAIRS: &[(&str, &[&str])] = &[
         "coordinated-ames+ground",
         &["langley-vms", "stewart-utias", "ames-aamg"],
     ),
+    ("adaptive-langley", HEXAPODS_AND_SERIAL),
+    (
+        "adaptive-langley-ground",
+        &["langley-vms", "stewart-utias", "hpr-utias"],
+    ),
 ];
 
 const HEXAPODS_AND_SERIAL: &[&str] = &[

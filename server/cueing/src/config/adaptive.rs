@@ -6,6 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::{Change, ConfigError, GroundConfig, InputBounds, check, check_all};
+use crate::frames::STANDARD_GRAVITY;
 
 /// Adaptive washout parameters.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -29,7 +30,7 @@ pub struct AdaptiveConfig {
     pub vertical: VerticalChannel,
     /// The yaw channel.
     pub yaw: YawChannel,
-    /// The return of the tilt angles and the bound on the rate of coordination (this project's).
+    /// The bounds on the force-driven part of the tilt rate (this project's).
     pub tilt: TiltBounds,
     /// The ground regime; absent, the washout runs as in flight on the ground too.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -167,10 +168,12 @@ impl CoordinatedChannel {
     }
 }
 
-/// The three tilt laws the paper's Table II admits (the notes' E4): the rate of a coordinated
-/// channel's angle `θ` from the conditioned force `u`, the channel's aircraft Euler rate `ω'`, the
-/// adaptive gain `λ` and the coordination gain `γ`; `s` is +1 for pitch (a pitch up presents +f_x)
-/// and −1 for roll (a roll right presents −f_y).
+/// The tilt laws: the three the paper's Table II admits (`force-gain`, `first-order-tilt`,
+/// `rate-and-force-gain`) and this project's combination of two of them, which the presets use
+/// because it is the only one that does what the paper says the washout does (`tests/adaptive.rs`).
+/// Each gives the rate of a coordinated channel's angle `θ` from the conditioned force `u`, the
+/// channel's aircraft Euler rate `ω'`, the adaptive gain `λ` and the coordination gain `γ`; `s`
+/// is +1 for pitch (a pitch up presents +f_x) and −1 for roll (a roll right presents −f_y).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum TiltLaw {
@@ -215,8 +218,9 @@ pub struct AdaptiveParameter {
     pub max: f64,
 }
 
-/// `[longitudinal]`, `[lateral]`: a coordinated channel, translation `ẍ = δ·u − d·ẋ − e·x` and
-/// tilt, with the cost `J = ½·[ε² + W·(ω' − θ̇)² + b·x² + c·ẋ²]`, `ε` the specific-force error.
+/// `[longitudinal]`, `[lateral]`: a coordinated channel, tilt and translation
+/// `ẍ = δ·(u − s·g·θ) − d·ẋ − e·x`, with the cost `J = ½·[ε² + W·(ω' − θ̇)² + b·x² + c·ẋ²]`, `ε`
+/// the specific-force error.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CoordinatedChannel {
@@ -366,6 +370,28 @@ impl AdaptiveConfig {
         v.eta.validate("vertical.eta")?;
         non_negative("yaw.position_penalty", self.yaw.position_penalty)?;
         positive("yaw.washout_rad_s", self.yaw.washout_rad_s)?;
+        // The explicit first-order steps (the yaw washout, the tilt's return `γ·g`) must decay
+        // without overshoot at the longest step the input bounds accept.
+        let longest = self.input.max_dt_s;
+        check(
+            "yaw.washout_rad_s",
+            None,
+            self.yaw.washout_rad_s,
+            self.yaw.washout_rad_s * longest < 1.0,
+            "must be < 1 / input.max_dt_s",
+        )?;
+        for (key, channel) in [
+            ("longitudinal.coordination", &self.longitudinal),
+            ("lateral.coordination", &self.lateral),
+        ] {
+            check(
+                key,
+                None,
+                channel.coordination,
+                channel.coordination * STANDARD_GRAVITY * longest < 1.0,
+                "must be < 1 / (g · input.max_dt_s)",
+            )?;
+        }
         self.yaw.eta.validate("yaw.eta")?;
         positive(
             "tilt.max_coordination_deg_s",
@@ -424,14 +450,17 @@ impl AdaptiveConfig {
             ));
         }
         for (i, p) in self.ground_parameters.iter().enumerate() {
-            if ParameterKey::parse(&p.key).is_none() {
+            let Some(key) = ParameterKey::parse(&p.key) else {
                 return Err(inconsistent(format!(
                     "`{}` is not a parameter that may change on the ground (see the \
                      configuration reference)",
                     p.key
                 )));
-            }
-            if self.ground_parameters[..i].iter().any(|q| q.key == p.key) {
+            };
+            if self.ground_parameters[..i]
+                .iter()
+                .any(|q| ParameterKey::parse(&q.key) == Some(key))
+            {
                 return Err(inconsistent(format!("`{}` is given twice", p.key)));
             }
         }

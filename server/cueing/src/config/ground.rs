@@ -1,7 +1,7 @@
 //! `[ground]`: the ground regime of the Langley ground-handling study (Langley, NASA TP 1983,
 //! "Ground Regime", "Runway Roughness", "Fairing of Parameters", "Problems of Braking",
-//! "Problems of Reverse Thrust"), for any washout whose configuration has the section (classical
-//! and coordinated). What each key does on the way is in [`crate::ground`].
+//! "Problems of Reverse Thrust"), for any washout whose configuration has the section (classical,
+//! coordinated and adaptive). What each key does on the way is in [`crate::ground`].
 
 use serde::{Deserialize, Serialize};
 
@@ -74,21 +74,31 @@ pub struct LongitudinalScale {
 }
 
 /// `[ground.roughness]`: `RR = amplitude · sin φ`, `φ̇ = base + per_knot · V_g` (V_g the ground
-/// speed in knots, held to `max_ground_speed_kt`), added to every actuator.
+/// speed in knots, held to `max_ground_speed_kt`), added to every actuator, faired in and out
+/// with the regime. Every key has the paper's value as its default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Roughness {
-    /// Amplitude per actuator, m (the paper's 0.00057 m).
+    /// Amplitude per actuator, m (default: the paper's 0.00057 m).
     pub amplitude_m: f64,
     /// Frequency at standstill, rad/s. Its digit is illegible in the paper ("?0 rad/sec": 10, 20
-    /// or 30); 20 is this project's choice.
+    /// or 30); the default, 20, is this project's choice.
     pub base_rad_s: f64,
-    /// Frequency per knot of ground speed, rad/(s·kt) (the paper's 0.1).
+    /// Frequency per knot of ground speed, rad/(s·kt) (default: the paper's 0.1).
     pub per_knot_rad_s: f64,
-    /// The ground speed the frequency stops growing at, kt.
+    /// The ground speed the frequency stops growing at, kt (default 200, this project's).
     pub max_ground_speed_kt: f64,
-    /// How it comes in at touchdown and goes at lift-off.
-    pub change: Change,
+}
+
+impl Default for Roughness {
+    fn default() -> Self {
+        Self {
+            amplitude_m: 0.00057,
+            base_rad_s: 20.0,
+            per_knot_rad_s: 0.1,
+            max_ground_speed_kt: 200.0,
+        }
+    }
 }
 
 /// `[ground.brake_filter]`: `ω²/(s² + 2ζωs + ω²)` (the paper's ζ = 0.707, ω = 4 rad/s between
@@ -173,15 +183,15 @@ impl GroundConfig {
                 "ground.roughness.base_rad_s",
                 None,
                 r.base_rad_s,
-                r.base_rad_s >= 0.0,
-                non_negative,
+                (0.0..=1000.0).contains(&r.base_rad_s),
+                "must be in [0, 1000] rad/s",
             )?;
             check(
                 "ground.roughness.per_knot_rad_s",
                 None,
                 r.per_knot_rad_s,
-                r.per_knot_rad_s >= 0.0,
-                non_negative,
+                (0.0..=10.0).contains(&r.per_knot_rad_s),
+                "must be in [0, 10] rad/(s·kt)",
             )?;
             check(
                 "ground.roughness.max_ground_speed_kt",
@@ -203,8 +213,8 @@ impl GroundConfig {
                 "ground.brake_filter.zeta",
                 None,
                 b.zeta,
-                b.zeta >= 0.0,
-                non_negative,
+                b.zeta > 0.0,
+                "must be > 0 (0 would ring for ever)",
             )?;
         }
         if let Some(t) = &self.throttle_lag {

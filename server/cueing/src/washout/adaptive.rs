@@ -20,21 +20,27 @@
 //!
 //! - **Coordinated channels** (surge–pitch, sway–roll; `s` = +1 for pitch, which presents
 //!   `+g·θ` of f_x, −1 for roll, which presents `−g·φ` of f_y):
-//!   - translation `ẍ = δ·u − d·ẋ − e·x` (exact discretisation, [`crate::filter`]);
-//!   - tilt: one of the three laws Table II's units admit ([`TiltLaw`]), less a return of the
-//!     angle, `min(k_r·|θ|, r_max)` toward 0, and with its force-driven part held to
-//!     `max_coordination_deg_s` (both this project's, below the rotation thresholds);
+//!   - tilt: one of the three laws Table II's units admit, or the combination of two of them
+//!     that the presets use ([`TiltLaw`]: `θ̇ = λ·ω' + γ·(λ·s·u − g·θ)`, this project's), its
+//!     force-driven (`γ`) part held to `max_coordination_deg_s` and changing by at most
+//!     `max_coordination_acceleration_deg_s2` (this project's, below the rotation thresholds);
+//!   - translation `ẍ = δ·(u − s·g·θ) − d·ẋ − e·x`, driven by the force the tilt does not
+//!     present (exact discretisation, [`crate::filter`]);
 //!   - cost `J = ½·[ε² + W·(ω' − θ̇)² + b·x² + c·ẋ²]`, `ε = u − (ẍ + s·g·θ)` the specific-force
 //!     error;
 //!   - update `ṗ = −K·∂J/∂p + K_i·(p(0) − p)`, held in `[min, max]`, for `p = δ, λ`. The gradient
 //!     comes from sensitivity states integrated with `p` held: `σ = ∂x/∂δ` through the same
-//!     second-order system driven by `u`, and `∂θ/∂λ` through the tilt law's own derivative.
+//!     second-order system driven by the residual force, and `∂θ/∂λ` as the exact derivative of
+//!     the tilt's discrete recursion, through its bounds and clamp. The `λ` gradient leaves out
+//!     the translation's dependence on `λ` (through the residual).
 //! - **Vertical**: `z̈ = η_z·u − d·ż − e·z`, `J = ½·[(u − z̈)² + b·z² + c·ż²]`.
 //! - **Yaw**: `ψ̇ = η_ψ·ω' − k·ψ`, `J = ½·[(ω' − ψ̇)² + b·ψ²]`.
 //!
 //! The updates are explicit Euler steps at the sample rate (the paper ran at 32 Hz; its
-//! integration scheme is not given). The pose is `[x, y, z, φ, θ, ψ]`; every state is finite
-//! whatever the input, since the conditioning bounds every input and each parameter is clamped.
+//! integration scheme is not given); the configuration keeps the first-order steps stable at the
+//! longest step the input bounds accept. The pose is `[x, y, z, φ, θ, ψ]`; every state is finite
+//! whatever the input, since the conditioning bounds every input, the angles are clamped and
+//! each parameter is clamped.
 
 use nalgebra::Vector3;
 
@@ -161,8 +167,9 @@ struct Coordinated {
     angle_rad: f64,
     /// `∂θ/∂λ`, rad.
     angle_sensitivity: f64,
-    /// The force-driven part of the last step's tilt rate, rad/s.
+    /// The force-driven part of the last step's tilt rate, rad/s, and its `∂/∂λ`.
     coordination_rad_s: f64,
+    coordination_sensitivity: f64,
 }
 
 /// The tilt law and the bounds on its force-driven part, rad/s and rad/s².
@@ -187,6 +194,7 @@ impl Coordinated {
             angle_rad: 0.0,
             angle_sensitivity: 0.0,
             coordination_rad_s: 0.0,
+            coordination_sensitivity: 0.0,
         }
     }
 
@@ -223,36 +231,47 @@ impl Coordinated {
         bounds: &Bounds,
         dt_s: f64,
     ) -> f64 {
-        // The tilt law, its force-driven part bounded, and ∂θ/∂λ.
+        // The tilt law, its force-driven part bounded, and ∂θ/∂λ through the bounds: the exact
+        // derivative of this discrete recursion.
         let lambda = self.lambda.value;
         let force_rate = self.sign * self.coordination * u;
         let g = STANDARD_GRAVITY;
         let first_order = self.coordination * (lambda * self.sign * u - g * self.angle_rad);
-        // (the aircraft-rate part, the force-driven part, ∂θ̇/∂λ, ∂θ̇/∂θ)
-        let (rate_part, wanted, d_rate_d_lambda, d_rate_d_angle) = match bounds.law {
-            TiltLaw::ForceGain => (rate, lambda * force_rate, force_rate, 0.0),
-            TiltLaw::FirstOrderTilt => (0.0, first_order, force_rate, -self.coordination * g),
-            TiltLaw::RateAndForceGain => {
-                (lambda * rate, lambda * force_rate, rate + force_rate, 0.0)
+        let tilt = -self.coordination * g;
+        // (the aircraft-rate part and its ∂/∂λ, the force-driven part wanted and its ∂/∂λ with
+        // the angle's dependence on λ)
+        let sigma = self.angle_sensitivity;
+        let (rate_part, d_rate_part, wanted, d_wanted) = match bounds.law {
+            TiltLaw::ForceGain => (rate, 0.0, lambda * force_rate, force_rate),
+            TiltLaw::FirstOrderTilt => (0.0, 0.0, first_order, force_rate + tilt * sigma),
+            TiltLaw::RateAndForceGain => (lambda * rate, rate, lambda * force_rate, force_rate),
+            TiltLaw::RateGainAndFirstOrderTilt => {
+                (lambda * rate, rate, first_order, force_rate + tilt * sigma)
             }
-            TiltLaw::RateGainAndFirstOrderTilt => (
-                lambda * rate,
-                first_order,
-                rate + force_rate,
-                -self.coordination * g,
-            ),
         };
         // max/min rather than clamp, whose bounds must not be NaN.
         let change = bounds.max_coordination_acceleration_rad_s2 * dt_s;
-        self.coordination_rad_s = wanted
-            .max(self.coordination_rad_s - change)
-            .min(self.coordination_rad_s + change)
+        let previous = self.coordination_rad_s;
+        let by_acceleration = wanted.max(previous - change).min(previous + change);
+        self.coordination_rad_s = by_acceleration
             .max(-bounds.max_coordination_rad_s)
             .min(bounds.max_coordination_rad_s);
+        self.coordination_sensitivity = if self.coordination_rad_s != by_acceleration {
+            0.0
+        } else if by_acceleration != wanted {
+            self.coordination_sensitivity
+        } else {
+            d_wanted
+        };
         let angle_rate = rate_part + self.coordination_rad_s;
-        self.angle_rad = (self.angle_rad + angle_rate * dt_s).clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
-        self.angle_sensitivity +=
-            (d_rate_d_lambda + d_rate_d_angle * self.angle_sensitivity) * dt_s;
+        let d_angle_rate = d_rate_part + self.coordination_sensitivity;
+        let next = self.angle_rad + angle_rate * dt_s;
+        self.angle_rad = next.clamp(-MAX_TILT_RAD, MAX_TILT_RAD);
+        self.angle_sensitivity = if self.angle_rad == next {
+            sigma + d_angle_rate * dt_s
+        } else {
+            0.0
+        };
 
         // The translation presents what the tilt does not.
         let residual = (u - self.sign * g * self.angle_rad) * translational_gain;
@@ -269,7 +288,7 @@ impl Coordinated {
             self.velocity_penalty,
         );
         let d_j_d_lambda = -error * self.sign * g * self.angle_sensitivity
-            - self.rate_weight * rate_error * d_rate_d_lambda;
+            - self.rate_weight * rate_error * d_angle_rate;
         self.delta.update(d_j_d_delta, dt_s);
         self.lambda.update(d_j_d_lambda, dt_s);
         motion.high_pass_double_integral
@@ -412,9 +431,14 @@ impl Adaptive {
         }
     }
 
-    /// `S·u₁·tanh(u/u₁)` for DOF `i`.
+    /// `S·u₁·tanh(u/u₁)` for DOF `i`, the ground regime's factor on `S` of `f_x` included.
     fn condition(&self, i: usize, u: f64) -> f64 {
-        self.scale[i] * self.breakpoint[i] * (u / self.breakpoint[i]).tanh()
+        let ratio = if i == 0 {
+            self.ground.longitudinal_scale_ratio
+        } else {
+            1.0
+        };
+        ratio * self.scale[i] * self.breakpoint[i] * (u / self.breakpoint[i]).tanh()
     }
 }
 
@@ -451,9 +475,10 @@ impl Washout for Adaptive {
 
         let w = &mut self.yaw;
         let yaw_rate_out = w.eta.value * yaw_rate - w.washout_rad_s * w.angle_rad;
+        let d_yaw_rate = yaw_rate - w.washout_rad_s * w.sensitivity;
         w.angle_rad += yaw_rate_out * dt_s;
-        w.sensitivity += (yaw_rate - w.washout_rad_s * w.sensitivity) * dt_s;
-        let gradient = -(yaw_rate - yaw_rate_out) * yaw_rate
+        w.sensitivity += d_yaw_rate * dt_s;
+        let gradient = -(yaw_rate - yaw_rate_out) * d_yaw_rate
             + w.position_penalty * w.angle_rad * w.sensitivity;
         w.eta.update(gradient, dt_s);
 
@@ -500,10 +525,10 @@ mod tests {
         adaptive_preset("adaptive-langley")
     }
 
-    /// A channel with its parameters frozen at `lambda`, `delta`, run over a gentle force and
-    /// rate input (the coordination bounds never bind), returning its last translation and
-    /// angle and their sensitivities.
-    fn frozen_run(lambda: f64, delta: f64) -> (f64, f64, Coordinated) {
+    /// A channel with its parameters frozen at `lambda`, `delta`, run over a force and rate
+    /// input with the coordination `bounds`, returning its last translation and angle, the
+    /// channel, and how many steps the bounds held the coordination.
+    fn frozen_run(lambda: f64, delta: f64, bounds: &Bounds) -> (f64, f64, Coordinated, u32) {
         let config = preset();
         let mut channel = Coordinated::new(&config.longitudinal, 1.0);
         for p in [&mut channel.lambda, &mut channel.delta] {
@@ -514,43 +539,55 @@ mod tests {
         }
         channel.lambda.value = lambda;
         channel.delta.value = delta;
-        let bounds = Bounds {
+        let mut x = 0.0;
+        let mut held = 0;
+        for k in 0..1000u32 {
+            let t = f64::from(k) * 0.005;
+            x = channel.step(0.05 * t.sin(), 0.01 * (2.0 * t).cos(), 1.0, bounds, 0.005);
+            held += u32::from(channel.coordination_rad_s.abs() == bounds.max_coordination_rad_s);
+        }
+        (x, channel.angle_rad, channel, held)
+    }
+
+    /// The gradient rests on sensitivity states: each is the derivative it stands for, to the
+    /// finite difference's own error (h = 1e-6: 1e-6 relative), with the coordination free and
+    /// with it held by its rate and acceleration bounds for much of the run.
+    #[test]
+    fn the_sensitivities_are_the_derivatives_of_the_motion() {
+        let free = Bounds {
             law: TiltLaw::RateGainAndFirstOrderTilt,
             max_coordination_rad_s: 1.0,
             max_coordination_acceleration_rad_s2: 100.0,
         };
-        let mut x = 0.0;
-        for k in 0..1000u32 {
-            let t = f64::from(k) * 0.005;
-            x = channel.step(0.05 * t.sin(), 0.01 * (2.0 * t).cos(), 1.0, &bounds, 0.005);
+        let held = Bounds {
+            max_coordination_rad_s: 0.002,
+            max_coordination_acceleration_rad_s2: 0.01,
+            ..free
+        };
+        for (bounds, binds) in [(free, false), (held, true)] {
+            let (lambda, delta, h) = (0.8, 0.5, 1e-6);
+            let (x, angle, channel, steps_held) = frozen_run(lambda, delta, &bounds);
+            assert_eq!(steps_held > 100, binds, "{steps_held} steps held");
+            let (x_delta, _, _, _) = frozen_run(lambda, delta + h, &bounds);
+            let (_, angle_lambda, _, _) = frozen_run(lambda + h, delta, &bounds);
+            let d_x_d_delta = (x_delta - x) / h;
+            let sigma = channel
+                .translation
+                .sensitivity
+                .output(0.0)
+                .high_pass_double_integral;
+            assert!(
+                (sigma - d_x_d_delta).abs() <= 1e-6 * d_x_d_delta.abs(),
+                "{sigma} vs {d_x_d_delta}"
+            );
+            let d_angle_d_lambda = (angle_lambda - angle) / h;
+            assert!(
+                (channel.angle_sensitivity - d_angle_d_lambda).abs()
+                    <= 1e-6 * d_angle_d_lambda.abs(),
+                "held {binds}: {} vs {d_angle_d_lambda}",
+                channel.angle_sensitivity
+            );
         }
-        (x, channel.angle_rad, channel)
-    }
-
-    /// The gradient rests on sensitivity states: each is the derivative it stands for, to the
-    /// finite difference's own error (h = 1e-6: 1e-6 relative).
-    #[test]
-    fn the_sensitivities_are_the_derivatives_of_the_motion() {
-        let (lambda, delta, h) = (0.8, 0.5, 1e-6);
-        let (x, angle, channel) = frozen_run(lambda, delta);
-        let (x_delta, _, _) = frozen_run(lambda, delta + h);
-        let (_, angle_lambda, _) = frozen_run(lambda + h, delta);
-        let d_x_d_delta = (x_delta - x) / h;
-        let sigma = channel
-            .translation
-            .sensitivity
-            .output(0.0)
-            .high_pass_double_integral;
-        assert!(
-            (sigma - d_x_d_delta).abs() <= 1e-6 * d_x_d_delta.abs(),
-            "{sigma} vs {d_x_d_delta}"
-        );
-        let d_angle_d_lambda = (angle_lambda - angle) / h;
-        assert!(
-            (channel.angle_sensitivity - d_angle_d_lambda).abs() <= 1e-6 * d_angle_d_lambda.abs(),
-            "{} vs {d_angle_d_lambda}",
-            channel.angle_sensitivity
-        );
     }
 
     /// With its gain frozen, the vertical channel is `z̈ = η·u − d·ż − e·z`: a held
@@ -600,9 +637,15 @@ mod tests {
         let before = washout.lateral.translation.motion.output(0.0);
         washout.set_ground(&GroundWeights {
             translational_gain: 1.0,
+            longitudinal_scale_ratio: 2.0,
             faired: 0.5,
             instant: 1.0,
         });
+        // The ground scale multiplies S, not the breakpoint (here faired halfway, 3.048 m/s²):
+        // the saturation is 2·S·u₁.
+        let u1: f64 = 0.5 * (3.6576 + 2.4384);
+        let expected = 2.0 * 0.5 * u1 * (-3.0 / u1).tanh();
+        assert!((washout.condition(0, -3.0) - expected).abs() < 1e-15);
         // Faired: b_y halfway from 0.1 to 0.01; γ_y from 0.0328 to 0.0656. Instant: d_y, e_y
         // and λ_y(0) at their ground values.
         assert!((washout.lateral.position_penalty - 0.055).abs() < 1e-15);

@@ -44,6 +44,8 @@ pub struct Classical {
     attitude: Attitude,
     /// Scale on the translational channel's input ([`Washout::set_ground`]).
     translational_gain: f64,
+    /// Factor on the scale of `f_x` ([`Washout::set_ground`]).
+    longitudinal_scale_ratio: f64,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -77,6 +79,7 @@ impl Classical {
             rotational: std::array::from_fn(|i| SecondOrder::new(r.hp_omega[i], r.hp_zeta[i])),
             attitude: Attitude::neutral(),
             translational_gain: 1.0,
+            longitudinal_scale_ratio: 1.0,
         }
     }
 }
@@ -104,7 +107,10 @@ impl Tilt {
 impl Washout for Classical {
     fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> Dof6 {
         let mut pose = [0.0; 6];
-        let force = condition_specific_force(&self.force_limit, &sample.specific_force);
+        // A factor on f_x, its deviation from 1 g, is one on its scale: L·tanh(r·k·f_x/L).
+        let mut specific_force = sample.specific_force;
+        specific_force.x *= self.longitudinal_scale_ratio;
+        let force = condition_specific_force(&self.force_limit, &specific_force);
         let body_rates = self.rate_limit.apply(&sample.angular_velocity);
 
         // Rotational channel, at the previous orientation.
@@ -140,5 +146,6 @@ impl Washout for Classical {
 
     fn set_ground(&mut self, ground: &GroundWeights) {
         self.translational_gain = ground.translational_gain;
+        self.longitudinal_scale_ratio = ground.longitudinal_scale_ratio;
     }
 }

@@ -106,6 +106,8 @@ pub struct Coordinated {
     /// Scale on the drives' input ([`Washout::set_ground`]); the networks keep the
     /// whole cross product, so the tilt still nulls it.
     translational_gain: f64,
+    /// Factor on the scale of `f_x` ([`Washout::set_ground`]).
+    longitudinal_scale_ratio: f64,
 }
 
 impl Coordinated {
@@ -130,13 +132,17 @@ impl Coordinated {
             attitude: Attitude::neutral(),
             washout_in_fixed: Vector3::zeros(),
             translational_gain: 1.0,
+            longitudinal_scale_ratio: 1.0,
         }
     }
 }
 
 impl Washout for Coordinated {
     fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> Dof6 {
-        let force = condition_specific_force(&self.force_limit, &sample.specific_force);
+        // A factor on f_x, its deviation from 1 g, is one on its scale: L·tanh(r·k·f_x/L).
+        let mut specific_force = sample.specific_force;
+        specific_force.x *= self.longitudinal_scale_ratio;
+        let force = condition_specific_force(&self.force_limit, &specific_force);
         let body_rates = self.rate_limit.apply(&sample.angular_velocity);
         // Eq. 4.15, and the normal-force variation (z down: more than 1 g is negative).
         let tilt_force = Vector3::new(force.x, force.y, -STANDARD_GRAVITY);
@@ -195,5 +201,6 @@ impl Washout for Coordinated {
 
     fn set_ground(&mut self, ground: &GroundWeights) {
         self.translational_gain = ground.translational_gain;
+        self.longitudinal_scale_ratio = ground.longitudinal_scale_ratio;
     }
 }

@@ -37,6 +37,9 @@ pub struct GroundWeights {
     /// Gain on the translational channel's input: 1 in flight, 0 on the ground with the
     /// translations off, faired between.
     pub translational_gain: f64,
+    /// Factor on the washout's own scale on `f_x`: 1 in flight; on the ground the ground scale of
+    /// this sample's `f_x` sign over the washout's own, faired or set at once.
+    pub longitudinal_scale_ratio: f64,
     /// Weight of a faired parameter's ground value, 0 (flight) to 1 (ground).
     pub faired: f64,
     /// Weight of an instantly set parameter's ground value: 0 or 1.
@@ -47,6 +50,7 @@ impl GroundWeights {
     /// In flight, or without a ground regime.
     pub const FLIGHT: GroundWeights = GroundWeights {
         translational_gain: 1.0,
+        longitudinal_scale_ratio: 1.0,
         faired: 0.0,
         instant: 0.0,
     };
