@@ -125,6 +125,39 @@ async fn two_sessions_with_different_configs_do_not_interfere() {
     }
 }
 
+/// A landing through the adaptive washout's ground regime (touchdown, bounce, braking on the
+/// ground) streamed live is answered bit for bit as its offline replay: the regime reads only the
+/// states, so live and replayed sessions switch at the same sample.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_landing_through_the_ground_regime_live_equals_its_replay() {
+    let server = TestServer::start("grpc-ground").await;
+    let input = maneuver("b737_landing.csv");
+    let states = read_maneuver::read(&input).expect("reads");
+    assert!(states.iter().any(|s| s.on_ground) && states.iter().any(|s| !s.on_ground));
+    let (cueing, platform) = ("adaptive-langley-ground", "langley-vms");
+    let mut client = server.connection("grpc").await;
+    let opened = client
+        .open(open_request(cueing, platform))
+        .await
+        .expect("opens");
+    let streamed = stream_all(&mut client, &opened.session_id, states).await;
+    assert!(streamed.end.is_ok(), "{:?}", streamed.end);
+    let (live, replayed) = (
+        csv_of(&streamed.answers),
+        replay_csv(&input, cueing, platform),
+    );
+    if live != replayed {
+        let live = String::from_utf8_lossy(&live);
+        let replayed = String::from_utf8_lossy(&replayed);
+        let first = live
+            .lines()
+            .zip(replayed.lines())
+            .enumerate()
+            .find(|(_, (a, b))| a != b);
+        panic!("live ≠ replay, first at {first:?}");
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
     let server = TestServer::start("grpc-watchdog").await;
