@@ -1,4 +1,9 @@
 //! Conversions between the wire types (`motion.v1`) and the engine's, in one place.
+//!
+//! Every number crosses as the wire carries it: protobuf leaves a zero field out, so a −0 arrives
+//! as +0. Both directions turn −0 into +0 here, so a state read from a file (a CSV replay) reaches
+//! the engine as the same state sent over the network would, and a command compared in memory is
+//! the one a client decodes: a live session and its replay agree bit for bit.
 
 use motion_cueing::{Command, RejectReason, VehicleSample};
 use motion_proto::v1 as pb;
@@ -10,18 +15,26 @@ use crate::session_core::{Phase, PhasedCommand};
 pub fn sample_from_wire(state: &pb::VehicleState) -> Result<VehicleSample, RejectReason> {
     let vector = |v: &Option<pb::Vector3>, field: &'static str| {
         v.as_ref()
-            .map(|v| [v.x, v.y, v.z].into())
+            .map(|v| [as_sent(v.x), as_sent(v.y), as_sent(v.z)].into())
             .ok_or(RejectReason::Missing { field })
     };
     Ok(VehicleSample {
-        time_s: state.time_s,
+        time_s: as_sent(state.time_s),
         specific_force: vector(&state.specific_force, "specific_force")?,
         angular_velocity: vector(&state.angular_velocity, "angular_velocity")?,
-        attitude: state.attitude.as_ref().map(|a| [a.roll, a.pitch, a.yaw]),
+        attitude: state
+            .attitude
+            .as_ref()
+            .map(|a| [as_sent(a.roll), as_sent(a.pitch), as_sent(a.yaw)]),
         on_ground: state.on_ground,
-        ground_speed_m_s: state.ground_speed,
-        task_error: state.task_error,
+        ground_speed_m_s: as_sent(state.ground_speed),
+        task_error: state.task_error.map(as_sent),
     })
+}
+
+/// `v` as the wire carries it: −0 is +0 (`x + 0.0` changes nothing else, NaN included).
+fn as_sent(v: f64) -> f64 {
+    v + 0.0
 }
 
 /// The wire form of a phase.
@@ -41,6 +54,7 @@ pub fn dof6_array(d: &pb::Dof6) -> [f64; 6] {
 }
 
 fn dof6(v: &[f64; 6]) -> Option<pb::Dof6> {
+    let v = v.map(as_sent);
     Some(pb::Dof6 {
         x: v[0],
         y: v[1],
@@ -56,27 +70,24 @@ pub fn command_to_wire(seq: u64, phased: &PhasedCommand) -> pb::PlatformCommand 
     let c: &Command = &phased.command;
     let vector = |v: &motion_cueing::nalgebra::Vector3<f64>| {
         Some(pb::Vector3 {
-            x: v.x,
-            y: v.y,
-            z: v.z,
+            x: as_sent(v.x),
+            y: as_sent(v.y),
+            z: as_sent(v.z),
         })
+    };
+    let (actuator_lengths_m, joint_positions) = if c.joints_are_legs {
+        (c.joints.map(as_sent).to_vec(), Vec::new())
+    } else {
+        (Vec::new(), c.joints.map(as_sent).to_vec())
     };
     pb::PlatformCommand {
         seq,
-        time_s: c.time_s,
+        time_s: as_sent(c.time_s),
         pose: dof6(&c.pose),
         velocity: dof6(&c.velocity),
         acceleration: dof6(&c.acceleration),
-        actuator_lengths_m: if c.joints_are_legs {
-            c.joints.to_vec()
-        } else {
-            Vec::new()
-        },
-        joint_positions: if c.joints_are_legs {
-            Vec::new()
-        } else {
-            c.joints.to_vec()
-        },
+        actuator_lengths_m,
+        joint_positions,
         servo_pose: c.servo_pose.as_ref().and_then(dof6),
         simulated_specific_force: vector(&c.cues.specific_force),
         simulated_angular_velocity: vector(&c.cues.angular_velocity),
@@ -101,6 +112,65 @@ mod tests {
                 .to_string()
                 .starts_with(motion_proto::samples::UNREADABLE_PREFIX),
             "{reason}"
+        );
+    }
+
+    /// −0 crosses as the wire carries it, +0, both ways; nothing else changes.
+    #[test]
+    fn negative_zeros_cross_as_positive_zeros() {
+        let state = pb::VehicleState {
+            time_s: 1.0,
+            specific_force: Some(pb::Vector3 {
+                x: -0.0,
+                y: -1.5,
+                z: -9.8,
+            }),
+            angular_velocity: Some(pb::Vector3 {
+                x: -0.0,
+                y: 0.0,
+                z: f64::NAN,
+            }),
+            ..Default::default()
+        };
+        let s = sample_from_wire(&state).expect("complete");
+        assert_eq!(s.specific_force.x.to_bits(), 0.0f64.to_bits());
+        assert_eq!(s.angular_velocity.x.to_bits(), 0.0f64.to_bits());
+        assert_eq!(s.specific_force.y, -1.5);
+        assert!(s.angular_velocity.z.is_nan());
+        let engine = motion_cueing::Engine::new(
+            &motion_cueing::CueingConfig::from_toml(
+                motion_cueing::presets::find(
+                    motion_cueing::presets::PresetKind::Cueing,
+                    "moog-mb-e",
+                )
+                .expect("preset")
+                .toml,
+            )
+            .expect("valid"),
+            &motion_cueing::PlatformConfig::from_toml(
+                motion_cueing::presets::find(
+                    motion_cueing::presets::PresetKind::Platform,
+                    "stewart-utias",
+                )
+                .expect("preset")
+                .toml,
+            )
+            .expect("valid"),
+        )
+        .expect("engine");
+        let mut command = *engine.last_command();
+        command.pose = [-0.0, 0.1, -0.0, -0.2, -0.0, 0.0];
+        let wire = command_to_wire(
+            1,
+            &PhasedCommand {
+                command,
+                phase: Phase::Active,
+            },
+        );
+        let pose = dof6_array(&wire.pose.expect("pose"));
+        assert_eq!(
+            pose.map(f64::to_bits),
+            [0.0, 0.1, 0.0, -0.2, 0.0, 0.0].map(f64::to_bits)
         );
     }
 

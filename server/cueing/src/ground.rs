@@ -228,10 +228,7 @@ impl GroundRegime {
         let gain = self.translational_gain();
         if gain != 1.0 {
             for p in &mut pose[..3] {
-                // `+ 0.0` turns the −0 of a negative position faded to 0 into +0: the wire
-                // (protobuf leaves a zero out) carries no −0, and a live session's commands are
-                // bit for bit its replay's.
-                *p = *p * gain + 0.0;
+                *p *= gain;
             }
         }
         if let Some(r) = &self.roughness {
@@ -466,20 +463,5 @@ mod tests {
                 "throttle at {t}: {y}, expected −{expected}"
             );
         }
-    }
-
-    /// A negative translation faded to nothing is +0, not −0, which the wire could not carry
-    /// (a live session's commands would then differ from its replay's in the sign of a zero).
-    #[test]
-    fn a_translation_faded_out_is_positive_zero() {
-        let mut regime = GroundRegime::new(&config(), 0.5, &platform());
-        regime.start(&sample(0.0, 0.0, true));
-        regime.condition(&sample(0.01, 0.0, true), 0.01);
-        assert_eq!(regime.translational_gain(), 0.0);
-        let pose = regime.finish([-0.3, -1e-300, -0.0, -0.1, 0.0, 0.0]);
-        for p in &pose[..3] {
-            assert_eq!(p.to_bits(), 0.0f64.to_bits(), "{pose:?}");
-        }
-        assert_eq!(pose[3], -0.1);
     }
 }

@@ -285,7 +285,16 @@ pub struct TiltBounds {
 }
 
 impl AdaptiveParameter {
-    fn validate(&self, key: &str) -> Result<(), ConfigError> {
+    /// Checks the parameter; `longest_step_s` is the longest step the input bounds accept, at
+    /// which the explicit restoring step must not overshoot.
+    fn validate(&self, key: &str, longest_step_s: f64) -> Result<(), ConfigError> {
+        check(
+            &format!("{key}.restoring"),
+            None,
+            self.restoring,
+            self.restoring * longest_step_s < 1.0,
+            "must be < 1 / input.max_dt_s",
+        )?;
         for (name, value) in [("gain", self.gain), ("restoring", self.restoring)] {
             check(
                 &format!("{key}.{name}"),
@@ -328,7 +337,7 @@ fn non_negative(key: &str, value: f64) -> Result<(), ConfigError> {
 }
 
 impl CoordinatedChannel {
-    fn validate(&self, key: &str) -> Result<(), ConfigError> {
+    fn validate(&self, key: &str, longest_step_s: f64) -> Result<(), ConfigError> {
         for (name, value) in [
             ("rate_weight", self.rate_weight),
             ("position_penalty", self.position_penalty),
@@ -339,8 +348,9 @@ impl CoordinatedChannel {
         }
         positive(&format!("{key}.damping"), self.damping)?;
         positive(&format!("{key}.stiffness"), self.stiffness)?;
-        self.lambda.validate(&format!("{key}.lambda"))?;
-        self.delta.validate(&format!("{key}.delta"))
+        self.lambda
+            .validate(&format!("{key}.lambda"), longest_step_s)?;
+        self.delta.validate(&format!("{key}.delta"), longest_step_s)
     }
 }
 
@@ -360,19 +370,19 @@ impl AdaptiveConfig {
             |v| v >= 0.0,
             "must be >= 0",
         )?;
-        self.longitudinal.validate("longitudinal")?;
-        self.lateral.validate("lateral")?;
+        let longest = self.input.max_dt_s;
+        self.longitudinal.validate("longitudinal", longest)?;
+        self.lateral.validate("lateral", longest)?;
         let v = &self.vertical;
         non_negative("vertical.position_penalty", v.position_penalty)?;
         non_negative("vertical.velocity_penalty", v.velocity_penalty)?;
         positive("vertical.damping", v.damping)?;
         positive("vertical.stiffness", v.stiffness)?;
-        v.eta.validate("vertical.eta")?;
+        v.eta.validate("vertical.eta", longest)?;
         non_negative("yaw.position_penalty", self.yaw.position_penalty)?;
         positive("yaw.washout_rad_s", self.yaw.washout_rad_s)?;
-        // The explicit first-order steps (the yaw washout, the tilt's return `γ·g`) must decay
-        // without overshoot at the longest step the input bounds accept.
-        let longest = self.input.max_dt_s;
+        // The explicit first-order steps (the yaw washout, the first-order tilt's return `γ·g`)
+        // must decay without overshoot at the longest step the input bounds accept.
         check(
             "yaw.washout_rad_s",
             None,
@@ -380,10 +390,17 @@ impl AdaptiveConfig {
             self.yaw.washout_rad_s * longest < 1.0,
             "must be < 1 / input.max_dt_s",
         )?;
+        let first_order = matches!(
+            self.tilt_law,
+            TiltLaw::FirstOrderTilt | TiltLaw::RateGainAndFirstOrderTilt
+        );
         for (key, channel) in [
             ("longitudinal.coordination", &self.longitudinal),
             ("lateral.coordination", &self.lateral),
-        ] {
+        ]
+        .into_iter()
+        .filter(|_| first_order)
+        {
             check(
                 key,
                 None,
@@ -392,7 +409,7 @@ impl AdaptiveConfig {
                 "must be < 1 / (g · input.max_dt_s)",
             )?;
         }
-        self.yaw.eta.validate("yaw.eta")?;
+        self.yaw.eta.validate("yaw.eta", longest)?;
         positive(
             "tilt.max_coordination_deg_s",
             self.tilt.max_coordination_deg_s,
@@ -559,5 +576,52 @@ mod tests {
             text()
         );
         assert!(ground_parameters_error(&without_regime).contains("needs a [ground] section"));
+    }
+
+    /// The explicit steps that would overshoot at the longest accepted step (100 ms by
+    /// default) are refused by key, value and bound.
+    #[test]
+    fn steps_that_would_overshoot_are_refused() {
+        for (from, to, key) in [
+            (
+                "washout_rad_s = 0.1 ",
+                "washout_rad_s = 10.0 ",
+                "yaw.washout_rad_s",
+            ),
+            (
+                "coordination = 0.164",
+                "coordination = 1.1",
+                "longitudinal.coordination",
+            ),
+            (
+                "restoring = 0.5 ",
+                "restoring = 12.0 ",
+                "longitudinal.delta.restoring",
+            ),
+        ] {
+            let bad = text().replace(from, to);
+            match CueingConfig::from_toml(&bad) {
+                Err(ConfigError::OutOfRange { key: named, .. }) => assert_eq!(named, key),
+                other => panic!("{key}: {other:?}"),
+            }
+        }
+        // The force-gain law has no first-order return: its γ is not bound by the step.
+        let force_gain = text()
+            .replace(
+                "tilt_law = \"rate-gain-and-first-order-tilt\"",
+                "tilt_law = \"force-gain\"",
+            )
+            .replace("coordination = 0.164", "coordination = 1.1");
+        assert!(CueingConfig::from_toml(&force_gain).is_ok());
+    }
+
+    /// Two entries naming the same parameter, however written, are refused.
+    #[test]
+    fn a_ground_parameter_named_twice_in_two_spellings_is_refused() {
+        let twice = format!(
+            "{}\n[[ground_parameters]]\nkey = \"input_conditioning.breakpoint[00]\"\nvalue = 3.0\nchange = \"faired\"\n",
+            ground_text()
+        );
+        assert!(ground_parameters_error(&twice).contains("given twice"));
     }
 }

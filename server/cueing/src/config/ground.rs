@@ -75,7 +75,8 @@ pub struct LongitudinalScale {
 
 /// `[ground.roughness]`: `RR = amplitude · sin φ`, `φ̇ = base + per_knot · V_g` (V_g the ground
 /// speed in knots, held to `max_ground_speed_kt`), added to every actuator, faired in and out
-/// with the regime. Every key has the paper's value as its default.
+/// with the regime. Every key has a default: the paper's value, or this project's where the
+/// paper gives none (`base_rad_s`, `max_ground_speed_kt`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Roughness {
@@ -288,5 +289,32 @@ mod tests {
         let text = format!("{spherical}\n[ground]\ntranslations = false\n");
         let err = CueingConfig::from_toml(&text).expect_err("no [ground] here");
         assert!(err.to_string().contains("ground"), "{err}");
+    }
+
+    /// An empty `[ground.roughness]` is the paper's roughness (and this project's two values);
+    /// an undamped brake filter is refused.
+    #[test]
+    fn roughness_defaults_and_an_undamped_brake_filter() {
+        let text = format!(
+            "{}\n[ground.brake_filter]\nomega_rad_s = 4.0\nzeta = 0.0\n",
+            ground_text()
+        );
+        let err = CueingConfig::from_toml(&text).expect_err("undamped");
+        assert_eq!(
+            err.to_string(),
+            "ground.brake_filter.zeta = 0 is out of range: must be > 0 (0 would ring for ever)"
+        );
+        // The preset's roughness table is its last.
+        let start = ground_text().find("[ground.roughness]").expect("roughness");
+        assert!(!ground_text()[start + 1..].contains("\n["));
+        let empty = format!("{}[ground.roughness]\n", &ground_text()[..start]);
+        let config = CueingConfig::from_toml(&empty).expect("valid");
+        let roughness = config.ground().expect("ground").0.roughness.clone();
+        assert_eq!(roughness, Some(crate::config::Roughness::default()));
+        assert_eq!(
+            crate::config::Roughness::default().amplitude_m,
+            0.00057,
+            "the paper's amplitude"
+        );
     }
 }

@@ -527,8 +527,9 @@ mod tests {
 
     /// A channel with its parameters frozen at `lambda`, `delta`, run over a force and rate
     /// input with the coordination `bounds`, returning its last translation and angle, the
-    /// channel, and how many steps the bounds held the coordination.
-    fn frozen_run(lambda: f64, delta: f64, bounds: &Bounds) -> (f64, f64, Coordinated, u32) {
+    /// channel, and how many steps the rate bound and the acceleration bound held the
+    /// coordination.
+    fn frozen_run(lambda: f64, delta: f64, bounds: &Bounds) -> (f64, f64, Coordinated, [u32; 2]) {
         let config = preset();
         let mut channel = Coordinated::new(&config.longitudinal, 1.0);
         for p in [&mut channel.lambda, &mut channel.delta] {
@@ -540,53 +541,78 @@ mod tests {
         channel.lambda.value = lambda;
         channel.delta.value = delta;
         let mut x = 0.0;
-        let mut held = 0;
+        let mut held = [0; 2];
         for k in 0..1000u32 {
             let t = f64::from(k) * 0.005;
+            let before = channel.coordination_rad_s;
             x = channel.step(0.05 * t.sin(), 0.01 * (2.0 * t).cos(), 1.0, bounds, 0.005);
-            held += u32::from(channel.coordination_rad_s.abs() == bounds.max_coordination_rad_s);
+            let c = channel.coordination_rad_s;
+            if c.abs() == bounds.max_coordination_rad_s {
+                held[0] += 1;
+            } else if (c - before).abs()
+                >= bounds.max_coordination_acceleration_rad_s2 * 0.005 * (1.0 - 1e-12)
+            {
+                held[1] += 1;
+            }
         }
         (x, channel.angle_rad, channel, held)
     }
 
     /// The gradient rests on sensitivity states: each is the derivative it stands for, to the
-    /// finite difference's own error (h = 1e-6: 1e-6 relative), with the coordination free and
-    /// with it held by its rate and acceleration bounds for much of the run.
+    /// finite difference's own error (h = 1e-6: 1e-6 relative), for every tilt law, with the
+    /// coordination free, held by its rate bound and held by its acceleration bound for much of
+    /// the run.
     #[test]
     fn the_sensitivities_are_the_derivatives_of_the_motion() {
-        let free = Bounds {
-            law: TiltLaw::RateGainAndFirstOrderTilt,
-            max_coordination_rad_s: 1.0,
-            max_coordination_acceleration_rad_s2: 100.0,
-        };
-        let held = Bounds {
-            max_coordination_rad_s: 0.002,
-            max_coordination_acceleration_rad_s2: 0.01,
-            ..free
-        };
-        for (bounds, binds) in [(free, false), (held, true)] {
-            let (lambda, delta, h) = (0.8, 0.5, 1e-6);
-            let (x, angle, channel, steps_held) = frozen_run(lambda, delta, &bounds);
-            assert_eq!(steps_held > 100, binds, "{steps_held} steps held");
-            let (x_delta, _, _, _) = frozen_run(lambda, delta + h, &bounds);
-            let (_, angle_lambda, _, _) = frozen_run(lambda + h, delta, &bounds);
-            let d_x_d_delta = (x_delta - x) / h;
-            let sigma = channel
-                .translation
-                .sensitivity
-                .output(0.0)
-                .high_pass_double_integral;
-            assert!(
-                (sigma - d_x_d_delta).abs() <= 1e-6 * d_x_d_delta.abs(),
-                "{sigma} vs {d_x_d_delta}"
-            );
-            let d_angle_d_lambda = (angle_lambda - angle) / h;
-            assert!(
-                (channel.angle_sensitivity - d_angle_d_lambda).abs()
-                    <= 1e-6 * d_angle_d_lambda.abs(),
-                "held {binds}: {} vs {d_angle_d_lambda}",
-                channel.angle_sensitivity
-            );
+        for law in [
+            TiltLaw::ForceGain,
+            TiltLaw::FirstOrderTilt,
+            TiltLaw::RateAndForceGain,
+            TiltLaw::RateGainAndFirstOrderTilt,
+        ] {
+            let free = Bounds {
+                law,
+                max_coordination_rad_s: 1.0,
+                max_coordination_acceleration_rad_s2: 100.0,
+            };
+            let rate_held = Bounds {
+                max_coordination_rad_s: 0.002,
+                ..free
+            };
+            let acceleration_held = Bounds {
+                max_coordination_acceleration_rad_s2: 0.002,
+                ..free
+            };
+            for (bounds, which) in [
+                (free, None),
+                (rate_held, Some(0)),
+                (acceleration_held, Some(1)),
+            ] {
+                let (lambda, delta, h) = (0.8, 0.5, 1e-6);
+                let (x, angle, channel, held) = frozen_run(lambda, delta, &bounds);
+                for (i, steps) in held.iter().enumerate() {
+                    assert_eq!(*steps > 100, which == Some(i), "{law:?}: held {held:?}");
+                }
+                let (x_delta, _, _, _) = frozen_run(lambda, delta + h, &bounds);
+                let (_, angle_lambda, _, _) = frozen_run(lambda + h, delta, &bounds);
+                let d_x_d_delta = (x_delta - x) / h;
+                let sigma = channel
+                    .translation
+                    .sensitivity
+                    .output(0.0)
+                    .high_pass_double_integral;
+                assert!(
+                    (sigma - d_x_d_delta).abs() <= 1e-6 * d_x_d_delta.abs(),
+                    "{law:?} {which:?}: {sigma} vs {d_x_d_delta}"
+                );
+                let d_angle_d_lambda = (angle_lambda - angle) / h;
+                assert!(
+                    (channel.angle_sensitivity - d_angle_d_lambda).abs()
+                        <= 1e-6 * d_angle_d_lambda.abs().max(1e-9),
+                    "{law:?} {which:?}: {} vs {d_angle_d_lambda}",
+                    channel.angle_sensitivity
+                );
+            }
         }
     }
 

@@ -22,12 +22,12 @@ pub trait Washout: Send {
     /// neutral: `[x, y, z]` in I (m), `[roll, pitch, yaw]` Z-Y-X Euler angles (rad).
     fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> Dof6;
 
-    /// Where a ground regime stands ([`crate::ground`]), from the next step on: the gain on the
-    /// translational channel's input (1 in flight, taken to 0 when the translations are off on
-    /// the ground, so the channel's filters come to rest there and start from rest at lift-off),
-    /// and the weights of the washout's own ground parameters. Only a washout whose
-    /// configuration has a `[ground]` section is told; the default, for the others (the
-    /// spherical washout), ignores it.
+    /// Where a ground regime stands ([`crate::ground`]), for the step about to run: the gain on
+    /// the translational channel's input (1 in flight, taken to 0 when the translations are off
+    /// on the ground, so the channel's filters come to rest there), the factor on the washout's
+    /// own scale on `f_x`, and the weights of the washout's own ground parameters. Only a
+    /// washout whose configuration has a `[ground]` section is told; the default, for the
+    /// others (the spherical washout), ignores it.
     fn set_ground(&mut self, _ground: &GroundWeights) {}
 }
 
