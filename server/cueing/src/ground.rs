@@ -20,8 +20,8 @@
 //!   translational input and its translational output are both faded to 0 over `fair_s`, so the
 //!   translations are 0 from `fair_s` after the switch, and after a ground phase of a few of the
 //!   channel's time constants its filters are at rest when lift-off fades them back in (after a
-//!   shorter one, what is left of them is faded in with the rest). Never at once: a step in position is one no platform can
-//!   follow.
+//!   shorter one, what is left of them is faded in with the rest). Never at once: a step in
+//!   position is one no platform can follow.
 //! - **Longitudinal input scale** (0.5 when the aircraft accelerates, 1.0 when it decelerates,
 //!   "requested by the pilots" for braking): the washout's own scale on `f_x` is multiplied by
 //!   the ground scale over it ([`GroundWeights::longitudinal_scale_ratio`]), so on the ground the
