@@ -153,6 +153,28 @@ async fn two_zenoh_sessions_at_once_each_equal_their_replay() {
     }
 }
 
+/// A landing through the adaptive washout's ground regime over Zenoh is answered bit for bit as
+/// its offline replay, as over gRPC (`tests/grpc.rs`): the states' −0 rates and the faded
+/// translations' zeros cross as the wire carries them.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_landing_through_the_ground_regime_over_zenoh_equals_its_replay() {
+    let server = TestServer::builder("zenoh-ground").zenoh().start().await;
+    let input = maneuver("b737_landing.csv");
+    let states = read_maneuver::read(&input).expect("reads");
+    let (cueing, platform) = ("adaptive-langley-ground", "langley-vms");
+    let mut client = server.connection("zenoh").await;
+    let opened = client
+        .open(open_request(cueing, platform))
+        .await
+        .expect("opens");
+    let streamed = drive_lockstep(&mut client, &opened.session_id, &states).await;
+    assert!(streamed.end.is_ok(), "{:?}", streamed.end);
+    assert!(
+        csv_of(&streamed.answers) == replay_csv(&input, cueing, platform),
+        "live ≠ replay"
+    );
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_watchdog_parks_a_zenoh_session_on_the_servers_clock() {
     let server = TestServer::builder("zenoh-watchdog").zenoh().start().await;
