@@ -115,6 +115,19 @@ mod tests {
         );
     }
 
+    /// The neutral command of the default washout on `platform`, a preset.
+    fn neutral_command(platform: &str) -> Command {
+        use motion_cueing::presets::{PresetKind, find};
+        use motion_cueing::{CueingConfig, Engine, PlatformConfig};
+        let preset = |kind, name| find(kind, name).expect("preset").toml;
+        let engine = Engine::new(
+            &CueingConfig::from_toml(preset(PresetKind::Cueing, "moog-mb-e")).expect("valid"),
+            &PlatformConfig::from_toml(preset(PresetKind::Platform, platform)).expect("valid"),
+        )
+        .expect("engine");
+        *engine.last_command()
+    }
+
     /// −0 crosses as the wire carries it, +0, both ways; nothing else changes.
     #[test]
     fn negative_zeros_cross_as_positive_zeros() {
@@ -137,28 +150,7 @@ mod tests {
         assert_eq!(s.angular_velocity.x.to_bits(), 0.0f64.to_bits());
         assert_eq!(s.specific_force.y, -1.5);
         assert!(s.angular_velocity.z.is_nan());
-        let engine = motion_cueing::Engine::new(
-            &motion_cueing::CueingConfig::from_toml(
-                motion_cueing::presets::find(
-                    motion_cueing::presets::PresetKind::Cueing,
-                    "moog-mb-e",
-                )
-                .expect("preset")
-                .toml,
-            )
-            .expect("valid"),
-            &motion_cueing::PlatformConfig::from_toml(
-                motion_cueing::presets::find(
-                    motion_cueing::presets::PresetKind::Platform,
-                    "stewart-utias",
-                )
-                .expect("preset")
-                .toml,
-            )
-            .expect("valid"),
-        )
-        .expect("engine");
-        let mut command = *engine.last_command();
+        let mut command = neutral_command("stewart-utias");
         command.pose = [-0.0, 0.1, -0.0, -0.2, -0.0, 0.0];
         let wire = command_to_wire(
             1,
@@ -222,19 +214,9 @@ mod tests {
     /// with the other field empty.
     #[test]
     fn joints_go_out_as_legs_or_joint_positions_by_kinematics() {
-        use motion_cueing::presets::{PresetKind, find};
-        use motion_cueing::{CueingConfig, Engine, PlatformConfig};
-        let cueing =
-            CueingConfig::from_toml(find(PresetKind::Cueing, "moog-mb-e").expect("preset").toml)
-                .expect("valid");
         for (platform, legs) in [("stewart-utias", true), ("ames-aamg", false)] {
-            let platform = PlatformConfig::from_toml(
-                find(PresetKind::Platform, platform).expect("preset").toml,
-            )
-            .expect("valid");
-            let engine = Engine::new(&cueing, &platform).expect("engine");
             let phased = PhasedCommand {
-                command: *engine.last_command(),
+                command: neutral_command(platform),
                 phase: Phase::Active,
             };
             let wire = command_to_wire(1, &phased);
