@@ -786,16 +786,9 @@ async fn the_openapi_document_a_server_serves_passes_an_openapi_validator() {
         .http()
         .start()
         .await;
-    let url = format!("http://{}/api/v1/openapi.json", server.http.expect("REST"));
-    let answer = reqwest::get(&url).await.expect("answers");
-    assert_eq!(answer.status(), StatusCode::OK);
-    let text = answer.text().await.expect("a body");
-    let file = server.data_dir().join("openapi.json");
-    std::fs::write(&file, &text).expect("writes");
-    let script =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/validate_openapi.py");
+    let file = served_openapi(&server).await;
     let output = std::process::Command::new("python3")
-        .arg(script)
+        .arg(python_script("validate_openapi.py"))
         .arg(&file)
         .output()
         .expect("runs python3");
@@ -806,6 +799,91 @@ async fn the_openapi_document_a_server_serves_passes_an_openapi_validator() {
         String::from_utf8_lossy(&output.stderr)
     );
     assert_eq!(stdout.trim(), "valid OpenAPI 3.1.0");
+    server.stop().await;
+}
+
+/// The OpenAPI document `server` serves, saved in its data directory.
+async fn served_openapi(server: &TestServer) -> std::path::PathBuf {
+    let url = format!("http://{}/api/v1/openapi.json", server.http.expect("REST"));
+    let answer = reqwest::get(&url).await.expect("answers");
+    assert_eq!(answer.status(), StatusCode::OK);
+    let text = answer.text().await.expect("a body");
+    let file = server.data_dir().join("openapi.json");
+    std::fs::write(&file, &text).expect("writes");
+    file
+}
+
+fn python_script(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/python")
+        .join(name)
+}
+
+/// A client generated from the served document by `openapi-python-client` (what "generated
+/// clients break" meant) reads a real server's answers: health, presets, a recorded session in
+/// the listing, its detail, samples and a comparison, the questionnaires, and a 404 problem.
+/// Its models refuse an answer that lacks a field the document calls required.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_client_generated_from_the_openapi_document_reads_the_servers_answers() {
+    if !common::python_has(
+        "openapi_python_client, httpx, attrs",
+        "openapi-python-client",
+    ) {
+        return;
+    }
+    let server = TestServer::builder("rest-openapi-client")
+        .http()
+        .start()
+        .await;
+    let file = served_openapi(&server).await;
+    let package = server.data_dir().join("generated");
+    let generated = std::process::Command::new("openapi-python-client")
+        .args(["generate", "--meta", "none", "--path"])
+        .arg(&file)
+        .arg("--output-path")
+        .arg(package.join("motion_rest"))
+        .output()
+        .expect("runs openapi-python-client");
+    let warnings = String::from_utf8_lossy(&generated.stdout).to_string()
+        + &String::from_utf8_lossy(&generated.stderr);
+    assert!(generated.status.success(), "generation failed:\n{warnings}");
+    assert!(
+        !warnings.to_lowercase().contains("warning"),
+        "the generator skipped part of the document:\n{warnings}"
+    );
+
+    let id = fly(&server, "P1", true, 400).await;
+    let base = format!("http://{}", server.http.expect("REST"));
+    let http = reqwest::Client::new();
+    let mut ended = false;
+    for _ in 0..500 {
+        let (_, session) = get_json(&http, &format!("{base}/api/v1/sessions/{id}")).await;
+        if session["phase"] == "PARKED" {
+            ended = true;
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    assert!(ended, "session {id} parked");
+
+    let output = std::process::Command::new("python3")
+        .arg(python_script("generated_client.py"))
+        .arg(&package)
+        .arg(&base)
+        .arg(&id)
+        .output()
+        .expect("runs python3");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "the generated client failed:\n{stdout}{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert_eq!(
+        stdout.lines().last(),
+        Some("generated client ok: 9 operations"),
+        "{stdout}"
+    );
     server.stop().await;
 }
 

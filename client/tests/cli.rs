@@ -309,6 +309,55 @@ fn stream_over_zenoh_works_as_over_grpc_with_the_same_summary() {
     );
 }
 
+/// A session the server ends otherwise than the client asked (here: parked `ABORTED` after a run
+/// of states the engine refuses) makes `motion-cli stream` fail with the status, after printing
+/// its summary, over either transport.
+#[test]
+fn a_session_that_did_not_end_as_asked_fails_the_stream_command() {
+    let server = Server::start("cli-not-as-asked");
+    let mut csv = String::from("t,fx,fy,fz,p,q,r\n");
+    for k in 0..60 {
+        let t = f64::from(k) * 0.01;
+        if (20..40).contains(&k) {
+            csv += &format!("{t:.2},NaN,0,-9.80665,0,0,0\n");
+        } else {
+            csv += &format!("{t:.2},0.1,0,-9.80665,0,0,0\n");
+        }
+    }
+    let input = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("cli-refused-{}.csv", std::process::id()));
+    std::fs::write(&input, csv).expect("writes the maneuver");
+    let input_arg = input.to_string_lossy().into_owned();
+    server.wait_for_zenoh();
+    for (transport, code) in [("grpc", "Aborted"), ("zenoh", "Aborted")] {
+        let o = motion_cli(&[
+            "--server",
+            &server.grpc,
+            "--transport",
+            transport,
+            "--zenoh-connect",
+            &server.zenoh,
+            "stream",
+            "--input",
+            &input_arg,
+        ]);
+        assert!(!o.status.success(), "{transport}: {}", stdout(&o));
+        assert!(
+            stderr(&o).contains(&format!(
+                "the session did not end as asked: the stream ended {code}: "
+            )),
+            "{transport}: {}",
+            stderr(&o)
+        );
+        assert!(
+            stdout(&o).starts_with("states sent "),
+            "{transport}: the summary is still printed: {}",
+            stdout(&o)
+        );
+    }
+    let _ = std::fs::remove_file(&input);
+}
+
 #[test]
 fn an_unreachable_zenoh_server_is_named() {
     let o = motion_cli(&[
