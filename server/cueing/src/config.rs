@@ -21,6 +21,7 @@ mod gimbal;
 mod ground;
 mod hexapod;
 mod motion;
+mod mpc;
 mod spherical;
 pub use adaptive::{
     AdaptiveConfig, AdaptiveParameter, ChannelField, CoordinatedChannel, GroundParameter,
@@ -42,6 +43,7 @@ use motion::validate_motion;
 pub use motion::{
     HfEmulatorConfig, LeadCompensationConfig, LimitsConfig, MotionConfig, WashoutLocation,
 };
+pub use mpc::{MAX_HORIZON_SAMPLES, MpcConfig, Prediction, PredictionModel, SolverConfig, Weights};
 pub use spherical::{CabYawWashout, Coordination, SphericalConfig, SphericalTranslational};
 
 /// A configuration that could not be read or is out of bounds.
@@ -218,10 +220,13 @@ pub enum CueingConfig {
     /// Steepest-descent adaptive washout after Parrish et al. (1975) as far as the 1983
     /// ground-handling paper documents it; the tilt law is this project's reconstruction.
     Adaptive(AdaptiveConfig),
+    /// Model-predictive cueing with the vestibular models in the prediction (this project's,
+    /// after the optimal and model-predictive washouts of the literature).
+    Mpc(MpcConfig),
 }
 
 /// The `algorithm` values [`CueingConfig::from_toml`] knows.
-pub const ALGORITHMS: &[&str] = &["classical", "coordinated", "spherical", "adaptive"];
+pub const ALGORITHMS: &[&str] = &["classical", "coordinated", "spherical", "adaptive", "mpc"];
 
 impl CueingConfig {
     /// Parses and validates a cueing TOML document.
@@ -232,6 +237,7 @@ impl CueingConfig {
             "coordinated" => CueingConfig::Coordinated(parse(&rest)?),
             "spherical" => CueingConfig::Spherical(parse(&rest)?),
             "adaptive" => CueingConfig::Adaptive(parse(&rest)?),
+            "mpc" => CueingConfig::Mpc(parse(&rest)?),
             other => return Err(unknown_tag("algorithm", other, ALGORITHMS)),
         };
         config.validate()?;
@@ -250,6 +256,7 @@ impl CueingConfig {
             CueingConfig::Coordinated(c) => c.validate(),
             CueingConfig::Spherical(c) => c.validate(),
             CueingConfig::Adaptive(c) => c.validate(),
+            CueingConfig::Mpc(c) => c.validate(),
         }
     }
 
@@ -260,6 +267,7 @@ impl CueingConfig {
             CueingConfig::Coordinated(c) => &c.input,
             CueingConfig::Spherical(c) => &c.input,
             CueingConfig::Adaptive(c) => &c.input,
+            CueingConfig::Mpc(c) => &c.input,
         }
     }
 
@@ -275,6 +283,7 @@ impl CueingConfig {
                 .ground
                 .as_ref()
                 .map(|g| (g, c.input_conditioning.scale[0])),
+            CueingConfig::Mpc(_) => None,
         }
     }
 
@@ -285,6 +294,7 @@ impl CueingConfig {
             CueingConfig::Coordinated(c) => c.description.as_deref(),
             CueingConfig::Spherical(c) => c.description.as_deref(),
             CueingConfig::Adaptive(c) => c.description.as_deref(),
+            CueingConfig::Mpc(c) => c.description.as_deref(),
         }
     }
 }

@@ -337,7 +337,10 @@ impl Engine {
 
     /// The fidelity report so far.
     pub fn report(&self) -> FidelityReport {
-        self.fidelity.report()
+        FidelityReport {
+            solver: self.washout.solver_stats(),
+            ..self.fidelity.report()
+        }
     }
 
     /// True while a ground regime is in force (`[ground]`, `on_ground` confirmed); false

@@ -35,6 +35,7 @@ use crate::envelope::LimitFlags;
 use crate::input::RejectReason;
 use crate::platform::Limits;
 use crate::vestibular::VestibularModel;
+use crate::washout::mpc::SolverStats;
 
 /// Channel names, in order.
 pub const CHANNELS: [&str; 6] = ["fx", "fy", "fz", "p", "q", "r"];
@@ -341,6 +342,7 @@ impl FidelityAccumulator {
             workspace,
             limits,
             task_error,
+            solver: None,
         }
     }
 }
@@ -380,6 +382,10 @@ pub struct FidelityReport {
     /// Task error statistics, where the simulator sent task errors.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub task_error: Option<TaskErrorStats>,
+    /// How an optimising washout's solver fared (`algorithm = "mpc"`): solves, fallbacks to the
+    /// last plan, iterations.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub solver: Option<SolverStats>,
 }
 
 /// One refusal reason and its count.

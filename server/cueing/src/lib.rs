@@ -9,7 +9,7 @@
 //! The pipeline and where each stage lives:
 //! [`input`] validation → [`ground`] regime (when configured) → [`condition`] scaling and soft
 //! limits → [`washout`] (classical: [`washout::classical`], built from [`filter`]s; coordinated,
-//! spherical, adaptive) → [`envelope`] (per-DOF limits, braking
+//! spherical, adaptive; model-predictive, [`washout::mpc`], solved by [`qp`]) → [`envelope`] (per-DOF limits, braking
 //! boundary, actuator stroke) → [`platform`] kinematics → [`cues`] → [`fidelity`] (with the
 //! [`vestibular`] models for perceived cues). [`engine`]
 //! strings them together; [`config`] and [`presets`] describe them in TOML; [`report_table`]
@@ -30,6 +30,7 @@ pub mod input;
 pub mod placement;
 pub mod platform;
 pub mod presets;
+pub mod qp;
 pub mod report_table;
 pub mod vestibular;
 pub mod washout;

@@ -71,6 +71,11 @@ const PRESETS: &[Preset] = &[
     },
     Preset {
         kind: PresetKind::Cueing,
+        name: "mpc-perceived",
+        toml: include_str!("../presets/cueing/mpc-perceived.toml"),
+    },
+    Preset {
+        kind: PresetKind::Cueing,
         name: "classical-langley",
         toml: include_str!("../presets/cueing/classical-langley.toml"),
     },

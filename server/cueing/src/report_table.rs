@@ -21,6 +21,17 @@ pub fn render(r: &FidelityReport) -> String {
         r.duration_s
     );
     let _ = writeln!(s, "PI1 {:.4}  PI2 {:.4}", r.pi1, r.pi2);
+    if let Some(solver) = &r.solver {
+        let _ = writeln!(
+            s,
+            "plans {}  fell back {} ({} out of iterations)  iterations mean {:.1} max {}",
+            solver.solves,
+            solver.fallbacks,
+            solver.out_of_iterations,
+            solver.total_iterations as f64 / solver.solves.max(1) as f64,
+            solver.max_iterations
+        );
+    }
     let _ = writeln!(
         s,
         "{:<8}{:>12}{:>12}{:>12}{:>14}{:>16}{:>16}",
@@ -72,7 +83,8 @@ pub fn render(r: &FidelityReport) -> String {
 }
 
 /// Renders several reports side by side, one column per configuration (`motion-server
-/// compare`): PI1 and PI2, limited samples and their fraction, RMS error and time above threshold
+/// compare`): PI1 and PI2, limited samples and their fraction, the plans that fell back (a
+/// model-predictive washout's), RMS error and time above threshold
 /// per channel (raw and perceived through the vestibular models), workspace use per DOF, and per
 /// limited coordinate the fraction of rows limited and the peak use of each of its limits.
 pub fn compare(names: &[String], reports: &[FidelityReport]) -> String {
@@ -109,6 +121,15 @@ pub fn compare(names: &[String], reports: &[FidelityReport]) -> String {
             .map(|r| format!("{:.1}", 100.0 * r.limited_fraction))
             .collect(),
     );
+    if reports.iter().any(|r| r.solver.is_some()) {
+        row(
+            "plans fallen back",
+            reports
+                .iter()
+                .map(|r| r.solver.map_or("-".into(), |v| v.fallbacks.to_string()))
+                .collect(),
+        );
+    }
     let channels = reports.first().map_or(0, |r| r.channels.len());
     for k in 0..channels {
         let name = &reports[0].channels[k].channel;

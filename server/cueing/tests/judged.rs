@@ -40,6 +40,18 @@ const PAIRS: &[(&str, &[&str])] = &[
         "adaptive-langley-ground",
         &["langley-vms", "stewart-utias", "hpr-utias"],
     ),
+    // Each kind of platform once (the plan costs more to fly than a filter).
+    (
+        "mpc-perceived",
+        &[
+            "stewart-utias+lead",
+            "moog-mb-e-6dof-24",
+            "sph-utias+hf",
+            "langley-vms",
+            "ames-aamg",
+            "desdemona",
+        ],
+    ),
 ];
 
 const HEXAPODS_AND_SERIAL: &[&str] = &[

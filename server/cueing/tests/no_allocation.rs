@@ -50,6 +50,7 @@ fn steps_allocate_nothing() {
             ("classical-langley-ground", "langley-vms"),
             ("adaptive-langley", "langley-vms"),
             ("adaptive-langley-ground", "langley-vms"),
+            ("mpc-perceived", "stewart-utias"),
         ]);
     for (cueing, platform) in runs {
         let mut engine = Engine::new(

@@ -8,6 +8,7 @@
 pub mod adaptive;
 pub mod classical;
 pub mod coordinated;
+pub mod mpc;
 pub mod spherical;
 
 use crate::config::{ConfigError, CueingConfig};
@@ -29,6 +30,12 @@ pub trait Washout: Send {
     /// washout whose configuration has a `[ground]` section is told; the default, for the
     /// others (the spherical washout), ignores it.
     fn set_ground(&mut self, _ground: &GroundWeights) {}
+
+    /// How an optimising washout's solver fared so far (the model-predictive washout); `None`
+    /// for the filter washouts.
+    fn solver_stats(&self) -> Option<mpc::SolverStats> {
+        None
+    }
 }
 
 /// Where a ground regime stands, for the washout it wraps.
@@ -67,6 +74,14 @@ pub fn from_config(
         CueingConfig::Classical(c) => Box::new(classical::Classical::new(c)),
         CueingConfig::Coordinated(c) => Box::new(coordinated::Coordinated::new(c)),
         CueingConfig::Adaptive(c) => Box::new(adaptive::Adaptive::new(c)),
+        CueingConfig::Mpc(c) => {
+            Box::new(
+                mpc::Mpc::new(c, platform).map_err(|e| ConfigError::Inconsistent {
+                    key: "solver".into(),
+                    message: format!("the plan's quadratic program cannot be built: {e}"),
+                })?,
+            )
+        }
         CueingConfig::Spherical(c) => {
             let Kinematics::Centrifuge(centrifuge) = &platform.kinematics else {
                 return Err(ConfigError::Inconsistent {
