@@ -41,7 +41,9 @@
 //! **Between solves** the plan's first input is held; the engine's steps, whatever their
 //! length, are cut at the solver samples, so the plan is solved at exact multiples of T of the
 //! washout's own time and what the platform does between two of them is what the plan
-//! predicted. The vestibular error states follow the simulated and the vehicle's cues at every
+//! predicted. The four channels solve a quarter of T apart (the longitudinal channel at the
+//! start, the lateral T/4 later, …; each is at rest until its first plan), so a session step
+//! carries at most one channel's solve, not four. The vestibular error states follow the simulated and the vehicle's cues at every
 //! engine step.
 //!
 //! **Safety.** A plan is used only if the solver converged and the plan, checked afresh, keeps
@@ -243,6 +245,8 @@ struct Channel {
     canal: Option<CanalError>,
     /// The input held now: `[translation, rotation]` acceleration.
     held: [f64; 2],
+    /// Washout time until this channel's next solve, s.
+    until_solve_s: f64,
     /// The last plan that passed, `inputs` per sample, and the samples since it was made.
     plan: DVector<f64>,
     plan_age: usize,
@@ -271,6 +275,8 @@ struct ChannelSpec<'a> {
     layout: Layout,
     config: &'a MpcConfig,
     limits: &'a Limits,
+    /// Its place among the channels: it first solves `phase/4` of a sample time after the start.
+    phase: usize,
 }
 
 impl Channel {
@@ -279,6 +285,7 @@ impl Channel {
             layout,
             config,
             limits,
+            phase,
         } = *spec;
         let at = Indices::of(&layout);
         let t = config.sample_time_s;
@@ -420,6 +427,7 @@ impl Channel {
             otolith: layout.force_axis.map(|_| OtolithError::new()),
             canal: layout.rate_axis.map(|_| CanalError::new(p1)),
             held: [0.0; 2],
+            until_solve_s: t * phase as f64 / CHANNELS.len() as f64,
             plan: DVector::zeros(n),
             plan_age: n_samples,
             samples: n_samples,
@@ -453,6 +461,31 @@ impl Channel {
             d[next] = sample.angular_velocity[axis];
         }
         d
+    }
+
+    /// Advances by `dt_s`, cut at this channel's solver samples: every plan starts at its own
+    /// multiple of `sample_time_s` of the washout's time and is followed for exactly that long.
+    fn step(
+        &mut self,
+        sample: &VehicleSample,
+        dt_s: f64,
+        sample_time_s: f64,
+        stats: &mut SolverStats,
+    ) {
+        let mut remaining = dt_s;
+        loop {
+            if self.until_solve_s <= 1e-12 * sample_time_s {
+                self.plan(sample, stats);
+                self.until_solve_s = sample_time_s;
+            }
+            let h = self.until_solve_s.min(remaining);
+            self.advance(sample, h);
+            self.until_solve_s -= h;
+            remaining -= h;
+            if remaining <= 1e-12 * dt_s {
+                break;
+            }
+        }
     }
 
     /// Solves a new plan from the state now and holds its first input. Allocates nothing.
@@ -667,8 +700,6 @@ fn discretise(
 pub struct Mpc {
     channels: Vec<Channel>,
     sample_time_s: f64,
-    /// Washout time until the next solve, s; `None` before the first.
-    until_solve_s: Option<f64>,
     stats: SolverStats,
 }
 
@@ -719,18 +750,19 @@ impl Mpc {
         }
         let channels = CHANNELS
             .iter()
-            .map(|&layout| {
+            .enumerate()
+            .map(|(phase, &layout)| {
                 Channel::new(&ChannelSpec {
                     layout,
                     config,
                     limits: &limits,
+                    phase,
                 })
             })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Self {
             channels,
             sample_time_s: config.sample_time_s,
-            until_solve_s: None,
             stats: SolverStats::default(),
         })
     }
@@ -743,31 +775,9 @@ impl Mpc {
 
 impl Washout for Mpc {
     fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> Dof6 {
-        let mut remaining = dt_s;
-        // Cut the step at the solver samples, so every plan starts at a multiple of T of the
-        // washout's time and is followed for exactly T.
-        loop {
-            let until = match self.until_solve_s {
-                Some(until) if until > 1e-12 * self.sample_time_s => until,
-                _ => {
-                    for channel in &mut self.channels {
-                        channel.plan(sample, &mut self.stats);
-                    }
-                    self.sample_time_s
-                }
-            };
-            let h = until.min(remaining);
-            for channel in &mut self.channels {
-                channel.advance(sample, h);
-            }
-            self.until_solve_s = Some(until - h);
-            remaining -= h;
-            if remaining <= 1e-12 * dt_s {
-                break;
-            }
-        }
         let mut pose = [0.0; 6];
-        for channel in &self.channels {
+        for channel in &mut self.channels {
+            channel.step(sample, dt_s, self.sample_time_s, &mut self.stats);
             channel.write_pose(&mut pose);
         }
         pose
