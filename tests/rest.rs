@@ -570,6 +570,8 @@ async fn the_openapi_document_lists_every_route_and_each_one_is_served() {
         "GET /api/v1/sessions/{id}/samples",
         "POST /api/v1/sessions/{id}/compare",
         "POST /api/v1/sessions/{id}/replay",
+        "POST /api/v1/tuning",
+        "GET /api/v1/tuning/{id}",
     ]
     .into_iter()
     .map(str::to_owned)
@@ -722,7 +724,7 @@ async fn every_ref_of_the_openapi_document_resolves_and_its_operation_ids_are_un
                 .push(format!("{} {path}", method.to_uppercase()));
         }
     }
-    assert_eq!(operations, 37, "every route is an operation");
+    assert_eq!(operations, 39, "every route is an operation");
     let twice: Vec<_> = ids.iter().filter(|(_, ops)| ops.len() > 1).collect();
     assert!(
         twice.is_empty(),
@@ -1414,5 +1416,98 @@ async fn health_reflects_storage_that_cannot_take_sessions_and_its_recovery() {
     );
     let opened = common::open_default(&mut client).await;
     client.close(&opened.session_id).await.expect("closes");
+    server.stop().await;
+}
+
+/// A tuning job over REST: started on one ended session, held out on another, followed to its
+/// end; the tuned TOML it gives validates, and the comparison covers the held-out session.
+/// Unknown sessions, bad parameters and unknown jobs get their problems.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_tuning_job_runs_on_ended_sessions_and_gives_a_valid_configuration() {
+    let server = TestServer::builder("rest-tuning").http().start().await;
+    let base = format!("http://{}/api/v1", server.http.expect("REST"));
+    let http = reqwest::Client::new();
+    let tuned_on = fly(&server, "P1", true, 600).await;
+    let held_out = fly(&server, "P2", true, 600).await;
+    for id in [&tuned_on, &held_out] {
+        let mut ended = false;
+        for _ in 0..500 {
+            let (_, s) = get_json(&http, &format!("{base}/sessions/{id}")).await;
+            if !s["ended_at"].is_null() {
+                ended = true;
+                break;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+        }
+        assert!(ended, "session {id} ended");
+    }
+    let post = |body: Value| {
+        let http = http.clone();
+        let url = format!("{base}/tuning");
+        async move {
+            let answer = http.post(url).json(&body).send().await.expect("answers");
+            let status = answer.status();
+            (status, answer.json::<Value>().await.expect("JSON"))
+        }
+    };
+    let (status, problem) =
+        post(json!({"cueing": {"preset": "moog-mb-e"}, "sessions": ["nope"]})).await;
+    assert_eq!(status, StatusCode::NOT_FOUND, "{problem}");
+    let (status, problem) = post(json!({
+        "cueing": {"preset": "moog-mb-e"}, "sessions": [tuned_on], "parameters": ["scale"]
+    }))
+    .await;
+    assert_eq!(status, StatusCode::BAD_REQUEST, "{problem}");
+    assert!(
+        problem["detail"]
+            .as_str()
+            .is_some_and(|d| d.starts_with("parameters[0]: parameter `scale`")),
+        "{problem}"
+    );
+    let (status, started) = post(json!({
+        "cueing": {"preset": "classical-third-order"},
+        "platform": {"preset": "stewart-utias"},
+        "sessions": [tuned_on],
+        "held_out": [held_out],
+        "parameters": ["translational.scale[0]=0.1..1", "rotational.scale[1]=0.1..1"],
+        "evaluations": 8,
+        "seed": 5,
+        "max_limited_share": 0.05
+    }))
+    .await;
+    assert_eq!(status, StatusCode::ACCEPTED, "{started}");
+    let location = started["location"].as_str().expect("a location").to_owned();
+    let mut job = Value::Null;
+    for _ in 0..600 {
+        let (status, j) = get_json(
+            &http,
+            &format!("http://{}{location}", server.http.expect("REST")),
+        )
+        .await;
+        assert_eq!(status, StatusCode::OK, "{j}");
+        job = j;
+        if job["status"] != "running" {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+    assert_eq!(job["status"], "done", "{job}");
+    assert_eq!(job["evaluations_total"], 8);
+    assert_eq!(job["evaluations_done"], 8);
+    let toml = job["cueing_toml"].as_str().expect("the tuned TOML");
+    motion_cueing::CueingConfig::from_toml(toml).expect("the tuned TOML validates");
+    assert!(toml.starts_with("# Tuned by `motion-server tune` from classical-third-order (seed 5"));
+    assert_eq!(
+        job["report"]["held_out"]["tuned"]["per_maneuver"][0]["maneuver"],
+        held_out.as_str()
+    );
+    assert!(
+        job["report"]["tuned"]["largest_limited_fraction"]
+            .as_f64()
+            .expect("a number")
+            <= 0.05
+    );
+    let (status, _) = get_json(&http, &format!("{base}/tuning/no-such-job")).await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
     server.stop().await;
 }

@@ -40,5 +40,6 @@ pub mod settings;
 pub mod shape;
 pub mod text;
 pub mod tls;
+pub mod tuning;
 pub mod wire;
 pub mod zenoh;

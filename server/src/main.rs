@@ -81,6 +81,8 @@ enum Command {
     Replay(cli::replay::ReplayArgs),
     /// Replay one recording through several washouts and compare their fidelity side by side.
     Compare(cli::compare::CompareArgs),
+    /// Search a washout's parameters on recorded or CSV maneuvers and write the tuned TOML.
+    Tune(cli::tune::TuneArgs),
     /// Print a shell completion script, e.g. `motion-server completions bash >
     /// ~/.local/share/bash-completion/completions/motion-server`.
     Completions {
@@ -150,6 +152,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Presets { action }) => cli::presets::run(action),
         Some(Command::Replay(args)) => cli::replay::run(&args),
         Some(Command::Compare(args)) => cli::compare::run(&args),
+        Some(Command::Tune(args)) => cli::tune::run(&args),
         Some(Command::Completions { shell }) => {
             use clap::CommandFactory as _;
             let mut command = Cli::command();

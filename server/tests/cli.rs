@@ -72,6 +72,69 @@ fn a_shown_preset_can_be_edited_and_passed_back() {
     }
 }
 
+/// `tune` on two bundled maneuvers, one held out: it writes a configuration `replay` takes and
+/// a JSON comparison, and prints the table; a bad parameter is named.
+#[test]
+fn tune_writes_a_configuration_replay_takes_and_compares_it_on_held_out_maneuvers() {
+    let dir = TempDir::new("tune");
+    let (out, report) = (dir.path("tuned.toml"), dir.path("tuning.json"));
+    let o = motion_server(&[
+        "tune",
+        "--cueing",
+        "moog-mb-e",
+        "--input",
+        &maneuver("b747_throttle_impulse.csv"),
+        "--held-out",
+        &maneuver("b747_turbulence.csv"),
+        "--parameter",
+        "translational.scale[0]=0.2..1",
+        "--evaluations",
+        "6",
+        "--out",
+        &out,
+        "--report",
+        &report,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let printed = stdout(&o);
+    assert!(printed.starts_with("translational.scale[0]"), "{printed}");
+    assert!(
+        printed.contains("held out: b747_turbulence.csv"),
+        "{printed}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).expect("report")).expect("JSON");
+    assert_eq!(json["evaluations"], 6);
+    assert_eq!(json["parameters"][0]["key"], "translational.scale[0]");
+    let replayed = motion_server(&[
+        "replay",
+        "--input",
+        &maneuver("b747_turbulence.csv"),
+        "--cueing",
+        &out,
+        "--out",
+        &dir.path("commands.csv"),
+    ]);
+    assert!(replayed.status.success(), "{}", stderr(&replayed));
+    let o = motion_server(&[
+        "tune",
+        "--cueing",
+        "moog-mb-e",
+        "--input",
+        &maneuver("b747_throttle_impulse.csv"),
+        "--parameter",
+        "translational.scale[0]",
+        "--out",
+        &out,
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("parameter `translational.scale[0]`: expected KEY=LO..HI"),
+        "{}",
+        stderr(&o)
+    );
+}
+
 #[test]
 fn replay_writes_commands_and_the_report() {
     let dir = TempDir::new("replay");
@@ -314,7 +377,7 @@ fn completions_and_the_manual_page_cover_every_command() {
         let o = motion_server(&["completions", shell]);
         assert!(o.status.success(), "{shell}: {}", stderr(&o));
         let script = stdout(&o);
-        for word in ["serve", "presets", "replay", "compare", "grpc-addr"] {
+        for word in ["serve", "presets", "replay", "compare", "tune", "grpc-addr"] {
             assert!(script.contains(word), "{shell} completes `{word}`");
         }
     }
@@ -322,7 +385,14 @@ fn completions_and_the_manual_page_cover_every_command() {
     assert!(o.status.success(), "{}", stderr(&o));
     let page = stdout(&o);
     assert!(page.contains(".TH motion-server 1"), "{page}");
-    for word in ["serve", "presets", "replay", "compare", "grpc\\-addr"] {
+    for word in [
+        "serve",
+        "presets",
+        "replay",
+        "compare",
+        "tune",
+        "grpc\\-addr",
+    ] {
         assert!(page.contains(word), "the page names `{word}`");
     }
 }

@@ -4,3 +4,4 @@ pub mod compare;
 pub mod presets;
 pub mod replay;
 pub mod serve;
+pub mod tune;

@@ -13,6 +13,7 @@ pub mod presets;
 pub mod problem;
 pub mod samples;
 pub mod sessions;
+pub mod tuning;
 
 use std::sync::Arc;
 
@@ -42,6 +43,7 @@ pub const BASE: &str = "/api/v1";
     tags(
         (name = "sessions", description = "Sessions, their recordings, replays and comparisons"),
         (name = "presets", description = "Washout and platform presets"),
+        (name = "tuning", description = "Tuning jobs: a washout's parameters searched on ended sessions' recordings"),
         (name = "campaigns", description = "Experiment campaigns: conditions, pilots, tasks, run plans, ratings, results"),
         (name = "server", description = "The server itself")
     ),
@@ -138,6 +140,8 @@ pub fn api(registry: Arc<Registry>) -> (Router, utoipa::openapi::OpenApi) {
         .routes(routes!(live::live))
         .routes(routes!(sessions::replay))
         .routes(routes!(sessions::compare))
+        .routes(routes!(tuning::start))
+        .routes(routes!(tuning::show))
         .routes(routes!(presets::list))
         .routes(routes!(presets::show))
         .routes(routes!(health))
@@ -216,6 +220,7 @@ pub fn router(
             ))
         })
         .layer(axum::Extension(lab))
+        .layer(axum::Extension(Arc::new(tuning::TuningJobs::default())))
         .layer(axum::middleware::from_fn_with_state(token, authorize))
         .layer(axum::middleware::from_fn(same_origin))
         .layer(axum::middleware::from_fn_with_state(

@@ -1,0 +1,706 @@
+//! Automatic tuning of a washout from logged maneuvers: search a cueing configuration's
+//! parameters ([`parameters`]) to minimise the perceived-cue error of the fidelity report over
+//! the maneuvers, within bounds on the share of rows the envelope limited and on the peak use of
+//! any limit; then compare the start and the result on held-out maneuvers.
+//!
+//! - **Score** of a configuration: over the maneuvers, the mean of [`perceived_score`] — the
+//!   root mean square over the six channels of each channel's perceived RMS error (through the
+//!   vestibular models, Machado & Góes eqs. 1–2) divided by its Table 1 threshold. Lower is
+//!   better; 1 means an error at the threshold of perception on every channel.
+//! - **Bounds**: a configuration is *feasible* when no maneuver's limited fraction exceeds
+//!   `max_limited_fraction` and no coordinate's peak position, velocity or acceleration use exceeds
+//!   `max_limit_use_percent`. The search minimises the score plus a penalty on the excess (so it
+//!   can cross infeasible ground), but only a feasible configuration is ever returned: the best
+//!   feasible one met, or an error when none was.
+//! - **Search**: argmin's Nelder–Mead simplex on the parameters mapped to [0, 1] (log-scaled
+//!   where the range spans decades), from the starting configuration's own values; the first
+//!   simplex's other vertices are steps of 0.1–0.2 of each range, drawn from the seed. A point
+//!   outside [0, 1] is evaluated at its projection plus a distance penalty. The budget counts
+//!   evaluations.
+//! - **Parallel, deterministic**: each evaluation replays the maneuvers through a
+//!   [`SessionCore`] each (as `motion-server replay` does) on up to `threads` threads; the
+//!   reports are combined in the maneuvers' order, so the result depends on the seed and the
+//!   inputs only, never on the thread count or timing.
+
+pub mod parameters;
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use argmin::core::{CostFunction, Executor};
+use argmin::solver::neldermead::NelderMead;
+use motion_cueing::{CueingConfig, FidelityReport, PlatformConfig};
+use motion_proto::v1::VehicleState;
+use toml::Value;
+
+use crate::session_core::{SessionCore, SessionParams};
+use crate::wire::sample_from_wire;
+pub use parameters::{Parameter, ParameterError};
+
+/// Penalty per unit of bound excess (limited fraction, or limit use in hundreds of percent).
+const INFEASIBLE_PENALTY: f64 = 100.0;
+
+/// Penalty per unit of squared distance outside [0, 1] of the normalised parameters.
+const OUTSIDE_PENALTY: f64 = 10.0;
+
+/// Relative rounding allowed on a peak limit use (see [`Evaluation::feasible`]).
+const LIMIT_USE_ROUNDING: f64 = 1e-9;
+
+/// Cost of a configuration that does not validate or build.
+const INVALID_COST: f64 = 1e6;
+
+/// One maneuver: its name, its states and the session it is replayed in.
+#[derive(Debug, Clone)]
+pub struct Maneuver {
+    /// Shown in tables (its file name).
+    pub name: String,
+    /// The vehicle states, in order.
+    pub states: Vec<VehicleState>,
+    /// Rate, engage time: the recorded session's, or the replay defaults for a CSV.
+    pub params: SessionParams,
+}
+
+/// The bounds a tuned configuration must keep.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bounds {
+    /// Largest share of a maneuver's accepted rows the envelope may limit, [0, 1].
+    pub max_limited_fraction: f64,
+    /// Largest peak use of any coordinate's position, velocity or acceleration limit, %.
+    pub max_limit_use_percent: f64,
+}
+
+/// What to tune.
+#[derive(Debug, Clone)]
+pub struct TuneSpec {
+    /// The starting configuration, TOML.
+    pub cueing_toml: String,
+    /// The platform.
+    pub platform: PlatformConfig,
+    /// The searched parameters (empty: the washout's [`parameters::defaults`]).
+    pub parameters: Vec<Parameter>,
+    /// The maneuvers the score is taken on.
+    pub maneuvers: Vec<Maneuver>,
+    /// The maneuvers the result is compared on, not used by the search.
+    pub held_out: Vec<Maneuver>,
+    /// The bounds.
+    pub bounds: Bounds,
+    /// Evaluations at most.
+    pub evaluations: usize,
+    /// The seed of the first simplex.
+    pub seed: u64,
+    /// Threads replaying at once.
+    pub threads: usize,
+}
+
+/// A tuning that could not run or found nothing.
+#[derive(Debug, thiserror::Error)]
+pub enum TuneError {
+    /// The starting configuration does not parse or validate.
+    #[error("the starting configuration: {0}")]
+    Start(#[from] motion_cueing::ConfigError),
+    /// A parameter is wrong.
+    #[error(transparent)]
+    Parameter(#[from] ParameterError),
+    /// The starting configuration's TOML is not a table.
+    #[error("the starting configuration is not TOML: {0}")]
+    Toml(String),
+    /// Nothing to tune or nothing to tune on.
+    #[error("{0}")]
+    Empty(&'static str),
+    /// The search failed.
+    #[error("the search failed: {0}")]
+    Search(String),
+    /// No configuration met the bounds, the start included.
+    #[error(
+        "no configuration within the bounds was found (limited share ≤ {max_limited_fraction}, \
+         limit use ≤ {max_limit_use_percent} %); the start has a limited share of \
+         {start_limited_fraction:.4} and a peak limit use of {start_limit_use_percent:.1} %"
+    )]
+    NoneFeasible {
+        /// The bound.
+        max_limited_fraction: f64,
+        /// The bound.
+        max_limit_use_percent: f64,
+        /// The start's.
+        start_limited_fraction: f64,
+        /// The start's.
+        start_limit_use_percent: f64,
+    },
+    /// Stopped by the caller.
+    #[error("stopped")]
+    Stopped,
+}
+
+/// How one configuration did over a set of maneuvers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Evaluation {
+    /// Mean [`perceived_score`] over the maneuvers.
+    pub score: f64,
+    /// Per maneuver, its perceived score.
+    pub per_maneuver: Vec<f64>,
+    /// The largest limited fraction of any maneuver.
+    pub limited_fraction: f64,
+    /// The largest peak limit use of any coordinate on any maneuver, %.
+    pub limit_use_percent: f64,
+}
+
+impl Evaluation {
+    /// Within the bounds.
+    /// (A coordinate the envelope holds at its limit reads 100 % to rounding, 1e-12 over: the
+    /// use is compared to the bound with a relative 1e-9.)
+    pub fn feasible(&self, bounds: &Bounds) -> bool {
+        self.limited_fraction <= bounds.max_limited_fraction
+            && self.limit_use_percent <= bounds.max_limit_use_percent * (1.0 + LIMIT_USE_ROUNDING)
+    }
+
+    fn cost(&self, bounds: &Bounds) -> f64 {
+        let excess = (self.limited_fraction - bounds.max_limited_fraction).max(0.0)
+            + (self.limit_use_percent - bounds.max_limit_use_percent * (1.0 + LIMIT_USE_ROUNDING))
+                .max(0.0)
+                / 100.0;
+        self.score + INFEASIBLE_PENALTY * excess
+    }
+}
+
+/// What a tuning found.
+#[derive(Debug, Clone)]
+pub struct Tuned {
+    /// The tuned configuration, TOML (validated).
+    pub cueing_toml: String,
+    /// The parameters searched, with the start's and the result's values.
+    pub values: Vec<(Parameter, f64, f64)>,
+    /// The start on the tuning maneuvers.
+    pub start: Evaluation,
+    /// The result on the tuning maneuvers.
+    pub result: Evaluation,
+    /// The start and the result on the held-out maneuvers (absent without any).
+    pub held_out: Option<(Evaluation, Evaluation)>,
+    /// Evaluations made.
+    pub evaluations: usize,
+}
+
+/// The perceived-cue error of a report in one number: the root mean square over the channels of
+/// each channel's perceived RMS error divided by its perception threshold.
+pub fn perceived_score(report: &FidelityReport) -> f64 {
+    let n = report.channels.len().max(1) as f64;
+    let squares: f64 = report
+        .channels
+        .iter()
+        .map(|c| (c.perceived_rms_error / c.perception_threshold).powi(2))
+        .sum();
+    (squares / n).sqrt()
+}
+
+/// The largest peak use of any limit in a report, %.
+fn peak_limit_use(report: &FidelityReport) -> f64 {
+    report
+        .limits
+        .iter()
+        .flat_map(|l| {
+            [
+                l.peak_position_percent,
+                l.peak_velocity_percent,
+                l.peak_acceleration_percent,
+            ]
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Replays one maneuver through a configuration, as `motion-server replay` does.
+pub fn replay(
+    cueing: &CueingConfig,
+    platform: &PlatformConfig,
+    maneuver: &Maneuver,
+) -> Result<FidelityReport, motion_cueing::ConfigError> {
+    let mut session = SessionCore::new(cueing, platform, maneuver.params)?;
+    for state in &maneuver.states {
+        if session.on_sample(sample_from_wire(state)).is_none() {
+            break;
+        }
+    }
+    Ok(session.report())
+}
+
+/// Scores a configuration on `maneuvers`, replaying them on up to `threads` threads.
+pub fn evaluate(
+    cueing: &CueingConfig,
+    platform: &PlatformConfig,
+    maneuvers: &[Maneuver],
+    threads: usize,
+) -> Result<Evaluation, motion_cueing::ConfigError> {
+    let threads = threads.clamp(1, maneuvers.len().max(1));
+    let mut reports: Vec<Option<Result<FidelityReport, motion_cueing::ConfigError>>> =
+        (0..maneuvers.len()).map(|_| None).collect();
+    std::thread::scope(|scope| {
+        for (worker, slots) in reports
+            .chunks_mut(maneuvers.len().div_ceil(threads).max(1))
+            .enumerate()
+        {
+            let first = worker * maneuvers.len().div_ceil(threads).max(1);
+            scope.spawn(move || {
+                for (k, slot) in slots.iter_mut().enumerate() {
+                    *slot = Some(replay(cueing, platform, &maneuvers[first + k]));
+                }
+            });
+        }
+    });
+    let mut per_maneuver = Vec::with_capacity(maneuvers.len());
+    let mut limited_fraction: f64 = 0.0;
+    let mut limit_use_percent: f64 = 0.0;
+    for report in reports {
+        let report = report.expect("every maneuver replayed")?;
+        per_maneuver.push(perceived_score(&report));
+        limited_fraction = limited_fraction.max(report.limited_fraction);
+        limit_use_percent = limit_use_percent.max(peak_limit_use(&report));
+    }
+    let score = per_maneuver.iter().sum::<f64>() / per_maneuver.len().max(1) as f64;
+    Ok(Evaluation {
+        score,
+        per_maneuver,
+        limited_fraction,
+        limit_use_percent,
+    })
+}
+
+/// A deterministic generator for the first simplex (splitmix64).
+struct SplitMix(u64);
+
+impl SplitMix {
+    fn unit(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// The search's cost function: a point of [0, 1]ⁿ → a configuration → its cost.
+struct Search<'a> {
+    spec: &'a TuneSpec,
+    parameters: &'a [Parameter],
+    tree: &'a Value,
+    /// Evaluations so far, and the best feasible one.
+    state: &'a std::sync::Mutex<SearchState>,
+    progress: &'a (dyn Fn(usize, usize, f64) + Sync),
+    stop: &'a AtomicBool,
+}
+
+struct SearchState {
+    evaluations: usize,
+    best: Option<(Vec<f64>, Evaluation)>,
+}
+
+/// The configuration at `point` of the parameters' ranges (each coordinate clamped to [0, 1]),
+/// with its TOML.
+fn config_at(
+    tree: &Value,
+    parameters: &[Parameter],
+    point: &[f64],
+) -> Result<(CueingConfig, String), TuneError> {
+    let mut tree = tree.clone();
+    for (p, &u) in parameters.iter().zip(point) {
+        parameters::set(&mut tree, &p.key, p.value_at(u))?;
+    }
+    let text = toml::to_string(&tree).map_err(|e| TuneError::Toml(e.to_string()))?;
+    Ok((CueingConfig::from_toml(&text)?, text))
+}
+
+impl CostFunction for Search<'_> {
+    type Param = Vec<f64>;
+    type Output = f64;
+
+    fn cost(&self, point: &Self::Param) -> Result<f64, argmin::core::Error> {
+        {
+            let state = self.state.lock().expect("search state");
+            if state.evaluations >= self.spec.evaluations || self.stop.load(Ordering::Relaxed) {
+                return Err(argmin::core::Error::msg("the evaluation budget is spent"));
+            }
+        }
+        let outside: f64 = point.iter().map(|&u| (u - u.clamp(0.0, 1.0)).powi(2)).sum();
+        let evaluation =
+            config_at(self.tree, self.parameters, point)
+                .ok()
+                .and_then(|(config, _)| {
+                    evaluate(
+                        &config,
+                        &self.spec.platform,
+                        &self.spec.maneuvers,
+                        self.spec.threads,
+                    )
+                    .ok()
+                });
+        let cost = evaluation
+            .as_ref()
+            .map_or(INVALID_COST, |e| e.cost(&self.spec.bounds))
+            + OUTSIDE_PENALTY * outside;
+        let mut state = self.state.lock().expect("search state");
+        state.evaluations += 1;
+        if let Some(evaluation) = evaluation
+            && evaluation.feasible(&self.spec.bounds)
+            && state
+                .best
+                .as_ref()
+                .is_none_or(|(_, best)| evaluation.score < best.score)
+        {
+            let clamped: Vec<f64> = point.iter().map(|u| u.clamp(0.0, 1.0)).collect();
+            state.best = Some((clamped, evaluation));
+        }
+        let best = state.best.as_ref().map_or(f64::NAN, |(_, e)| e.score);
+        (self.progress)(state.evaluations, self.spec.evaluations, best);
+        Ok(cost)
+    }
+}
+
+/// Runs a tuning. `progress(done, total, best_score)` is called after every evaluation;
+/// setting `stop` ends the search at the next one (the result is then [`TuneError::Stopped`]).
+pub fn tune(
+    spec: &TuneSpec,
+    progress: &(dyn Fn(usize, usize, f64) + Sync),
+    stop: &AtomicBool,
+) -> Result<Tuned, TuneError> {
+    if spec.maneuvers.is_empty() {
+        return Err(TuneError::Empty("no maneuver to tune on"));
+    }
+    let start_config = CueingConfig::from_toml(&spec.cueing_toml)?;
+    let tree: Value =
+        toml::from_str(&spec.cueing_toml).map_err(|e| TuneError::Toml(e.to_string()))?;
+    let algorithm = tree
+        .get("algorithm")
+        .and_then(Value::as_str)
+        .unwrap_or_default()
+        .to_owned();
+    let parameters = if spec.parameters.is_empty() {
+        parameters::defaults(&algorithm, &tree)
+    } else {
+        spec.parameters.clone()
+    };
+    if parameters.is_empty() {
+        return Err(TuneError::Empty(
+            "no parameter to search: give them with --parameter KEY=LO..HI",
+        ));
+    }
+    let mut start_point = Vec::with_capacity(parameters.len());
+    for p in &parameters {
+        p.check()?;
+        let value = parameters::get(&tree, &p.key)
+            .ok_or_else(|| ParameterError::NoSuchKey { key: p.key.clone() })?;
+        start_point.push(p.position_of(value));
+    }
+    let start = evaluate(&start_config, &spec.platform, &spec.maneuvers, spec.threads)?;
+
+    let mut random = SplitMix(spec.seed);
+    let mut simplex = vec![start_point.clone()];
+    for i in 0..parameters.len() {
+        let mut vertex = start_point.clone();
+        let step = 0.1 + 0.1 * random.unit();
+        vertex[i] = if vertex[i] + step <= 1.0 {
+            vertex[i] + step
+        } else {
+            vertex[i] - step
+        };
+        simplex.push(vertex);
+    }
+    let state = std::sync::Mutex::new(SearchState {
+        evaluations: 0,
+        best: None,
+    });
+    let search = Search {
+        spec,
+        parameters: &parameters,
+        tree: &tree,
+        state: &state,
+        progress,
+        stop,
+    };
+    let solver = NelderMead::new(simplex)
+        .with_sd_tolerance(1e-6)
+        .map_err(|e| TuneError::Search(e.to_string()))?;
+    let outcome = Executor::new(search, solver)
+        .configure(|state| state.max_iters(spec.evaluations as u64))
+        .run()
+        .map(|_| ())
+        .map_err(|e| e.to_string());
+    if stop.load(Ordering::Relaxed) {
+        return Err(TuneError::Stopped);
+    }
+    let state = state.into_inner().expect("search state");
+    // The budget ends the search with the cost function's error; anything else is a failure.
+    if let Err(e) = &outcome
+        && state.evaluations < spec.evaluations
+    {
+        return Err(TuneError::Search(e.clone()));
+    }
+    let found = state.best.clone();
+    // The start competes too: a search that found nothing better, or nothing feasible, returns
+    // the start as it was given when it is feasible.
+    let (tuned_config, cueing_toml, point, result) = match found {
+        Some((point, result)) if !(start.feasible(&spec.bounds) && start.score <= result.score) => {
+            let (config, text) = config_at(&tree, &parameters, &point)?;
+            (config, text, point, result)
+        }
+        _ if start.feasible(&spec.bounds) => (
+            start_config.clone(),
+            spec.cueing_toml.clone(),
+            start_point.clone(),
+            start.clone(),
+        ),
+        _ => {
+            return Err(TuneError::NoneFeasible {
+                max_limited_fraction: spec.bounds.max_limited_fraction,
+                max_limit_use_percent: spec.bounds.max_limit_use_percent,
+                start_limited_fraction: start.limited_fraction,
+                start_limit_use_percent: start.limit_use_percent,
+            });
+        }
+    };
+    let held_out = if spec.held_out.is_empty() {
+        None
+    } else {
+        Some((
+            evaluate(&start_config, &spec.platform, &spec.held_out, spec.threads)?,
+            evaluate(&tuned_config, &spec.platform, &spec.held_out, spec.threads)?,
+        ))
+    };
+    let tuned_tree: Value =
+        toml::from_str(&cueing_toml).map_err(|e| TuneError::Toml(e.to_string()))?;
+    let values = parameters
+        .iter()
+        .zip(&point)
+        .map(|(p, &to)| {
+            let from = parameters::get(&tree, &p.key).unwrap_or(f64::NAN);
+            let to = parameters::get(&tuned_tree, &p.key).unwrap_or_else(|| p.value_at(to));
+            (p.clone(), from, to)
+        })
+        .collect();
+    Ok(Tuned {
+        cueing_toml,
+        values,
+        start,
+        result,
+        held_out,
+        evaluations: state.evaluations,
+    })
+}
+
+/// A maneuver file that could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ManeuverError {
+    /// The file could not be opened or read.
+    #[error("{path}: {error}")]
+    Io {
+        /// The file.
+        path: String,
+        /// Why.
+        error: std::io::Error,
+    },
+    /// The CSV is not a vehicle-state file.
+    #[error("{path}: {error}")]
+    Csv {
+        /// The file.
+        path: String,
+        /// What is wrong, with the line and column.
+        error: motion_proto::csv::CsvError,
+    },
+    /// The recording could not be read, or lacks its session's setup.
+    #[error("{path}: {error}")]
+    Recording {
+        /// The file.
+        path: String,
+        /// What is wrong.
+        error: String,
+    },
+    /// The file holds no state.
+    #[error("{path}: no vehicle state")]
+    Empty {
+        /// The file.
+        path: String,
+    },
+}
+
+impl Maneuver {
+    /// Reads a maneuver: a session's recording (`.mcap`, replayed with its recorded session's
+    /// rate and engage time) or a vehicle-state CSV (with the replay defaults).
+    pub fn from_file(path: &std::path::Path) -> Result<Self, ManeuverError> {
+        let shown = path.display().to_string();
+        let name = path
+            .file_name()
+            .map_or_else(|| shown.clone(), |n| n.to_string_lossy().into_owned());
+        let is_recording = path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
+        let (states, params) = if is_recording {
+            let recording = crate::recording::read(path).map_err(|e| ManeuverError::Recording {
+                path: shown.clone(),
+                error: e.to_string(),
+            })?;
+            let setup = crate::replay::RecordedSetup::of(&recording).map_err(|e| {
+                ManeuverError::Recording {
+                    path: shown.clone(),
+                    error: e.to_string(),
+                }
+            })?;
+            let params = SessionParams {
+                max_consecutive_rejections: u32::MAX,
+                ..setup.params
+            };
+            (recording.states, params)
+        } else {
+            let file = std::fs::File::open(path).map_err(|error| ManeuverError::Io {
+                path: shown.clone(),
+                error,
+            })?;
+            let csv_error = |error| ManeuverError::Csv {
+                path: shown.clone(),
+                error,
+            };
+            let mut reader = motion_proto::csv::CsvStates::new(std::io::BufReader::new(file))
+                .map_err(csv_error)?;
+            let mut states = Vec::new();
+            while let Some((_, state)) = reader.next_state().map_err(csv_error)? {
+                states.push(state);
+            }
+            (states, SessionParams::replay())
+        };
+        if states.is_empty() {
+            return Err(ManeuverError::Empty { path: shown });
+        }
+        Ok(Self {
+            name,
+            states,
+            params,
+        })
+    }
+}
+
+/// The tuned configuration's TOML with a header saying where it came from, and its
+/// `description` saying it was tuned.
+pub fn annotated(tuned: &Tuned, spec: &TuneSpec, start_name: &str) -> String {
+    let names: Vec<&str> = spec.maneuvers.iter().map(|m| m.name.as_str()).collect();
+    let change = 100.0 * (tuned.result.score / tuned.start.score - 1.0);
+    let mut header = format!(
+        "# Tuned by `motion-server tune` from {start_name} (seed {}, {} evaluations) on {}.\n\
+         # Perceived-error score {:.4} -> {:.4} ({change:+.1} %); largest limited share {:.4}, \
+         peak limit use {:.1} %.\n",
+        spec.seed,
+        tuned.evaluations,
+        names.join(", "),
+        tuned.start.score,
+        tuned.result.score,
+        tuned.result.limited_fraction,
+        tuned.result.limit_use_percent,
+    );
+    if let Some((start, result)) = &tuned.held_out {
+        header += &format!(
+            "# Held out ({}): {:.4} -> {:.4} ({:+.1} %).\n",
+            spec.held_out
+                .iter()
+                .map(|m| m.name.as_str())
+                .collect::<Vec<_>>()
+                .join(", "),
+            start.score,
+            result.score,
+            100.0 * (result.score / start.score - 1.0)
+        );
+    }
+    let body = match toml::from_str::<Value>(&tuned.cueing_toml) {
+        Ok(mut tree) => {
+            if let Some(table) = tree.as_table_mut() {
+                let old = table
+                    .get("description")
+                    .and_then(Value::as_str)
+                    .unwrap_or(start_name)
+                    .to_owned();
+                table.insert(
+                    "description".into(),
+                    Value::String(format!(
+                        "{old}; tuned by motion-server tune (seed {})",
+                        spec.seed
+                    )),
+                );
+            }
+            toml::to_string(&tree).unwrap_or_else(|_| tuned.cueing_toml.clone())
+        }
+        Err(_) => tuned.cueing_toml.clone(),
+    };
+    header + &body
+}
+
+/// The comparison of the start and the result, per maneuver (tuning and held-out) and in all,
+/// as an aligned table.
+pub fn table(tuned: &Tuned, spec: &TuneSpec) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<32}{:>12}{:>12}{:>10}",
+        "maneuver", "start", "tuned", "change"
+    );
+    let mut rows =
+        |label: &str, maneuvers: &[Maneuver], start: &Evaluation, result: &Evaluation| {
+            for (k, m) in maneuvers.iter().enumerate() {
+                let (a, b) = (start.per_maneuver[k], result.per_maneuver[k]);
+                let _ = writeln!(
+                    s,
+                    "{:<32}{a:>12.4}{b:>12.4}{:>9.1}%",
+                    format!("{label}{}", m.name),
+                    100.0 * (b / a - 1.0)
+                );
+            }
+            let _ = writeln!(
+                s,
+                "{:<32}{:>12.4}{:>12.4}{:>9.1}%",
+                format!("{label}mean"),
+                start.score,
+                result.score,
+                100.0 * (result.score / start.score - 1.0)
+            );
+            let _ = writeln!(
+                s,
+                "{:<32}{:>12.4}{:>12.4}",
+                format!("{label}largest limited share"),
+                start.limited_fraction,
+                result.limited_fraction
+            );
+        };
+    rows("", &spec.maneuvers, &tuned.start, &tuned.result);
+    if let Some((start, result)) = &tuned.held_out {
+        rows("held out: ", &spec.held_out, start, result);
+    }
+    s
+}
+
+fn evaluation_json(maneuvers: &[Maneuver], e: &Evaluation) -> serde_json::Value {
+    serde_json::json!({
+        "score": e.score,
+        "per_maneuver": maneuvers
+            .iter()
+            .zip(&e.per_maneuver)
+            .map(|(m, s)| serde_json::json!({"maneuver": m.name, "score": s}))
+            .collect::<Vec<_>>(),
+        "largest_limited_fraction": e.limited_fraction,
+        "peak_limit_use_percent": e.limit_use_percent,
+    })
+}
+
+/// The comparison as JSON: the parameters' start and tuned values, and the start's and the
+/// result's scores on the tuning and held-out maneuvers.
+pub fn report_json(tuned: &Tuned, spec: &TuneSpec) -> serde_json::Value {
+    serde_json::json!({
+        "evaluations": tuned.evaluations,
+        "seed": spec.seed,
+        "parameters": tuned
+            .values
+            .iter()
+            .map(|(p, from, to)| serde_json::json!({
+                "key": p.key, "lo": p.lo, "hi": p.hi, "log": p.log, "start": from, "tuned": to,
+            }))
+            .collect::<Vec<_>>(),
+        "start": evaluation_json(&spec.maneuvers, &tuned.start),
+        "tuned": evaluation_json(&spec.maneuvers, &tuned.result),
+        "held_out": tuned.held_out.as_ref().map(|(start, result)| serde_json::json!({
+            "start": evaluation_json(&spec.held_out, start),
+            "tuned": evaluation_json(&spec.held_out, result),
+        })),
+    })
+}
