@@ -572,6 +572,7 @@ async fn the_openapi_document_lists_every_route_and_each_one_is_served() {
         "POST /api/v1/sessions/{id}/replay",
         "POST /api/v1/tuning",
         "GET /api/v1/tuning/{id}",
+        "DELETE /api/v1/tuning/{id}",
     ]
     .into_iter()
     .map(str::to_owned)
@@ -724,7 +725,7 @@ async fn every_ref_of_the_openapi_document_resolves_and_its_operation_ids_are_un
                 .push(format!("{} {path}", method.to_uppercase()));
         }
     }
-    assert_eq!(operations, 39, "every route is an operation");
+    assert_eq!(operations, 40, "every route is an operation");
     let twice: Vec<_> = ids.iter().filter(|(_, ops)| ops.len() > 1).collect();
     assert!(
         twice.is_empty(),
@@ -1509,5 +1510,34 @@ async fn a_tuning_job_runs_on_ended_sessions_and_gives_a_valid_configuration() {
     );
     let (status, _) = get_json(&http, &format!("{base}/tuning/no-such-job")).await;
     assert_eq!(status, StatusCode::NOT_FOUND);
+
+    // One job at a time: a second is refused while a long one runs; DELETE stops it.
+    let long = json!({
+        "cueing": {"preset": "moog-mb-e"}, "sessions": [tuned_on], "evaluations": 2000
+    });
+    let (status, started) = post(long.clone()).await;
+    assert_eq!(status, StatusCode::ACCEPTED, "{started}");
+    let (status, problem) = post(long).await;
+    assert_eq!(status, StatusCode::CONFLICT, "{problem}");
+    let url = format!(
+        "http://{}{}",
+        server.http.expect("REST"),
+        started["location"].as_str().expect("location")
+    );
+    let stopped = http.delete(&url).send().await.expect("answers");
+    assert_eq!(stopped.status(), StatusCode::OK);
+    let mut job = Value::Null;
+    for _ in 0..300 {
+        job = get_json(&http, &url).await.1;
+        if job["status"] != "running" {
+            break;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+    assert_eq!(job["status"], "stopped", "{job}");
+    assert!(
+        job["evaluations_done"].as_u64().expect("a count") < 2000,
+        "{job}"
+    );
     server.stop().await;
 }

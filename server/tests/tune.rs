@@ -114,3 +114,14 @@ fn a_bound_nothing_meets_is_an_error_not_a_result() {
         other => panic!("expected NoneFeasible, got {:?}", other.map(|t| t.result)),
     }
 }
+
+/// A budget smaller than the first simplex (two evaluations for three parameters) ends the
+/// search cleanly with the best of what it tried, the start included (argmin's Nelder–Mead
+/// unwraps the costs of its first simplex: a cost that failed there once panicked).
+#[test]
+fn a_budget_smaller_than_the_first_simplex_ends_cleanly() {
+    let spec = spec(bad_classical(), 2, 1);
+    let tuned = run(&spec).expect("tunes");
+    assert_eq!(tuned.evaluations, 2);
+    assert!(tuned.result.score <= tuned.start.score);
+}

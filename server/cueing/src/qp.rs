@@ -264,6 +264,12 @@ impl DenseQp {
         &self.solution
     }
 
+    /// Caps the iterations of the next solves (tests make a solver that cannot finish).
+    #[cfg(test)]
+    pub(crate) fn set_max_iterations(&mut self, max_iterations: u32) {
+        self.settings.max_iterations = max_iterations;
+    }
+
     /// Forgets the warm start: the next solve starts from zero.
     pub fn reset(&mut self) {
         self.x.fill(0.0);

@@ -87,8 +87,9 @@ proptest! {
     #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
 
     /// On any valid input the plan alone keeps every command inside the platform's limits and
-    /// its legs inside their stroke: the envelope never has to limit, and no plan is refused for
-    /// leaving the limits (a fallback would be counted).
+    /// its legs inside their stroke: the envelope never has to limit, and no converged plan is
+    /// refused for leaving the limits (violent input can run a solve out of iterations: that
+    /// fallback is counted, and the command stays inside too).
     #[test]
     fn the_plans_keep_every_command_inside_so_the_envelope_has_nothing_to_do(
         samples in motion(),
@@ -100,6 +101,9 @@ proptest! {
         prop_assert_eq!(report.limited, 0);
         let solver = report.solver.expect("the mpc reports its solver");
         prop_assert!(solver.solves > 0);
+        // A converged plan is never refused for leaving the limits: the only fallbacks on
+        // violent input are solves that ran out of iterations (counted, and safe).
+        prop_assert_eq!(solver.fallbacks, solver.out_of_iterations, "{:?}", solver);
     }
 }
 
@@ -223,6 +227,11 @@ fn on_the_bundled_maneuvers_the_plan_is_perceived_closer_than_the_classical_wash
             100.0 * (p / c - 1.0)
         );
         assert!(p < c, "{name}: the plan is perceived farther off\n{table}");
+        assert_eq!(
+            planned.solver.expect("solver stats").fallbacks,
+            0,
+            "{name}: every plan on a real maneuver converges"
+        );
         assert!(
             planned.limited <= classical.limited,
             "{name}: more limited\n{table}"

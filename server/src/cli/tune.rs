@@ -38,8 +38,8 @@ pub struct TuneArgs {
     /// Threads replaying at once [default: the machine's cores].
     #[arg(long)]
     threads: Option<usize>,
-    /// Largest share of any maneuver's rows the envelope may limit [default: the start's own,
-    /// so the result is limited no more than the start].
+    /// Largest share of any maneuver's rows the envelope may limit [default: the start's own
+    /// largest share over the maneuvers].
     #[arg(long)]
     max_limited_share: Option<f64>,
     /// Largest peak use of any position, velocity or acceleration limit, %.

@@ -141,7 +141,7 @@ pub fn api(registry: Arc<Registry>) -> (Router, utoipa::openapi::OpenApi) {
         .routes(routes!(sessions::replay))
         .routes(routes!(sessions::compare))
         .routes(routes!(tuning::start))
-        .routes(routes!(tuning::show))
+        .routes(routes!(tuning::show, tuning::stop))
         .routes(routes!(presets::list))
         .routes(routes!(presets::show))
         .routes(routes!(health))

@@ -1,5 +1,6 @@
 //! Tuning jobs over REST: `POST /tuning` starts [`crate::tuning::tune`] on ended sessions'
-//! recordings, `GET /tuning/{id}` follows its progress and gives the tuned TOML once it is done.
+//! recordings, `GET /tuning/{id}` follows its progress and gives the tuned TOML once it is done,
+//! `DELETE /tuning/{id}` stops it.
 //!
 //! One job runs at a time (a second is refused with 409 while it does), on a thread of its own
 //! replaying one maneuver at a time, so a tuning takes at most one core from the sessions. Jobs
@@ -7,8 +8,8 @@
 //! result is a TOML document to save, not a record).
 
 use std::collections::VecDeque;
-use std::sync::atomic::AtomicBool;
-use std::sync::{Arc, Mutex};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard, PoisonError};
 
 use axum::Json;
 use axum::body::Bytes;
@@ -69,7 +70,7 @@ pub struct TuningBody {
 pub struct TuningJob {
     /// Its id.
     pub id: String,
-    /// `running`, `done` or `failed`.
+    /// `running`, `done`, `failed` or `stopped`.
     pub status: String,
     /// Evaluations made so far.
     pub evaluations_done: usize,
@@ -102,26 +103,43 @@ pub struct TuningStarted {
     pub location: String,
 }
 
+/// A job and the flag that stops it.
+#[derive(Debug, Clone)]
+struct Entry {
+    job: Arc<Mutex<TuningJob>>,
+    stop: Arc<AtomicBool>,
+}
+
 /// The server's tuning jobs.
 #[derive(Debug, Default)]
 pub struct TuningJobs {
-    jobs: Mutex<VecDeque<Arc<Mutex<TuningJob>>>>,
+    jobs: Mutex<VecDeque<Entry>>,
+}
+
+/// A lock that a panicked holder does not make unusable (a job's thread that panicked leaves its
+/// job readable, and marked failed).
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(PoisonError::into_inner)
 }
 
 impl TuningJobs {
+    fn entry(&self, id: &str) -> Option<Entry> {
+        lock(&self.jobs)
+            .iter()
+            .find(|e| lock(&e.job).id == id)
+            .cloned()
+    }
+
     fn find(&self, id: &str) -> Option<TuningJob> {
-        let jobs = self.jobs.lock().expect("tuning jobs");
-        jobs.iter()
-            .map(|j| j.lock().expect("tuning job").clone())
-            .find(|j| j.id == id)
+        self.entry(id).map(|e| lock(&e.job).clone())
     }
 
     /// Adds a job unless one is running; drops the oldest finished ones past [`KEPT_JOBS`].
-    fn start(&self, total: usize) -> Result<Arc<Mutex<TuningJob>>, Problem> {
-        let mut jobs = self.jobs.lock().expect("tuning jobs");
+    fn start(&self, total: usize) -> Result<Entry, Problem> {
+        let mut jobs = lock(&self.jobs);
         if let Some(running) = jobs
             .iter()
-            .map(|j| j.lock().expect("tuning job"))
+            .map(|e| lock(&e.job))
             .find(|j| j.status == "running")
         {
             return Err(Problem::new(
@@ -146,8 +164,12 @@ impl TuningJobs {
             report: None,
             table: None,
         }));
-        jobs.push_back(Arc::clone(&job));
-        Ok(job)
+        let entry = Entry {
+            job,
+            stop: Arc::new(AtomicBool::new(false)),
+        };
+        jobs.push_back(entry.clone());
+        Ok(entry)
     }
 }
 
@@ -239,17 +261,19 @@ pub async fn start(
         .map_err(|e| Problem::bad_request(format!("platform: {e}")))?;
     let tuning_on = maneuvers(&registry, "sessions", &request.sessions).await?;
     let held_out = maneuvers(&registry, "held_out", &request.held_out).await?;
-    let job = jobs.start(evaluations)?;
-    let id = job.lock().expect("tuning job").id.clone();
+    let Entry { job, stop } = jobs.start(evaluations)?;
+    let id = lock(&job).id.clone();
+    let thread_job = Arc::clone(&job);
     let seed = request.seed.unwrap_or(1);
     let start_name = match &request.cueing {
         ConfigJson::Preset(p) => p.clone(),
         ConfigJson::Toml(_) => "the given TOML".into(),
     };
-    std::thread::Builder::new()
+    let spawned = std::thread::Builder::new()
         .name("tuning".into())
         .spawn(move || {
-            let outcome = (|| {
+            let job = thread_job;
+            let run = || {
                 let max_limited_fraction = match request.max_limited_share {
                     Some(share) => share,
                     None => {
@@ -271,34 +295,49 @@ pub async fn start(
                     threads: 1,
                 };
                 let progress = |done: usize, _: usize, best: f64| {
-                    let mut j = job.lock().expect("tuning job");
+                    let mut j = lock(&job);
                     j.evaluations_done = done;
                     j.best_score = best.is_finite().then_some(best);
                 };
-                let tuned = tuning::tune(&spec, &progress, &AtomicBool::new(false))?;
+                let tuned = tuning::tune(&spec, &progress, &stop)?;
                 Ok::<_, tuning::TuneError>((
                     tuning::annotated(&tuned, &spec, &start_name),
                     tuning::report_json(&tuned, &spec),
                     tuning::table(&tuned, &spec),
                     tuned.result.score,
                 ))
-            })();
-            let mut j = job.lock().expect("tuning job");
+            };
+            // A panic in the search fails the job instead of leaving it running for ever.
+            let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(run));
+            let mut j = lock(&job);
             match outcome {
-                Ok((toml, report, table, score)) => {
+                Ok(Ok((toml, report, table, score))) => {
                     j.status = "done".into();
                     j.best_score = Some(score);
                     j.cueing_toml = Some(toml);
                     j.report = Some(report);
                     j.table = Some(table);
                 }
-                Err(e) => {
+                Ok(Err(tuning::TuneError::Stopped)) => {
+                    j.status = "stopped".into();
+                    j.error = Some("stopped by DELETE".into());
+                }
+                Ok(Err(e)) => {
                     j.status = "failed".into();
                     j.error = Some(e.to_string());
                 }
+                Err(_) => {
+                    j.status = "failed".into();
+                    j.error = Some("the search stopped unexpectedly (a panic; see the log)".into());
+                }
             }
-        })
-        .map_err(|e| Problem::internal("starting the tuning thread", e))?;
+        });
+    if let Err(e) = spawned {
+        let mut j = lock(&job);
+        j.status = "failed".into();
+        j.error = Some(format!("starting the tuning thread: {e}"));
+        return Err(Problem::internal("starting the tuning thread", e));
+    }
     let location = format!("/api/v1/tuning/{id}");
     let header_value =
         HeaderValue::from_str(&location).map_err(|e| Problem::internal("location", e))?;
@@ -321,4 +360,20 @@ pub async fn show(
     jobs.find(&id)
         .map(Json)
         .ok_or_else(|| Problem::not_found(format!("no tuning job {}", crate::text::shown(&id))))
+}
+
+/// Stops a running tuning job at its next evaluation (it ends `stopped`); a finished one is
+/// left as it is. Answers with the job as it stands.
+#[utoipa::path(delete, path = "/tuning/{id}", operation_id = "stopTuning", tag = "tuning",
+    params(("id" = String, Path, description = "The job")),
+    responses((status = 200, body = TuningJob), (status = 404, body = Problem, content_type = "application/problem+json")))]
+pub async fn stop(
+    Extension(jobs): Extension<Arc<TuningJobs>>,
+    ApiPath(id): ApiPath<String>,
+) -> Result<Json<TuningJob>, Problem> {
+    let entry = jobs
+        .entry(&id)
+        .ok_or_else(|| Problem::not_found(format!("no tuning job {}", crate::text::shown(&id))))?;
+    entry.stop.store(true, Ordering::Relaxed);
+    Ok(Json(lock(&entry.job).clone()))
 }

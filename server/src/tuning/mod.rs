@@ -45,6 +45,9 @@ const OUTSIDE_PENALTY: f64 = 10.0;
 /// Relative rounding allowed on a peak limit use (see [`Evaluation::feasible`]).
 const LIMIT_USE_ROUNDING: f64 = 1e-9;
 
+/// Cost of every point once the evaluation budget is spent.
+const SPENT_COST: f64 = 1e9;
+
 /// Cost of a configuration that does not validate or build.
 const INVALID_COST: f64 = 1e6;
 
@@ -279,6 +282,8 @@ impl SplitMix {
 struct Search<'a> {
     spec: &'a TuneSpec,
     parameters: &'a [Parameter],
+    /// Which parameters take integers only.
+    integer: &'a [bool],
     tree: &'a Value,
     /// Evaluations so far, and the best feasible one.
     state: &'a std::sync::Mutex<SearchState>,
@@ -296,11 +301,12 @@ struct SearchState {
 fn config_at(
     tree: &Value,
     parameters: &[Parameter],
+    integer: &[bool],
     point: &[f64],
 ) -> Result<(CueingConfig, String), TuneError> {
     let mut tree = tree.clone();
-    for (p, &u) in parameters.iter().zip(point) {
-        parameters::set(&mut tree, &p.key, p.value_at(u))?;
+    for ((p, &u), &integer) in parameters.iter().zip(point).zip(integer) {
+        parameters::set(&mut tree, &p.key, p.value_at(u), integer)?;
     }
     let text = toml::to_string(&tree).map_err(|e| TuneError::Toml(e.to_string()))?;
     Ok((CueingConfig::from_toml(&text)?, text))
@@ -312,24 +318,26 @@ impl CostFunction for Search<'_> {
 
     fn cost(&self, point: &Self::Param) -> Result<f64, argmin::core::Error> {
         {
+            // Past the budget (or once stopped) every point costs the same and nothing is
+            // replayed, so the simplex runs out its iterations at once. Never an error: argmin's
+            // Nelder–Mead unwraps the cost of a shrink step.
             let state = self.state.lock().expect("search state");
             if state.evaluations >= self.spec.evaluations || self.stop.load(Ordering::Relaxed) {
-                return Err(argmin::core::Error::msg("the evaluation budget is spent"));
+                return Ok(SPENT_COST);
             }
         }
         let outside: f64 = point.iter().map(|&u| (u - u.clamp(0.0, 1.0)).powi(2)).sum();
-        let evaluation =
-            config_at(self.tree, self.parameters, point)
+        let evaluation = config_at(self.tree, self.parameters, self.integer, point)
+            .ok()
+            .and_then(|(config, _)| {
+                evaluate(
+                    &config,
+                    &self.spec.platform,
+                    &self.spec.maneuvers,
+                    self.spec.threads,
+                )
                 .ok()
-                .and_then(|(config, _)| {
-                    evaluate(
-                        &config,
-                        &self.spec.platform,
-                        &self.spec.maneuvers,
-                        self.spec.threads,
-                    )
-                    .ok()
-                });
+            });
         let cost = evaluation
             .as_ref()
             .map_or(INVALID_COST, |e| e.cost(&self.spec.bounds))
@@ -388,6 +396,14 @@ pub fn tune(
         start_point.push(p.position_of(value));
     }
     let start = evaluate(&start_config, &spec.platform, &spec.maneuvers, spec.threads)?;
+    let integer: Vec<bool> = parameters
+        .iter()
+        .map(|p| {
+            parameters::is_integer(&tree, &p.key, |t| {
+                toml::to_string(t).is_ok_and(|text| CueingConfig::from_toml(&text).is_ok())
+            })
+        })
+        .collect();
 
     let mut random = SplitMix(spec.seed);
     let mut simplex = vec![start_point.clone()];
@@ -408,6 +424,7 @@ pub fn tune(
     let search = Search {
         spec,
         parameters: &parameters,
+        integer: &integer,
         tree: &tree,
         state: &state,
         progress,
@@ -425,10 +442,7 @@ pub fn tune(
         return Err(TuneError::Stopped);
     }
     let state = state.into_inner().expect("search state");
-    // The budget ends the search with the cost function's error; anything else is a failure.
-    if let Err(e) = &outcome
-        && state.evaluations < spec.evaluations
-    {
+    if let Err(e) = &outcome {
         return Err(TuneError::Search(e.clone()));
     }
     let found = state.best.clone();
@@ -436,7 +450,7 @@ pub fn tune(
     // the start as it was given when it is feasible.
     let (tuned_config, cueing_toml, point, result) = match found {
         Some((point, result)) if !(start.feasible(&spec.bounds) && start.score <= result.score) => {
-            let (config, text) = config_at(&tree, &parameters, &point)?;
+            let (config, text) = config_at(&tree, &parameters, &integer, &point)?;
             (config, text, point, result)
         }
         _ if start.feasible(&spec.bounds) => (

@@ -144,14 +144,35 @@ pub fn get(tree: &Value, key: &str) -> Option<f64> {
     }
 }
 
-/// Sets the number at `key`.
-pub fn set(tree: &mut Value, key: &str, value: f64) -> Result<(), ParameterError> {
+/// Sets the number at `key`, rounded to an integer when `integer` (a key such as
+/// `solver.max_iterations`, which a fraction would not parse as).
+pub fn set(tree: &mut Value, key: &str, value: f64, integer: bool) -> Result<(), ParameterError> {
     match slot(tree, key) {
         Some(v @ (Value::Float(_) | Value::Integer(_))) => {
-            *v = Value::Float(value);
+            *v = if integer {
+                Value::Integer(value.round() as i64)
+            } else {
+                Value::Float(value)
+            };
             Ok(())
         }
         _ => Err(ParameterError::NoSuchKey { key: key.into() }),
+    }
+}
+
+/// Whether `key` takes integers only: it holds an integer, and the configuration does not parse
+/// with a fraction there (`parses` reads a TOML tree).
+pub fn is_integer(tree: &Value, key: &str, parses: impl Fn(&Value) -> bool) -> bool {
+    let mut probe = tree.clone();
+    match slot(&mut probe, key) {
+        Some(v @ Value::Integer(_)) => {
+            let Value::Integer(i) = *v else {
+                return false;
+            };
+            *v = Value::Float(i as f64 + 0.5);
+            !parses(&probe)
+        }
+        _ => false,
     }
 }
 
@@ -177,8 +198,11 @@ pub fn defaults(algorithm: &str, tree: &Value) -> Vec<Parameter> {
     let candidates: Vec<Parameter> = match algorithm {
         "classical" => [
             per_axis("translational.scale", 3, 0.1, 1.0, false),
+            per_axis("translational.limit", 3, 0.5, 10.0, true),
             per_axis("translational.hp_omega", 3, 0.3, 10.0, true),
+            per_axis("translational.hp_zeta", 3, 0.5, 1.5, false),
             per_axis("tilt.lp_omega", 2, 0.3, 10.0, true),
+            per_axis("tilt.lp_zeta", 2, 0.5, 1.5, false),
             vec![range("tilt.rate_limit_deg_s", 1.0, 10.0, false)],
             per_axis("rotational.scale", 3, 0.1, 1.0, false),
             per_axis("rotational.hp_omega", 3, 0.3, 10.0, true),
@@ -266,14 +290,21 @@ mod tests {
         .expect("toml");
         assert_eq!(get(&tree, "tilt.lp_omega[1]"), Some(7.0));
         assert_eq!(get(&tree, "tilt.rate_limit_deg_s"), Some(3.0));
-        set(&mut tree, "tilt.lp_omega[1]", 4.5).expect("set");
+        set(&mut tree, "tilt.lp_omega[1]", 4.5, false).expect("set");
         assert_eq!(get(&tree, "tilt.lp_omega[1]"), Some(4.5));
         assert_eq!(
-            set(&mut tree, "tilt.lp_omega[2]", 1.0),
+            set(&mut tree, "tilt.lp_omega[2]", 1.0, false),
             Err(ParameterError::NoSuchKey {
                 key: "tilt.lp_omega[2]".into()
             })
         );
         assert_eq!(get(&tree, "algorithm"), None);
+        set(&mut tree, "tilt.rate_limit_deg_s", 4.6, true).expect("set");
+        assert_eq!(tree["tilt"]["rate_limit_deg_s"], Value::Integer(5));
+        // A number written as an integer that takes fractions is searched as one.
+        assert!(!is_integer(&tree, "tilt.rate_limit_deg_s", |_| true));
+        assert!(is_integer(&tree, "tilt.rate_limit_deg_s", |t| {
+            !t["tilt"]["rate_limit_deg_s"].is_float()
+        }));
     }
 }

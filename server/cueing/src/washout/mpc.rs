@@ -42,17 +42,20 @@
 //! length, are cut at the solver samples, so the plan is solved at exact multiples of T of the
 //! washout's own time and what the platform does between two of them is what the plan
 //! predicted. The four channels solve a quarter of T apart (the longitudinal channel at the
-//! start, the lateral T/4 later, …; each is at rest until its first plan), so a session step
-//! carries at most one channel's solve, not four. The vestibular error states follow the simulated and the vehicle's cues at every
+//! start, the lateral T/4 later, …; each is at rest until its first plan), so a session step no
+//! longer than T/4 carries at most one channel's solve, not four (a longer one carries each
+//! solve its span holds). The vestibular error states follow the simulated and the vehicle's cues at every
 //! engine step.
 //!
 //! **Safety.** A plan is used only if the solver converged and the plan, checked afresh, keeps
-//! every sample inside the platform's *full* limits. Otherwise — the solver ran out of
-//! iterations, or its answer is outside — the step falls back to the rest of the last plan that
-//! passed, shifted by the samples since it was made (it ends at rest, so it stays feasible), and
-//! at rest once that is used up; each fallback is counted ([`SolverStats`], the fidelity report's
-//! `solver`). Between samples a position can pass its sample values by at most `a·T²/2` where the
-//! velocity changes sign, which the share `1 − s` of the limits absorbs for the presets. The
+//! every sample inside the platform's *full* limits and ends within 1 % of the velocity limit of
+//! rest. Otherwise — the solver ran out of iterations, or its answer is outside — the step falls
+//! back to the rest of the last plan that passed, shifted by the samples since it was made (it
+//! ends at rest, so it stays feasible), the solver's warm start is dropped, and once that plan is
+//! used up what velocity is left is braked to rest over one sample; each fallback is counted
+//! ([`SolverStats`], the fidelity report's `solver`). Between samples a position can pass its
+//! sample values by at most `a·T²/8` (where the velocity changes sign mid-sample), which the
+//! share `1 − s` of the limits absorbs for the presets. The
 //! envelope stays the last line of defence: the channels are planned per DOF, so a hexapod's
 //! legs are kept in their stroke by the reachable box, not by a leg-stroke constraint of the plan
 //! (the box's corners are reached; a pose inside it could in principle not be, and the envelope
@@ -227,11 +230,17 @@ impl CanalError {
 /// A bound of the plan: a row of the condensed constraint matrix with its limit.
 #[derive(Debug, Clone, Copy)]
 struct Row {
-    /// The plan may use `±share·limit`; a plan is used only within `±limit`. 0 for the
-    /// terminal rest rows (equalities, not checked).
+    /// The plan may use `±share·limit`; a plan is used only within `±limit`. On a terminal
+    /// rest row (an equality, `v_N = 0`), the velocity limit: a plan is used only with
+    /// `|v_N| ≤` [`TERMINAL_REST_SHARE`] of it.
     limit: f64,
     equality: bool,
 }
+
+/// How close to rest a plan must end to be used, as a share of the velocity limit: the ADMM meets
+/// the equality `v_N = 0` to its tolerance only, and a plan ending faster would leave the
+/// platform drifting once it is used up.
+const TERMINAL_REST_SHARE: f64 = 0.01;
 
 /// One channel: its online state, its prediction matrices and its solver.
 #[derive(Debug, Clone)]
@@ -247,6 +256,9 @@ struct Channel {
     held: [f64; 2],
     /// Washout time until this channel's next solve, s.
     until_solve_s: f64,
+    sample_time_s: f64,
+    /// The largest acceleration of each input (translation, rotation), as planned.
+    input_limits: [f64; 2],
     /// The last plan that passed, `inputs` per sample, and the samples since it was made.
     plan: DVector<f64>,
     plan_age: usize,
@@ -382,10 +394,10 @@ impl Channel {
                 });
             }
         }
-        for (i, _) in platform_parts.into_iter().flatten() {
+        for (i, dof) in platform_parts.into_iter().flatten() {
             selected.push((n_samples - 1) * nx + i + 1);
             rows.push(Row {
-                limit: 0.0,
+                limit: limits.velocity[dof],
                 equality: true,
             });
         }
@@ -428,6 +440,8 @@ impl Channel {
             canal: layout.rate_axis.map(|_| CanalError::new(p1)),
             held: [0.0; 2],
             until_solve_s: t * phase as f64 / CHANNELS.len() as f64,
+            sample_time_s: t,
+            input_limits: [input_limits[0], input_limits[1]],
             plan: DVector::zeros(n),
             plan_age: n_samples,
             samples: n_samples,
@@ -519,7 +533,11 @@ impl Channel {
         self.offset
             .gemv(1.0, &self.offset_from_state, &self.x0, 0.0);
         for (i, row) in self.rows.iter().enumerate() {
-            let bound = self.share * row.limit;
+            let bound = if row.equality {
+                0.0
+            } else {
+                self.share * row.limit
+            };
             self.lower[i] = -bound - self.offset[i];
             self.upper[i] = bound - self.offset[i];
         }
@@ -539,12 +557,24 @@ impl Channel {
             stats.fallbacks += 1;
             stats.out_of_iterations += u64::from(!outcome.converged);
             self.plan_age = self.plan_age.saturating_add(1);
+            // The iterates of a failed solve are no start for the next one.
+            self.qp.reset();
         }
         let nu = self.at.inputs;
-        self.held = [0.0; 2];
         if self.plan_age < self.samples {
             for k in 0..nu {
                 self.held[k] = self.plan[self.plan_age * nu + k];
+            }
+        } else {
+            // The last plan is used up: brake what velocity is left to rest over one sample,
+            // within the plan's acceleration share.
+            let velocities = [
+                self.layout.translation.map(|_| self.translation[1]),
+                self.layout.rotation.map(|_| self.rotation[1]),
+            ];
+            for (k, v) in velocities.into_iter().flatten().enumerate() {
+                let most = self.share * self.input_limits[k];
+                self.held[k] = (-v / self.sample_time_s).clamp(-most, most);
             }
         }
     }
@@ -556,10 +586,14 @@ impl Channel {
             return false;
         }
         self.check.gemv(1.0, &self.constraints, solution, 0.0);
-        self.rows
-            .iter()
-            .enumerate()
-            .all(|(i, row)| row.equality || (self.check[i] + self.offset[i]).abs() <= row.limit)
+        self.rows.iter().enumerate().all(|(i, row)| {
+            let value = (self.check[i] + self.offset[i]).abs();
+            if row.equality {
+                value <= TERMINAL_REST_SHARE * row.limit
+            } else {
+                value <= row.limit
+            }
+        })
     }
 
     /// Advances by `dt_s` with the held input and the vehicle's cues of `sample`.
@@ -911,5 +945,60 @@ mod tests {
         };
         assert!(reached(1.0));
         assert!(!reached(1.001));
+    }
+
+    /// A solver that stops converging mid-flight: the platform follows the rest of the last
+    /// plan, then brakes what velocity is left, and comes to rest inside its limits instead of
+    /// drifting; every failed solve is counted.
+    #[test]
+    fn a_solver_that_stops_converging_brings_the_platform_to_rest() {
+        let (config, platform) = preset_mpc();
+        let mut mpc = Mpc::new(&config, &platform).expect("builds");
+        let dt = 0.001;
+        let mut surge = VehicleSample::at_rest(0.0);
+        surge.specific_force.x = 3.0;
+        surge.angular_velocity = [0.3, -0.2, 0.4].into();
+        for _ in 0..1200 {
+            mpc.step(&surge, dt);
+        }
+        let moving: f64 = mpc
+            .channels
+            .iter()
+            .map(|c| c.translation[1].abs().max(c.rotation[1].abs()))
+            .fold(0.0, f64::max);
+        assert!(
+            moving > 1e-3,
+            "the platform moves when the solver stops ({moving})"
+        );
+        for channel in &mut mpc.channels {
+            channel.qp.set_max_iterations(1);
+        }
+        let before = mpc.stats;
+        let mut pose = [0.0; 6];
+        let mut previous = [0.0; 6];
+        for k in 0..3000 {
+            previous = pose;
+            pose = mpc.step(&surge, dt);
+            for (dof, (p, limit)) in pose.iter().zip(platform.limits.position).enumerate() {
+                assert!(
+                    p.abs() <= limit,
+                    "step {k}: DOF {dof} at {p} past its limit"
+                );
+            }
+        }
+        for (dof, (p, q)) in pose.iter().zip(previous).enumerate() {
+            assert!(
+                (p - q).abs() < 1e-12,
+                "DOF {dof} still moving after 3 s of failed solves"
+            );
+        }
+        let after = mpc.stats;
+        // Three channels have something to present (the heave channel, at 1 g, converges at
+        // once to rest even in one iteration): each of their 60 solves falls back.
+        assert_eq!(
+            after.fallbacks - before.fallbacks,
+            3 * 60,
+            "{before:?} → {after:?}"
+        );
     }
 }
