@@ -388,6 +388,21 @@ pub struct FidelityReport {
     pub solver: Option<SolverStats>,
 }
 
+impl FidelityReport {
+    /// The perceived-cue error in one number: the root mean square over the channels of each
+    /// channel's perceived RMS error divided by its perception threshold (1: an error at the
+    /// threshold of perception on every channel). What `motion-server tune` minimises.
+    pub fn perceived_score(&self) -> f64 {
+        let n = self.channels.len().max(1) as f64;
+        let squares: f64 = self
+            .channels
+            .iter()
+            .map(|c| (c.perceived_rms_error / c.perception_threshold).powi(2))
+            .sum();
+        (squares / n).sqrt()
+    }
+}
+
 /// One refusal reason and its count.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ReasonCount {

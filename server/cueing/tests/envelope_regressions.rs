@@ -28,14 +28,6 @@ fn judge(audit: &mut Audit, c: &Command) {
     }
 }
 
-fn bundled(name: &str) -> Vec<VehicleSample> {
-    let path = format!(
-        "{}/../../client/maneuvers/{name}.csv",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    common::maneuver_samples(&std::fs::read_to_string(path).expect("bundled maneuver"))
-}
-
 /// Parks until neutral, judging each command; the time taken, s.
 fn park(engine: &mut Engine, audit: &mut Audit) -> f64 {
     let (dt, bound) = (0.01, engine.parking_bound_s(0.01));
@@ -71,7 +63,7 @@ fn rejoining_the_washout_keeps_the_differences_inside() {
         let mut audit = Audit::new(engine.platform(), 0.1);
         let mut rejoins = 0;
         let mut previous_flags = 0u8;
-        for mut s in bundled("b747_turbulence") {
+        for mut s in common::bundled("b747_turbulence") {
             s.specific_force.x *= 3.0;
             s.specific_force.y *= 3.0;
             s.specific_force.z = -STANDARD_GRAVITY + 3.0 * (s.specific_force.z + STANDARD_GRAVITY);
@@ -148,7 +140,7 @@ fn with_lead_compensation_the_legs_follow_the_servo_pose() {
     );
     let mut audit = Audit::new(engine.platform(), 0.1);
     let mut compensated = 0;
-    for s in bundled("b747_turn_entries") {
+    for s in common::bundled("b747_turn_entries") {
         let c = engine.step(&s);
         judge(&mut audit, &c);
         let servo = c.servo_pose.expect("lead compensation");

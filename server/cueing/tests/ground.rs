@@ -38,14 +38,6 @@ fn engine(cueing: &str) -> Engine {
     engine_on(cueing, VMS)
 }
 
-fn bundled(name: &str) -> Vec<VehicleSample> {
-    let path = format!(
-        "{}/../../client/maneuvers/{name}.csv",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    common::maneuver_samples(&std::fs::read_to_string(path).expect("bundled maneuver"))
-}
-
 fn fly(cueing: &str, platform: &str, samples: &[VehicleSample]) -> Vec<Command> {
     let mut engine = engine_on(cueing, platform);
     samples.iter().map(|s| engine.step(s)).collect()
@@ -122,7 +114,7 @@ fn touchdowns(samples: &[VehicleSample]) -> Vec<f64> {
 /// by centimetres on the ground.
 #[test]
 fn landing_translations_are_off_half_a_second_after_touchdown_and_nothing_steps() {
-    let samples = bundled("b737_landing");
+    let samples = common::bundled("b737_landing");
     let touchdown_s = touchdowns(&samples)[0];
     assert!((touchdown_s - 2.975).abs() < 1e-9, "{touchdown_s}");
     for (cueing, platform) in WITH_GROUND {
@@ -158,7 +150,7 @@ fn landing_translations_are_off_half_a_second_after_touchdown_and_nothing_steps(
 /// over 0.5 s: no command is limited around it, and the translations come back.
 #[test]
 fn take_off_brings_the_translations_back_after_lift_off_without_a_step() {
-    let samples = bundled("b737_takeoff");
+    let samples = common::bundled("b737_takeoff");
     let lift_off_s = samples
         .iter()
         .find(|s| !s.on_ground)
@@ -193,7 +185,7 @@ fn take_off_brings_the_translations_back_after_lift_off_without_a_step() {
 /// inside.
 #[test]
 fn rollout_stays_on_the_rotations() {
-    let samples = bundled("b737_ground_rollout");
+    let samples = common::bundled("b737_ground_rollout");
     assert!(samples.iter().all(|s| s.on_ground));
     let commands = fly(GROUND, VMS, &samples);
     assert_inside(&commands, VMS, "rollout");

@@ -254,14 +254,6 @@ fn uniform(seed: u64) -> impl FnMut() -> f64 {
     }
 }
 
-fn bundled(name: &str) -> Vec<VehicleSample> {
-    let path = format!(
-        "{}/../../client/maneuvers/{name}.csv",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    common::maneuver_samples(&std::fs::read_to_string(&path).expect("bundled maneuver"))
-}
-
 /// A chirp of force and rate, sampled at random steps of 3–12 ms.
 fn irregular_chirp() -> Vec<VehicleSample> {
     let mut next = uniform(1);
@@ -326,7 +318,7 @@ fn force_block(
 
 /// The bundled turbulence with every deviation from 1 g and every rate tripled: severe.
 fn severe_turbulence() -> Vec<VehicleSample> {
-    bundled("b747_turbulence")
+    common::bundled("b747_turbulence")
         .into_iter()
         .map(|mut s| {
             s.specific_force.z = -9.81 + 3.0 * (s.specific_force.z + 9.81);
@@ -342,7 +334,7 @@ fn severe_turbulence() -> Vec<VehicleSample> {
 /// repeated and too-close times, a forward time jump and a simulator reset.
 fn with_bad_samples() -> Vec<VehicleSample> {
     let mut out = Vec::new();
-    for (k, s) in bundled("b747_turn_entries")
+    for (k, s) in common::bundled("b747_turn_entries")
         .into_iter()
         .take(8000)
         .enumerate()
@@ -385,7 +377,7 @@ fn maneuvers() -> Vec<(&'static str, Vec<VehicleSample>)> {
         "b747_turn_entries",
     ]
     .into_iter()
-    .map(|name| (name, bundled(name)))
+    .map(|name| (name, common::bundled(name)))
     .collect();
     all.push(("chirp at random 3-12 ms steps", irregular_chirp()));
     all.push(("random walk then rest", random_walk_then_rest(7)));

@@ -175,25 +175,6 @@ fn a_held_surge_force_is_presented_by_acceleration_then_held_by_tilt() {
     assert_eq!(report.solver.expect("stats").fallbacks, 0);
 }
 
-fn bundled(name: &str) -> Vec<VehicleSample> {
-    let path = format!(
-        "{}/../../client/maneuvers/{name}.csv",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    common::maneuver_samples(&std::fs::read_to_string(&path).expect("bundled maneuver"))
-}
-
-/// The perceived-cue error of a report in one number: the root mean square over the six
-/// channels of each channel's perceived RMS error divided by its Table 1 threshold.
-fn perceived_score(report: &FidelityReport) -> f64 {
-    let squares: f64 = report
-        .channels
-        .iter()
-        .map(|c| (c.perceived_rms_error / c.perception_threshold).powi(2))
-        .sum();
-    (squares / report.channels.len() as f64).sqrt()
-}
-
 /// On every bundled maneuver, flown on `stewart-utias`, the plan's perceived error is below the
 /// classical `moog-mb-e`'s with no more samples limited, and by a quarter over the six
 /// maneuvers together (the table in `docs/src/configuration.md`).
@@ -209,7 +190,7 @@ fn on_the_bundled_maneuvers_the_plan_is_perceived_closer_than_the_classical_wash
         "b747_turbulence",
         "b747_turn_entries",
     ] {
-        let samples = bundled(name);
+        let samples = common::bundled(name);
         let fly = |cueing: &str| {
             let mut engine = mpc_engine(preset(cueing), "stewart-utias");
             for s in &samples {
@@ -219,7 +200,7 @@ fn on_the_bundled_maneuvers_the_plan_is_perceived_closer_than_the_classical_wash
         };
         let classical = fly("moog-mb-e");
         let planned = fly("mpc-perceived");
-        let (c, p) = (perceived_score(&classical), perceived_score(&planned));
+        let (c, p) = (classical.perceived_score(), planned.perceived_score());
         table += &format!(
             "{name:24} moog-mb-e {c:.3} ({} limited)  mpc-perceived {p:.3} ({} limited)  {:+.1} %\n",
             classical.limited,

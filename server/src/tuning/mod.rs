@@ -3,7 +3,8 @@
 //! the maneuvers, within bounds on the share of rows the envelope limited and on the peak use of
 //! any limit; then compare the start and the result on held-out maneuvers.
 //!
-//! - **Score** of a configuration: over the maneuvers, the mean of [`perceived_score`] — the
+//! - **Score** of a configuration: over the maneuvers, the mean of
+//!   [`FidelityReport::perceived_score`] — the
 //!   root mean square over the six channels of each channel's perceived RMS error (through the
 //!   vestibular models, Machado & Góes eqs. 1–2) divided by its Table 1 threshold. Lower is
 //!   better; 1 means an error at the threshold of perception on every channel.
@@ -136,7 +137,7 @@ pub enum TuneError {
 /// How one configuration did over a set of maneuvers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Evaluation {
-    /// Mean [`perceived_score`] over the maneuvers.
+    /// Mean [`FidelityReport::perceived_score`] over the maneuvers.
     pub score: f64,
     /// Per maneuver, its perceived score.
     pub per_maneuver: Vec<f64>,
@@ -179,18 +180,6 @@ pub struct Tuned {
     pub held_out: Option<(Evaluation, Evaluation)>,
     /// Evaluations made.
     pub evaluations: usize,
-}
-
-/// The perceived-cue error of a report in one number: the root mean square over the channels of
-/// each channel's perceived RMS error divided by its perception threshold.
-pub fn perceived_score(report: &FidelityReport) -> f64 {
-    let n = report.channels.len().max(1) as f64;
-    let squares: f64 = report
-        .channels
-        .iter()
-        .map(|c| (c.perceived_rms_error / c.perception_threshold).powi(2))
-        .sum();
-    (squares / n).sqrt()
 }
 
 /// The largest peak use of any limit in a report, %.
@@ -251,7 +240,7 @@ pub fn evaluate(
     let mut limit_use_percent: f64 = 0.0;
     for report in reports {
         let report = report.expect("every maneuver replayed")?;
-        per_maneuver.push(perceived_score(&report));
+        per_maneuver.push(report.perceived_score());
         limited_fraction = limited_fraction.max(report.limited_fraction);
         limit_use_percent = limit_use_percent.max(peak_limit_use(&report));
     }

@@ -54,6 +54,15 @@ pub fn surge(time_s: f64, fx: f64) -> VehicleSample {
     s
 }
 
+/// The samples of the bundled maneuver `name` (`client/maneuvers/{name}.csv`).
+pub fn bundled(name: &str) -> Vec<VehicleSample> {
+    let path = format!(
+        "{}/../../client/maneuvers/{name}.csv",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    maneuver_samples(&std::fs::read_to_string(&path).expect("bundled maneuver"))
+}
+
 /// The samples of a bundled maneuver (`client/maneuvers/*.csv`: `t, fx, fy, fz, p, q, r, phi,
 /// theta, psi, on_ground, ground_speed`).
 pub fn maneuver_samples(csv: &str) -> Vec<VehicleSample> {
