@@ -130,11 +130,37 @@ async fn two_sessions_with_different_configs_do_not_interfere() {
 /// states, so live and replayed sessions switch at the same sample.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_landing_through_the_ground_regime_live_equals_its_replay() {
-    let server = TestServer::start("grpc-ground").await;
     let input = maneuver("b737_landing.csv");
     let states = read_maneuver::read(&input).expect("reads");
     assert!(states.iter().any(|s| s.on_ground) && states.iter().any(|s| !s.on_ground));
-    let (cueing, platform) = ("adaptive-langley-ground", "langley-vms");
+    live_equals_replay(
+        "grpc-ground",
+        "adaptive-langley-ground",
+        "langley-vms",
+        "b737_landing.csv",
+    )
+    .await;
+}
+
+/// The model-predictive washout's plans, solved live inside the session, are the replay's bit for
+/// bit: the solver reads nothing but the states and its own warm start.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_model_predictive_session_live_equals_its_replay() {
+    live_equals_replay(
+        "grpc-mpc",
+        "mpc-perceived",
+        "stewart-utias",
+        "b737_takeoff.csv",
+    )
+    .await;
+}
+
+/// Streams `file` live through `cueing` on `platform` and compares every command with an
+/// offline replay of the same file, byte for byte.
+async fn live_equals_replay(name: &str, cueing: &str, platform: &str, file: &str) {
+    let server = TestServer::start(name).await;
+    let input = maneuver(file);
+    let states = read_maneuver::read(&input).expect("reads");
     let mut client = server.connection("grpc").await;
     let opened = client
         .open(open_request(cueing, platform))
