@@ -44,22 +44,22 @@
 //! predicted. The four channels solve a quarter of T apart (the longitudinal channel at the
 //! start, the lateral T/4 later, …; each is at rest until its first plan), so a session step no
 //! longer than T/4 carries at most one channel's solve, not four (a longer one carries each
-//! solve its span holds). The vestibular error states follow the simulated and the vehicle's cues at every
-//! engine step.
+//! solve its span holds). The vestibular error states follow the simulated and the vehicle's
+//! cues at every engine step.
 //!
 //! **Safety.** A plan is used only if the solver converged and the plan, checked afresh, keeps
 //! every sample inside the platform's *full* limits and ends within 1 % of the velocity limit of
 //! rest. Otherwise — the solver ran out of iterations, or its answer is outside — the step falls
 //! back to the rest of the last plan that passed, shifted by the samples since it was made (it
 //! ends at rest, so it stays feasible), the solver's warm start is dropped, and once that plan is
-//! used up what velocity is left is braked to rest over one sample; each fallback is counted
-//! ([`SolverStats`], the fidelity report's `solver`). Between samples a position can pass its
-//! sample values by at most `a·T²/8` (where the velocity changes sign mid-sample), which the
-//! share `1 − s` of the limits absorbs for the presets. The
-//! envelope stays the last line of defence: the channels are planned per DOF, so a hexapod's
-//! legs are kept in their stroke by the reachable box, not by a leg-stroke constraint of the plan
-//! (the box's corners are reached; a pose inside it could in principle not be, and the envelope
-//! would then limit it — `tests/mpc.rs` finds none).
+//! used up what velocity is left is braked toward rest (within one sample where the planned
+//! acceleration share allows); each fallback is counted ([`SolverStats`], the fidelity report's
+//! `solver`). Between samples a position can pass its sample values by at most `a·T²/8` (where
+//! the velocity changes sign mid-sample), which the share `1 − s` of the limits absorbs for the
+//! presets. The envelope stays the last line of defence: the channels are planned per DOF, so a
+//! hexapod's legs are kept in their stroke by the reachable box, not by a leg-stroke constraint
+//! of the plan (the box's corners are reached; a pose inside it could in principle not be, and
+//! the envelope would then limit it — `tests/mpc.rs` finds none).
 
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
