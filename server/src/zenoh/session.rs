@@ -31,7 +31,8 @@
 //! keep up loses commands, and the session never waits for it. When the session has ended, a
 //! DELETE on the command key carries its `SessionEnded` (off the async runtime, with the
 //! commands' congestion control: a subscriber whose link is full may miss it, and sees the
-//! session's token go), then the session's token goes.
+//! session's token go), then, half a second later, the session's token goes (withdrawn at once,
+//! its declaration could overtake the end on a busy link).
 
 use std::sync::Arc;
 
@@ -320,6 +321,9 @@ fn declare_failed(id: &str, what: &str) -> impl FnOnce(zenoh::Error) -> ServiceE
     move |e: zenoh::Error| ServiceError::internal(&what, e)
 }
 
+/// How long the session's liveliness token outlives the end it follows.
+const END_BEFORE_TOKEN: std::time::Duration = std::time::Duration::from_millis(500);
+
 impl CommandSide {
     /// Declares the command publishers and the session's liveliness token. A live session's
     /// commands go out with congestion control `Drop` (it never waits for a subscriber); a
@@ -415,6 +419,10 @@ impl CommandSide {
                 }
                 Err(e) => tracing::error!(session = %id, "waiting for the end: {e}"),
             }
+            // The token's withdrawal is a declaration, which Zenoh sends at a higher priority
+            // than the end's data: withdrawn at once, it could overtake an end still queued on
+            // a busy link (seen over TLS), and the client would read a server gone without an end.
+            tokio::time::sleep(END_BEFORE_TOKEN).await;
             drop(token);
         });
         self.sink
