@@ -329,7 +329,7 @@ fn a_session_that_did_not_end_as_asked_fails_the_stream_command() {
     std::fs::write(&input, csv).expect("writes the maneuver");
     let input_arg = input.to_string_lossy().into_owned();
     server.wait_for_zenoh();
-    for (transport, code) in [("grpc", "Aborted"), ("zenoh", "Aborted")] {
+    for transport in ["grpc", "zenoh"] {
         let o = motion_cli(&[
             "--server",
             &server.grpc,
@@ -343,9 +343,7 @@ fn a_session_that_did_not_end_as_asked_fails_the_stream_command() {
         ]);
         assert!(!o.status.success(), "{transport}: {}", stdout(&o));
         assert!(
-            stderr(&o).contains(&format!(
-                "the session did not end as asked: the stream ended {code}: "
-            )),
+            stderr(&o).contains("the session did not end as asked: the stream ended Aborted: "),
             "{transport}: {}",
             stderr(&o)
         );

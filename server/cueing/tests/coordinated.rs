@@ -441,20 +441,9 @@ fn on_the_bundled_maneuvers_the_envelope_is_a_last_resort() {
     let preset = motion_cueing::presets::find(PresetKind::Cueing, "coordinated-ames")
         .expect("preset")
         .toml;
-    for name in [
-        "b737_ground_rollout",
-        "b737_landing",
-        "b737_takeoff",
-        "b747_throttle_impulse",
-        "b747_turbulence",
-        "b747_turn_entries",
-    ] {
-        let path = format!(
-            "{}/../../client/maneuvers/{name}.csv",
-            env!("CARGO_MANIFEST_DIR")
-        );
+    for name in common::BUNDLED {
         let mut engine = ames_engine(preset);
-        for s in common::maneuver_samples(&std::fs::read_to_string(path).expect("maneuver")) {
+        for s in common::bundled(name) {
             engine.step(&s);
         }
         let fraction = engine.report().limited_fraction;

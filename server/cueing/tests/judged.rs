@@ -368,17 +368,10 @@ fn with_bad_samples() -> Vec<VehicleSample> {
 }
 
 fn maneuvers() -> Vec<(&'static str, Vec<VehicleSample>)> {
-    let mut all: Vec<(&'static str, Vec<VehicleSample>)> = [
-        "b737_ground_rollout",
-        "b737_landing",
-        "b737_takeoff",
-        "b747_throttle_impulse",
-        "b747_turbulence",
-        "b747_turn_entries",
-    ]
-    .into_iter()
-    .map(|name| (name, common::bundled(name)))
-    .collect();
+    let mut all: Vec<(&'static str, Vec<VehicleSample>)> = common::BUNDLED
+        .into_iter()
+        .map(|name| (name, common::bundled(name)))
+        .collect();
     all.push(("chirp at random 3-12 ms steps", irregular_chirp()));
     all.push(("random walk then rest", random_walk_then_rest(7)));
     all.push(("surge step 2 m/s²", force_block(0, 2.0, 1.0, 8.0, 12.0)));

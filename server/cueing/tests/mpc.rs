@@ -182,14 +182,7 @@ fn a_held_surge_force_is_presented_by_acceleration_then_held_by_tilt() {
 fn on_the_bundled_maneuvers_the_plan_is_perceived_closer_than_the_classical_washout() {
     let mut total = [0.0, 0.0];
     let mut table = String::new();
-    for name in [
-        "b737_ground_rollout",
-        "b737_landing",
-        "b737_takeoff",
-        "b747_throttle_impulse",
-        "b747_turbulence",
-        "b747_turn_entries",
-    ] {
+    for name in common::BUNDLED {
         let samples = common::bundled(name);
         let fly = |cueing: &str| {
             let mut engine = mpc_engine(preset(cueing), "stewart-utias");

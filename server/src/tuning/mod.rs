@@ -222,12 +222,10 @@ pub fn evaluate(
     let threads = threads.clamp(1, maneuvers.len().max(1));
     let mut reports: Vec<Option<Result<FidelityReport, motion_cueing::ConfigError>>> =
         (0..maneuvers.len()).map(|_| None).collect();
+    let chunk = maneuvers.len().div_ceil(threads).max(1);
     std::thread::scope(|scope| {
-        for (worker, slots) in reports
-            .chunks_mut(maneuvers.len().div_ceil(threads).max(1))
-            .enumerate()
-        {
-            let first = worker * maneuvers.len().div_ceil(threads).max(1);
+        for (worker, slots) in reports.chunks_mut(chunk).enumerate() {
+            let first = worker * chunk;
             scope.spawn(move || {
                 for (k, slot) in slots.iter_mut().enumerate() {
                     *slot = Some(replay(cueing, platform, &maneuvers[first + k]));
@@ -434,10 +432,10 @@ pub fn tune(
     if let Err(e) = &outcome {
         return Err(TuneError::Search(e.clone()));
     }
-    let found = state.best.clone();
+    let evaluations = state.evaluations;
     // The start competes too: a search that found nothing better, or nothing feasible, returns
     // the start as it was given when it is feasible.
-    let (tuned_config, cueing_toml, point, result) = match found {
+    let (tuned_config, cueing_toml, point, result) = match state.best {
         Some((point, result)) if !(start.feasible(&spec.bounds) && start.score <= result.score) => {
             let (config, text) = config_at(&tree, &parameters, &integer, &point)?;
             (config, text, point, result)
@@ -482,7 +480,7 @@ pub fn tune(
         start,
         result,
         held_out,
-        evaluations: state.evaluations,
+        evaluations,
     })
 }
 

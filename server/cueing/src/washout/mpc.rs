@@ -441,7 +441,7 @@ impl Channel {
             held: [0.0; 2],
             until_solve_s: t * phase as f64 / CHANNELS.len() as f64,
             sample_time_s: t,
-            input_limits: [input_limits[0], input_limits[1]],
+            input_limits,
             plan: DVector::zeros(n),
             plan_age: n_samples,
             samples: n_samples,
@@ -479,18 +479,12 @@ impl Channel {
 
     /// Advances by `dt_s`, cut at this channel's solver samples: every plan starts at its own
     /// multiple of `sample_time_s` of the washout's time and is followed for exactly that long.
-    fn step(
-        &mut self,
-        sample: &VehicleSample,
-        dt_s: f64,
-        sample_time_s: f64,
-        stats: &mut SolverStats,
-    ) {
+    fn step(&mut self, sample: &VehicleSample, dt_s: f64, stats: &mut SolverStats) {
         let mut remaining = dt_s;
         loop {
-            if self.until_solve_s <= 1e-12 * sample_time_s {
+            if self.until_solve_s <= 1e-12 * self.sample_time_s {
                 self.plan(sample, stats);
-                self.until_solve_s = sample_time_s;
+                self.until_solve_s = self.sample_time_s;
             }
             let h = self.until_solve_s.min(remaining);
             self.advance(sample, h);
@@ -733,7 +727,6 @@ fn discretise(
 #[derive(Debug, Clone)]
 pub struct Mpc {
     channels: Vec<Channel>,
-    sample_time_s: f64,
     stats: SolverStats,
 }
 
@@ -796,7 +789,6 @@ impl Mpc {
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Self {
             channels,
-            sample_time_s: config.sample_time_s,
             stats: SolverStats::default(),
         })
     }
@@ -811,7 +803,7 @@ impl Washout for Mpc {
     fn step(&mut self, sample: &VehicleSample, dt_s: f64) -> Dof6 {
         let mut pose = [0.0; 6];
         for channel in &mut self.channels {
-            channel.step(sample, dt_s, self.sample_time_s, &mut self.stats);
+            channel.step(sample, dt_s, &mut self.stats);
             channel.write_pose(&mut pose);
         }
         pose

@@ -54,6 +54,16 @@ pub fn surge(time_s: f64, fx: f64) -> VehicleSample {
     s
 }
 
+/// The bundled maneuvers (`client/maneuvers/{name}.csv`).
+pub const BUNDLED: [&str; 6] = [
+    "b737_ground_rollout",
+    "b737_landing",
+    "b737_takeoff",
+    "b747_throttle_impulse",
+    "b747_turbulence",
+    "b747_turn_entries",
+];
+
 /// The samples of the bundled maneuver `name` (`client/maneuvers/{name}.csv`).
 pub fn bundled(name: &str) -> Vec<VehicleSample> {
     let path = format!(
