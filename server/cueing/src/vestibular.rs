@@ -26,15 +26,17 @@ pub const OTOLITH_TAU_S: [f64; 3] = [13.2, 5.33, 0.66];
 /// Table 3: `K` (all axes).
 pub const OTOLITH_GAIN: f64 = 0.4;
 
-/// Eq. 1 for one axis.
+/// Eq. 1 for one axis. Its states are the low-pass states of its three sections `c₁, c₂, c₃`:
+/// `ċ₁ = (u − c₁)/p₁`, `ċ₂ = (u − c₁ − c₂)/p₂`, `ċ₃ = (u − c₁ − c₂ − c₃)/p₃`, output `c₃` (the
+/// model-predictive washout predicts with exactly these).
 #[derive(Debug, Clone, PartialEq)]
-struct Canal {
+pub(crate) struct Canal {
     high_pass: [FirstOrder; 2],
     low_pass: FirstOrder,
 }
 
 impl Canal {
-    fn new(p1_s: f64) -> Self {
+    pub(crate) fn new(p1_s: f64) -> Self {
         Self {
             high_pass: [
                 FirstOrder::new(p1_s.recip()),
@@ -44,33 +46,48 @@ impl Canal {
         }
     }
 
-    fn step(&mut self, rate: f64, dt_s: f64) -> f64 {
+    pub(crate) fn step(&mut self, rate: f64, dt_s: f64) -> f64 {
         let u = self.high_pass[0].step_high_pass(rate, dt_s);
         let u = self.high_pass[1].step_high_pass(u, dt_s);
         self.low_pass.step_low_pass(u, dt_s)
     }
+
+    /// `[c₁, c₂, c₃]`.
+    pub(crate) fn states(&self) -> [f64; 3] {
+        [
+            self.high_pass[0].low_pass(),
+            self.high_pass[1].low_pass(),
+            self.low_pass.low_pass(),
+        ]
+    }
 }
 
-/// Eq. 2 for one axis.
+/// Eq. 2 for one axis. Its states are `s₁` (the lag) and `s₂` (the low-pass):
+/// `ṡ₁ = (u − s₁)/τ₂`, `ṡ₂ = (r·u + (1 − r)·s₁ − s₂)/τ₃`, `r = τ₁/τ₂`, output `K·s₂`.
 #[derive(Debug, Clone, PartialEq)]
-struct Otolith {
+pub(crate) struct Otolith {
     lag: FirstOrder,
     low_pass: FirstOrder,
 }
 
 impl Otolith {
-    fn new() -> Self {
+    pub(crate) fn new() -> Self {
         Self {
             lag: FirstOrder::new(OTOLITH_TAU_S[1].recip()),
             low_pass: FirstOrder::new(OTOLITH_TAU_S[2].recip()),
         }
     }
 
-    fn step(&mut self, force: f64, dt_s: f64) -> f64 {
+    pub(crate) fn step(&mut self, force: f64, dt_s: f64) -> f64 {
         // (τ1·s + 1)/(τ2·s + 1) = r + (1 − r)/(τ2·s + 1), r = τ1/τ2.
         let r = OTOLITH_TAU_S[0] / OTOLITH_TAU_S[1];
         let lead_lag = r * force + (1.0 - r) * self.lag.step_low_pass(force, dt_s);
         OTOLITH_GAIN * self.low_pass.step_low_pass(lead_lag, dt_s)
+    }
+
+    /// `[s₁, s₂]`.
+    pub(crate) fn states(&self) -> [f64; 2] {
+        [self.lag.low_pass(), self.low_pass.low_pass()]
     }
 }
 

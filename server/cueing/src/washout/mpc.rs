@@ -67,12 +67,13 @@ use serde::{Deserialize, Serialize};
 use crate::config::{MpcConfig, PredictionModel};
 use crate::dof::Dof6;
 use crate::fidelity::PERCEPTION_THRESHOLDS;
-use crate::filter::FirstOrder;
 use crate::frames::STANDARD_GRAVITY;
 use crate::input::VehicleSample;
 use crate::platform::{Limits, Platform};
 use crate::qp::{DenseQp, QpError, QpSettings};
-use crate::vestibular::{CANAL_P1_S, CANAL_P2_S, CANAL_P3_S, OTOLITH_GAIN, OTOLITH_TAU_S};
+use crate::vestibular::{
+    CANAL_P1_S, CANAL_P2_S, CANAL_P3_S, Canal, OTOLITH_GAIN, OTOLITH_TAU_S, Otolith,
+};
 use crate::washout::Washout;
 
 /// How the solver fared over a session, per channel solve.
@@ -169,64 +170,6 @@ impl Indices {
     }
 }
 
-/// The otolith on a cue error: `f̂ = K·s₂` with `ṡ₁ = (e − s₁)/τ₂`,
-/// `ṡ₂ = (r·e + (1 − r)·s₁ − s₂)/τ₃`, `r = τ₁/τ₂` ([`crate::vestibular`]'s cascade).
-#[derive(Debug, Clone)]
-struct OtolithError {
-    lag: FirstOrder,
-    low_pass: FirstOrder,
-}
-
-impl OtolithError {
-    fn new() -> Self {
-        Self {
-            lag: FirstOrder::new(OTOLITH_TAU_S[1].recip()),
-            low_pass: FirstOrder::new(OTOLITH_TAU_S[2].recip()),
-        }
-    }
-
-    fn step(&mut self, error: f64, dt_s: f64) {
-        let r = OTOLITH_TAU_S[0] / OTOLITH_TAU_S[1];
-        let lagged = self.lag.step_low_pass(error, dt_s);
-        self.low_pass
-            .step_low_pass(r * error + (1.0 - r) * lagged, dt_s);
-    }
-
-    fn states(&self) -> [f64; 2] {
-        [self.lag.low_pass(), self.low_pass.low_pass()]
-    }
-}
-
-/// The canal on a rate error: `ω̂ = c₃` with `ċ₁ = (e − c₁)/p₁`, `ċ₂ = (e − c₁ − c₂)/p₂`,
-/// `ċ₃ = (e − c₁ − c₂ − c₃)/p₃` (two high-passes and a low-pass).
-#[derive(Debug, Clone)]
-struct CanalError {
-    sections: [FirstOrder; 3],
-}
-
-impl CanalError {
-    fn new(p1_s: f64) -> Self {
-        Self {
-            sections: [
-                FirstOrder::new(p1_s.recip()),
-                FirstOrder::new(CANAL_P2_S.recip()),
-                FirstOrder::new(CANAL_P3_S.recip()),
-            ],
-        }
-    }
-
-    fn step(&mut self, error: f64, dt_s: f64) {
-        let [first, second, third] = &mut self.sections;
-        let high = first.step_high_pass(error, dt_s);
-        let high = second.step_high_pass(high, dt_s);
-        third.step_low_pass(high, dt_s);
-    }
-
-    fn states(&self) -> [f64; 3] {
-        self.sections.each_ref().map(FirstOrder::low_pass)
-    }
-}
-
 /// A bound of the plan: a row of the condensed constraint matrix with its limit.
 #[derive(Debug, Clone, Copy)]
 struct Row {
@@ -250,8 +193,9 @@ struct Channel {
     /// `[position, velocity]` of the translation, then of the rotation.
     translation: [f64; 2],
     rotation: [f64; 2],
-    otolith: Option<OtolithError>,
-    canal: Option<CanalError>,
+    /// The vestibular models on the cue errors (their states are the prediction's).
+    otolith: Option<Otolith>,
+    canal: Option<Canal>,
     /// The input held now: `[translation, rotation]` acceleration.
     held: [f64; 2],
     /// Washout time until this channel's next solve, s.
@@ -436,8 +380,8 @@ impl Channel {
             at,
             translation: [0.0; 2],
             rotation: [0.0; 2],
-            otolith: layout.force_axis.map(|_| OtolithError::new()),
-            canal: layout.rate_axis.map(|_| CanalError::new(p1)),
+            otolith: layout.force_axis.map(|_| Otolith::new()),
+            canal: layout.rate_axis.map(|_| Canal::new(p1)),
             held: [0.0; 2],
             until_solve_s: t * phase as f64 / CHANNELS.len() as f64,
             sample_time_s: t,
@@ -894,8 +838,8 @@ mod tests {
     /// exact for its own held input; the cascade's inner inputs move within a step).
     #[test]
     fn the_online_error_filters_follow_the_same_step_responses() {
-        let mut otolith = OtolithError::new();
-        let mut canal = CanalError::new(CANAL_P1_S[1]);
+        let mut otolith = Otolith::new();
+        let mut canal = Canal::new(CANAL_P1_S[1]);
         let dt = 1e-4;
         for k in 1..=50_000u32 {
             otolith.step(1.0, dt);
