@@ -37,10 +37,5 @@ pub fn read(path: &Path) -> Result<Vec<VehicleState>, ManeuverError> {
         path: shown.clone(),
         error,
     };
-    let mut states = CsvStates::new(std::io::BufReader::new(file)).map_err(csv_err)?;
-    let mut out = Vec::new();
-    while let Some((_, state)) = states.next_state().map_err(csv_err)? {
-        out.push(state);
-    }
-    Ok(out)
+    CsvStates::read_all(std::io::BufReader::new(file)).map_err(csv_err)
 }

@@ -94,6 +94,16 @@ impl<R: Read> CsvStates<R> {
         })
     }
 
+    /// Every state of `input`, in order (a maneuver file read whole).
+    pub fn read_all(input: R) -> Result<Vec<VehicleState>, CsvError> {
+        let mut states = Self::new(input)?;
+        let mut out = Vec::new();
+        while let Some((_, state)) = states.next_state()? {
+            out.push(state);
+        }
+        Ok(out)
+    }
+
     /// The next state and its 1-based line, or `None` at the end.
     pub fn next_state(&mut self) -> Result<Option<(u64, VehicleState)>, CsvError> {
         let more = self.reader.read_record(&mut self.record).map_err(|error| {

@@ -551,16 +551,11 @@ impl Maneuver {
                 path: shown.clone(),
                 error,
             })?;
-            let csv_error = |error| ManeuverError::Csv {
-                path: shown.clone(),
-                error,
-            };
-            let mut reader = motion_proto::csv::CsvStates::new(std::io::BufReader::new(file))
-                .map_err(csv_error)?;
-            let mut states = Vec::new();
-            while let Some((_, state)) = reader.next_state().map_err(csv_error)? {
-                states.push(state);
-            }
+            let states = motion_proto::csv::CsvStates::read_all(std::io::BufReader::new(file))
+                .map_err(|error| ManeuverError::Csv {
+                    path: shown.clone(),
+                    error,
+                })?;
             (states, SessionParams::replay())
         };
         if states.is_empty() {
