@@ -1465,6 +1465,17 @@ async fn a_tuning_job_runs_on_ended_sessions_and_gives_a_valid_configuration() {
             .is_some_and(|d| d.starts_with("parameters[0]: parameter `scale`")),
         "{problem}"
     );
+    let (status, problem) = post(json!({
+        "cueing": {"preset": "moog-mb-e"}, "sessions": [tuned_on], "search": "annealing"
+    }))
+    .await;
+    assert_eq!(status, StatusCode::BAD_REQUEST, "{problem}");
+    assert!(
+        problem["detail"]
+            .as_str()
+            .is_some_and(|d| d.starts_with("search: \"annealing\" is not a search method")),
+        "{problem}"
+    );
     let (status, started) = post(json!({
         "cueing": {"preset": "classical-third-order"},
         "platform": {"preset": "stewart-utias"},
@@ -1472,6 +1483,7 @@ async fn a_tuning_job_runs_on_ended_sessions_and_gives_a_valid_configuration() {
         "held_out": [held_out],
         "parameters": ["translational.scale[0]=0.1..1", "rotational.scale[1]=0.1..1"],
         "evaluations": 8,
+        "search": "nelder-mead",
         "seed": 5,
         "max_limited_share": 0.05
     }))
@@ -1497,7 +1509,11 @@ async fn a_tuning_job_runs_on_ended_sessions_and_gives_a_valid_configuration() {
     assert_eq!(job["evaluations_done"], 8);
     let toml = job["cueing_toml"].as_str().expect("the tuned TOML");
     motion_cueing::CueingConfig::from_toml(toml).expect("the tuned TOML validates");
-    assert!(toml.starts_with("# Tuned by `motion-server tune` from classical-third-order (seed 5"));
+    assert!(toml.starts_with(
+        "# Tuned by `motion-server tune` from classical-third-order (seed 5, nelder-mead, 8 \
+         evaluations)"
+    ));
+    assert_eq!(job["report"]["search"], "nelder-mead");
     assert_eq!(
         job["report"]["held_out"]["tuned"]["per_maneuver"][0]["maneuver"],
         held_out.as_str()

@@ -105,6 +105,7 @@ fn tune_writes_a_configuration_replay_takes_and_compares_it_on_held_out_maneuver
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).expect("report")).expect("JSON");
     assert_eq!(json["evaluations"], 6);
+    assert_eq!(json["search"], "cma-es", "the default search");
     assert_eq!(json["parameters"][0]["key"], "translational.scale[0]");
     let replayed = motion_server(&[
         "replay",
@@ -130,6 +131,23 @@ fn tune_writes_a_configuration_replay_takes_and_compares_it_on_held_out_maneuver
     assert!(!o.status.success());
     assert!(
         stderr(&o).contains("parameter `translational.scale[0]`: expected KEY=LO..HI"),
+        "{}",
+        stderr(&o)
+    );
+    let o = motion_server(&[
+        "tune",
+        "--cueing",
+        "moog-mb-e",
+        "--input",
+        &maneuver("b747_throttle_impulse.csv"),
+        "--search",
+        "annealing",
+        "--out",
+        &out,
+    ]);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("--search annealing: must be cma-es or nelder-mead"),
         "{}",
         stderr(&o)
     );

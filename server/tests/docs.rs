@@ -20,7 +20,9 @@
 //! Not marked, and why (each is exercised elsewhere): the commands that serve until stopped or
 //! run the tests themselves (the README's set-up: this harness starts the server, CI runs the
 //! tests); `cargo install` (a release build of each program, minutes; the harness runs the same
-//! programs built); the benches (minutes each; CI builds them with `--all-targets`); the lab of
+//! programs built); the benches (minutes each; CI builds them with `--all-targets`); the tuning
+//! chapter's two long searches (minutes each; `server/tests/tune.rs` checks what they wrote,
+//! kept in `tests/tuned/`); the lab of
 //! several servers on fixed ports (`tests/zenoh.rs` runs labs on free ones); and the FlightGear
 //! and X-Plane bridges beside a running simulator (`client/tests/cli.rs` sends them the
 //! simulators' packets, byte for byte). Besides, every

@@ -7,7 +7,7 @@ use std::sync::atomic::AtomicBool;
 
 use anyhow::{Context as _, bail};
 use motion_server::config_source;
-use motion_server::tuning::{self, Bounds, Maneuver, Parameter, TuneSpec};
+use motion_server::tuning::{self, Bounds, Maneuver, Parameter, SearchMethod, TuneSpec};
 
 /// `tune`'s options.
 #[derive(clap::Args)]
@@ -32,14 +32,18 @@ pub struct TuneArgs {
     /// Evaluations at most (each replays every --input).
     #[arg(long, default_value_t = 200)]
     evaluations: usize,
-    /// The seed of the search's first simplex: the same seed and inputs give the same result.
+    /// How to search: `cma-es` (global, restarted while evaluations remain) or `nelder-mead`
+    /// (local, from the start).
+    #[arg(long, default_value = "cma-es")]
+    search: String,
+    /// The seed of the search's random draws: the same seed and inputs give the same result.
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Threads replaying at once [default: the machine's cores].
     #[arg(long)]
     threads: Option<usize>,
-    /// Largest share of any maneuver's rows the envelope may limit [default: the start's own
-    /// largest share over the maneuvers].
+    /// Largest share of any maneuver's rows the envelope may limit [default: on each maneuver,
+    /// no more rows than the start has limited on it].
     #[arg(long)]
     max_limited_share: Option<f64>,
     /// Largest peak use of any position, velocity or acceleration limit, %.
@@ -55,7 +59,7 @@ pub struct TuneArgs {
 
 /// Runs the search with a progress bar and writes the result.
 pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
-    let (start, cueing_toml) = config_source::cueing_and_text(&args.cueing)?;
+    let (_, cueing_toml) = config_source::cueing_and_text(&args.cueing)?;
     let platform = config_source::platform(&args.platform)?;
     let read = |paths: &[PathBuf]| -> anyhow::Result<Vec<Maneuver>> {
         paths
@@ -70,6 +74,9 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
         .iter()
         .map(|p| Parameter::parse(p))
         .collect::<Result<Vec<_>, _>>()?;
+    let Some(search) = SearchMethod::from_name(&args.search) else {
+        bail!("--search {}: must be cma-es or nelder-mead", args.search);
+    };
     if args.evaluations == 0 {
         bail!("--evaluations 0: give at least 1");
     }
@@ -83,13 +90,9 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
     });
     let max_limited_fraction = match args.max_limited_share {
-        Some(share) if (0.0..=1.0).contains(&share) => share,
+        Some(share) if (0.0..=1.0).contains(&share) => Some(share),
         Some(share) => bail!("--max-limited-share {share} is out of range: must be in [0, 1]"),
-        None => {
-            tuning::evaluate(&start, &platform, &maneuvers, threads)
-                .context("replaying the start")?
-                .limited_fraction
-        }
+        None => None,
     };
     let spec = TuneSpec {
         cueing_toml,
@@ -102,6 +105,7 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
             max_limit_use_percent: args.max_limit_use,
         },
         evaluations: args.evaluations,
+        search,
         seed: args.seed,
         threads: threads.max(1),
     };

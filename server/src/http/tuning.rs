@@ -23,7 +23,7 @@ use utoipa::ToSchema;
 use super::problem::{ApiPath, Problem};
 use super::sessions::{ConfigJson, config_text};
 use crate::sessions::Registry;
-use crate::tuning::{self, Bounds, Maneuver, Parameter, TuneSpec};
+use crate::tuning::{self, Bounds, Maneuver, Parameter, SearchMethod, TuneSpec};
 
 /// Finished jobs kept for `GET /tuning/{id}`.
 pub const KEPT_JOBS: usize = 16;
@@ -54,10 +54,14 @@ pub struct TuningBody {
     /// Evaluations at most (1 to 2000, default 100).
     #[serde(default)]
     pub evaluations: Option<usize>,
+    /// How to search: `cma-es` (default, global) or `nelder-mead` (local).
+    #[serde(default)]
+    pub search: Option<String>,
     /// The search's seed (default 1).
     #[serde(default)]
     pub seed: Option<u64>,
-    /// Largest share of a session's rows the envelope may limit; the start's own when absent.
+    /// Largest share of any session's rows the envelope may limit; when absent, no session may
+    /// have more rows limited than the start has on it.
     #[serde(default)]
     pub max_limited_share: Option<f64>,
     /// Largest peak use of any limit, % (default 100).
@@ -246,8 +250,16 @@ pub async fn start(
             Parameter::parse(p).map_err(|e| Problem::bad_request(format!("parameters[{i}]: {e}")))
         })
         .collect::<Result<Vec<_>, _>>()?;
+    let search = match request.search.as_deref() {
+        None => SearchMethod::CmaEs,
+        Some(name) => SearchMethod::from_name(name).ok_or_else(|| {
+            Problem::bad_request(format!(
+                "search: {name:?} is not a search method: cma-es or nelder-mead"
+            ))
+        })?,
+    };
     let cueing_toml = config_text(PresetKind::Cueing, "cueing", &request.cueing)?;
-    let start_config = motion_cueing::CueingConfig::from_toml(&cueing_toml)
+    motion_cueing::CueingConfig::from_toml(&cueing_toml)
         .map_err(|e| Problem::bad_request(format!("cueing: {e}")))?;
     let platform_text = match &request.platform {
         Some(p) => config_text(PresetKind::Platform, "platform", p)?,
@@ -274,12 +286,6 @@ pub async fn start(
         .spawn(move || {
             let job = thread_job;
             let run = || {
-                let max_limited_fraction = match request.max_limited_share {
-                    Some(share) => share,
-                    None => {
-                        tuning::evaluate(&start_config, &platform, &tuning_on, 1)?.limited_fraction
-                    }
-                };
                 let spec = TuneSpec {
                     cueing_toml,
                     platform,
@@ -287,10 +293,11 @@ pub async fn start(
                     maneuvers: tuning_on,
                     held_out,
                     bounds: Bounds {
-                        max_limited_fraction,
+                        max_limited_fraction: request.max_limited_share,
                         max_limit_use_percent: max_limit_use,
                     },
                     evaluations,
+                    search,
                     seed,
                     threads: 1,
                 };

@@ -8,16 +8,21 @@
 //!   root mean square over the six channels of each channel's perceived RMS error (through the
 //!   vestibular models, Machado & Góes eqs. 1–2) divided by its Table 1 threshold. Lower is
 //!   better; 1 means an error at the threshold of perception on every channel.
-//! - **Bounds**: a configuration is *feasible* when no maneuver's limited fraction exceeds
-//!   `max_limited_fraction` and no coordinate's peak position, velocity or acceleration use exceeds
+//! - **Bounds**: a configuration is *feasible* when no maneuver has more of its rows limited by
+//!   the envelope than the start has on it (or, given `max_limited_fraction`, than that share of
+//!   its rows) and no coordinate's peak position, velocity or acceleration use exceeds
 //!   `max_limit_use_percent`. The search minimises the score plus a penalty on the excess (so it
 //!   can cross infeasible ground), but only a feasible configuration is ever returned: the best
 //!   feasible one met, or an error when none was.
-//! - **Search**: argmin's Nelder–Mead simplex on the parameters mapped to [0, 1] (log-scaled
-//!   where the range spans decades), from the starting configuration's own values; the first
-//!   simplex's other vertices are steps of 0.1–0.2 of each range, drawn from the seed. A point
-//!   outside [0, 1] is evaluated at its projection plus a distance penalty. The budget counts
-//!   evaluations.
+//! - **Search** ([`SearchMethod`]), on the parameters mapped to [0, 1] (log-scaled where the
+//!   range spans decades), from the starting configuration's own values. By default CMA-ES
+//!   (Hansen, "The CMA Evolution Strategy: A Tutorial", 2016; the `cmaes` crate) with a first
+//!   step of 0.15 of each range, restarted from the best point met with twice the population
+//!   while evaluations remain (Auger & Hansen's IPOP, 2005): a global search that finds on the
+//!   bundled maneuvers what a local one does not (docs/src/tuning.md). Or argmin's Nelder–Mead
+//!   simplex, whose other vertices are steps of 0.1–0.2 of each range. Either draws from the
+//!   seed. A point outside [0, 1] is evaluated at its projection plus a distance penalty. The
+//!   budget counts evaluations.
 //! - **Parallel, deterministic**: each evaluation replays the maneuvers through a
 //!   [`SessionCore`] each (as `motion-server replay` does) on up to `threads` threads; the
 //!   reports are combined in the maneuvers' order, so the result depends on the seed and the
@@ -49,6 +54,16 @@ const LIMIT_USE_ROUNDING: f64 = 1e-9;
 /// Cost of every point once the evaluation budget is spent.
 const SPENT_COST: f64 = 1e9;
 
+/// CMA-ES's first step size on the parameters' [0, 1] scale.
+const CMA_ES_STEP: f64 = 0.15;
+
+/// A CMA-ES run has converged (and the search restarts) once its best scores over recent
+/// generations differ by less than this: a millionth of a perception threshold is no cue.
+const CMA_ES_TOL_SCORE: f64 = 1e-6;
+
+/// … or once its steps are below this share of every parameter's range.
+const CMA_ES_TOL_STEP: f64 = 1e-4;
+
 /// Cost of a configuration that does not validate or build.
 const INVALID_COST: f64 = 1e6;
 
@@ -66,10 +81,39 @@ pub struct Maneuver {
 /// The bounds a tuned configuration must keep.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Bounds {
-    /// Largest share of a maneuver's accepted rows the envelope may limit, [0, 1].
-    pub max_limited_fraction: f64,
+    /// Largest share of any maneuver's accepted rows the envelope may limit, [0, 1]; `None`: no
+    /// maneuver may have more rows limited than the start has on it.
+    pub max_limited_fraction: Option<f64>,
     /// Largest peak use of any coordinate's position, velocity or acceleration limit, %.
     pub max_limit_use_percent: f64,
+}
+
+/// How the parameters are searched, both from the start's own values on [0, 1]ⁿ.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SearchMethod {
+    /// CMA-ES (Hansen's covariance matrix adaptation, the `cmaes` crate), restarted with a
+    /// doubled population while evaluations remain (IPOP): a global search.
+    #[default]
+    CmaEs,
+    /// argmin's Nelder–Mead simplex: a local search, cheap on few parameters.
+    NelderMead,
+}
+
+impl SearchMethod {
+    /// The name `--search` and the REST body use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::NelderMead => "nelder-mead",
+            Self::CmaEs => "cma-es",
+        }
+    }
+
+    /// The method of a name.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [Self::CmaEs, Self::NelderMead]
+            .into_iter()
+            .find(|m| m.name() == name)
+    }
 }
 
 /// What to tune.
@@ -89,7 +133,9 @@ pub struct TuneSpec {
     pub bounds: Bounds,
     /// Evaluations at most.
     pub evaluations: usize,
-    /// The seed of the first simplex.
+    /// How the parameters are searched.
+    pub search: SearchMethod,
+    /// The seed of the search's random draws (the first simplex, or CMA-ES's samples).
     pub seed: u64,
     /// Threads replaying at once.
     pub threads: usize,
@@ -115,13 +161,14 @@ pub enum TuneError {
     Search(String),
     /// No configuration met the bounds, the start included.
     #[error(
-        "no configuration within the bounds was found (limited share ≤ {max_limited_fraction}, \
-         limit use ≤ {max_limit_use_percent} %); the start has a limited share of \
-         {start_limited_fraction:.4} and a peak limit use of {start_limit_use_percent:.1} %"
+        "no configuration within the bounds was found ({}, limit use ≤ \
+         {max_limit_use_percent} %); the start has a largest limited share of \
+         {start_limited_fraction:.4} and a peak limit use of {start_limit_use_percent:.1} %",
+        limited_bound(*.max_limited_fraction)
     )]
     NoneFeasible {
         /// The bound.
-        max_limited_fraction: f64,
+        max_limited_fraction: Option<f64>,
         /// The bound.
         max_limit_use_percent: f64,
         /// The start's.
@@ -134,6 +181,14 @@ pub enum TuneError {
     Stopped,
 }
 
+/// The limited-rows bound, in words.
+fn limited_bound(max_limited_fraction: Option<f64>) -> String {
+    max_limited_fraction.map_or_else(
+        || "no maneuver limited on more rows than the start".to_owned(),
+        |share| format!("limited share ≤ {share}"),
+    )
+}
+
 /// How one configuration did over a set of maneuvers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Evaluation {
@@ -141,26 +196,58 @@ pub struct Evaluation {
     pub score: f64,
     /// Per maneuver, its perceived score.
     pub per_maneuver: Vec<f64>,
+    /// Per maneuver, its rows the envelope limited.
+    pub limited_rows: Vec<u64>,
+    /// Per maneuver, the share of its accepted rows the envelope limited.
+    pub limited_fractions: Vec<f64>,
     /// The largest limited fraction of any maneuver.
     pub limited_fraction: f64,
     /// The largest peak limit use of any coordinate on any maneuver, %.
     pub limit_use_percent: f64,
 }
 
+/// The bounds resolved against the start on the tuning maneuvers: per maneuver the largest
+/// limited fraction allowed, and the largest limit use.
+/// (A maneuver's accepted rows are the same whatever the washout, so a fraction no larger than
+/// the start's is no more rows than the start's.)
+struct Caps {
+    limited_fraction: Vec<f64>,
+    limit_use_percent: f64,
+}
+
+impl Caps {
+    fn new(bounds: &Bounds, start: &Evaluation) -> Self {
+        Self {
+            limited_fraction: bounds.max_limited_fraction.map_or_else(
+                || start.limited_fractions.clone(),
+                |share| vec![share; start.limited_fractions.len()],
+            ),
+            // A coordinate the envelope holds at its limit reads 100 % to rounding, 1e-12 over:
+            // the use is compared to the bound with a relative 1e-9.
+            limit_use_percent: bounds.max_limit_use_percent * (1.0 + LIMIT_USE_ROUNDING),
+        }
+    }
+}
+
 impl Evaluation {
     /// Within the bounds.
-    /// (A coordinate the envelope holds at its limit reads 100 % to rounding, 1e-12 over: the
-    /// use is compared to the bound with a relative 1e-9.)
-    pub fn feasible(&self, bounds: &Bounds) -> bool {
-        self.limited_fraction <= bounds.max_limited_fraction
-            && self.limit_use_percent <= bounds.max_limit_use_percent * (1.0 + LIMIT_USE_ROUNDING)
+    fn feasible(&self, caps: &Caps) -> bool {
+        self.limited_fractions
+            .iter()
+            .zip(&caps.limited_fraction)
+            .all(|(share, cap)| share <= cap)
+            && self.limit_use_percent <= caps.limit_use_percent
     }
 
-    fn cost(&self, bounds: &Bounds) -> f64 {
-        let excess = (self.limited_fraction - bounds.max_limited_fraction).max(0.0)
-            + (self.limit_use_percent - bounds.max_limit_use_percent * (1.0 + LIMIT_USE_ROUNDING))
-                .max(0.0)
-                / 100.0;
+    /// The score plus a penalty on the bounds' excess.
+    fn cost(&self, caps: &Caps) -> f64 {
+        let excess = self
+            .limited_fractions
+            .iter()
+            .zip(&caps.limited_fraction)
+            .map(|(share, cap)| (share - cap).max(0.0))
+            .sum::<f64>()
+            + (self.limit_use_percent - caps.limit_use_percent).max(0.0) / 100.0;
         self.score + INFEASIBLE_PENALTY * excess
     }
 }
@@ -234,11 +321,15 @@ pub fn evaluate(
         }
     });
     let mut per_maneuver = Vec::with_capacity(maneuvers.len());
+    let mut limited_rows = Vec::with_capacity(maneuvers.len());
+    let mut limited_fractions = Vec::with_capacity(maneuvers.len());
     let mut limited_fraction: f64 = 0.0;
     let mut limit_use_percent: f64 = 0.0;
     for report in reports {
         let report = report.expect("every maneuver replayed")?;
         per_maneuver.push(report.perceived_score());
+        limited_rows.push(report.limited);
+        limited_fractions.push(report.limited_fraction);
         limited_fraction = limited_fraction.max(report.limited_fraction);
         limit_use_percent = limit_use_percent.max(peak_limit_use(&report));
     }
@@ -246,8 +337,10 @@ pub fn evaluate(
     Ok(Evaluation {
         score,
         per_maneuver,
-        limited_fraction,
+        limited_rows,
+        limited_fractions,
         limit_use_percent,
+        limited_fraction,
     })
 }
 
@@ -272,6 +365,8 @@ struct Search<'a> {
     /// Which parameters take integers only.
     integer: &'a [bool],
     tree: &'a Value,
+    /// The bounds, resolved against the start.
+    caps: &'a Caps,
     /// Evaluations so far, and the best feasible one.
     state: &'a std::sync::Mutex<SearchState>,
     progress: &'a (dyn Fn(usize, usize, f64) + Sync),
@@ -327,12 +422,12 @@ impl CostFunction for Search<'_> {
             });
         let cost = evaluation
             .as_ref()
-            .map_or(INVALID_COST, |e| e.cost(&self.spec.bounds))
+            .map_or(INVALID_COST, |e| e.cost(self.caps))
             + OUTSIDE_PENALTY * outside;
         let mut state = self.state.lock().expect("search state");
         state.evaluations += 1;
         if let Some(evaluation) = evaluation
-            && evaluation.feasible(&self.spec.bounds)
+            && evaluation.feasible(self.caps)
             && state
                 .best
                 .as_ref()
@@ -344,6 +439,93 @@ impl CostFunction for Search<'_> {
         let best = state.best.as_ref().map_or(f64::NAN, |(_, e)| e.score);
         (self.progress)(state.evaluations, self.spec.evaluations, best);
         Ok(cost)
+    }
+}
+
+/// Nelder–Mead from the start; the other vertices step 0.1–0.2 of each range, drawn from the
+/// seed.
+fn nelder_mead(search: Search<'_>, start_point: &[f64], spec: &TuneSpec) -> Result<(), String> {
+    let mut random = SplitMix(spec.seed);
+    let mut simplex = vec![start_point.to_vec()];
+    for i in 0..start_point.len() {
+        let mut vertex = start_point.to_vec();
+        let step = 0.1 + 0.1 * random.unit();
+        vertex[i] = if vertex[i] + step <= 1.0 {
+            vertex[i] + step
+        } else {
+            vertex[i] - step
+        };
+        simplex.push(vertex);
+    }
+    let solver = NelderMead::new(simplex)
+        .with_sd_tolerance(1e-6)
+        .map_err(|e| e.to_string())?;
+    Executor::new(search, solver)
+        .configure(|state| state.max_iters(spec.evaluations as u64))
+        .run()
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}
+
+/// CMA-ES on the search's cost (see [`cma_es_restarts`]).
+fn cma_es(search: &Search<'_>, start_point: &[f64], spec: &TuneSpec) -> Result<(), String> {
+    let spent = || {
+        if search.stop.load(Ordering::Relaxed) {
+            spec.evaluations
+        } else {
+            search.state.lock().expect("search state").evaluations
+        }
+    };
+    let best = || {
+        let state = search.state.lock().expect("search state");
+        state.best.as_ref().map(|(point, _)| point.clone())
+    };
+    let cost = |point: &[f64]| search.cost(&point.to_vec()).unwrap_or(SPENT_COST);
+    cma_es_restarts(
+        &cost,
+        &spent,
+        &best,
+        start_point,
+        spec.evaluations,
+        spec.seed,
+    )
+    .map(|_| ())
+}
+
+/// CMA-ES on `cost` from `start` with a step of [`CMA_ES_STEP`]; when a run converges with
+/// evaluations left (`spent()` below `budget`), it restarts from `best()` (the best feasible
+/// point so far, or where it started) with twice the population and the next seed, until the
+/// budget is spent. Returns the number of runs.
+fn cma_es_restarts(
+    cost: &dyn Fn(&[f64]) -> f64,
+    spent: &dyn Fn() -> usize,
+    best: &dyn Fn() -> Option<Vec<f64>>,
+    start: &[f64],
+    budget: usize,
+    seed: u64,
+) -> Result<u64, String> {
+    let mut population = 4 + (3.0 * (start.len() as f64).ln()).floor() as usize;
+    let mut mean = start.to_vec();
+    let mut runs = 0;
+    loop {
+        let spent = spent();
+        if spent >= budget {
+            return Ok(runs);
+        }
+        let mut cma = cmaes::CMAESOptions::new(mean.clone(), CMA_ES_STEP)
+            .population_size(population)
+            .seed(seed.wrapping_add(runs))
+            .max_function_evals(budget - spent)
+            .tol_fun(CMA_ES_TOL_SCORE)
+            .tol_x(CMA_ES_TOL_STEP)
+            .build(|x: &cmaes::DVector<f64>| cost(x.as_slice()))
+            .map_err(|e| format!("{e:?}"))?;
+        cma.run();
+        runs += 1;
+        if let Some(point) = best() {
+            mean = point;
+        }
+        population *= 2;
     }
 }
 
@@ -383,6 +565,7 @@ pub fn tune(
         start_point.push(p.position_of(value));
     }
     let start = evaluate(&start_config, &spec.platform, &spec.maneuvers, spec.threads)?;
+    let caps = Caps::new(&spec.bounds, &start);
     let integer: Vec<bool> = parameters
         .iter()
         .map(|p| {
@@ -392,18 +575,6 @@ pub fn tune(
         })
         .collect();
 
-    let mut random = SplitMix(spec.seed);
-    let mut simplex = vec![start_point.clone()];
-    for i in 0..parameters.len() {
-        let mut vertex = start_point.clone();
-        let step = 0.1 + 0.1 * random.unit();
-        vertex[i] = if vertex[i] + step <= 1.0 {
-            vertex[i] + step
-        } else {
-            vertex[i] - step
-        };
-        simplex.push(vertex);
-    }
     let state = std::sync::Mutex::new(SearchState {
         evaluations: 0,
         best: None,
@@ -413,18 +584,15 @@ pub fn tune(
         parameters: &parameters,
         integer: &integer,
         tree: &tree,
+        caps: &caps,
         state: &state,
         progress,
         stop,
     };
-    let solver = NelderMead::new(simplex)
-        .with_sd_tolerance(1e-6)
-        .map_err(|e| TuneError::Search(e.to_string()))?;
-    let outcome = Executor::new(search, solver)
-        .configure(|state| state.max_iters(spec.evaluations as u64))
-        .run()
-        .map(|_| ())
-        .map_err(|e| e.to_string());
+    let outcome = match spec.search {
+        SearchMethod::NelderMead => nelder_mead(search, &start_point, spec),
+        SearchMethod::CmaEs => cma_es(&search, &start_point, spec),
+    };
     if stop.load(Ordering::Relaxed) {
         return Err(TuneError::Stopped);
     }
@@ -436,11 +604,11 @@ pub fn tune(
     // The start competes too: a search that found nothing better, or nothing feasible, returns
     // the start as it was given when it is feasible.
     let (tuned_config, cueing_toml, point, result) = match state.best {
-        Some((point, result)) if !(start.feasible(&spec.bounds) && start.score <= result.score) => {
+        Some((point, result)) if !(start.feasible(&caps) && start.score <= result.score) => {
             let (config, text) = config_at(&tree, &parameters, &integer, &point)?;
             (config, text, point, result)
         }
-        _ if start.feasible(&spec.bounds) => (
+        _ if start.feasible(&caps) => (
             start_config.clone(),
             spec.cueing_toml.clone(),
             start_point.clone(),
@@ -575,10 +743,11 @@ pub fn annotated(tuned: &Tuned, spec: &TuneSpec, start_name: &str) -> String {
     let names: Vec<&str> = spec.maneuvers.iter().map(|m| m.name.as_str()).collect();
     let change = 100.0 * (tuned.result.score / tuned.start.score - 1.0);
     let mut header = format!(
-        "# Tuned by `motion-server tune` from {start_name} (seed {}, {} evaluations) on {}.\n\
+        "# Tuned by `motion-server tune` from {start_name} (seed {}, {}, {} evaluations) on {}.\n\
          # Perceived-error score {:.4} -> {:.4} ({change:+.1} %); largest limited share {:.4}, \
          peak limit use {:.1} %.\n",
         spec.seed,
+        spec.search.name(),
         tuned.evaluations,
         names.join(", "),
         tuned.start.score,
@@ -658,6 +827,13 @@ pub fn table(tuned: &Tuned, spec: &TuneSpec) -> String {
                 start.limited_fraction,
                 result.limited_fraction
             );
+            let _ = writeln!(
+                s,
+                "{:<32}{:>12}{:>12}",
+                format!("{label}rows limited"),
+                start.limited_rows.iter().sum::<u64>(),
+                result.limited_rows.iter().sum::<u64>()
+            );
         };
     rows("", &spec.maneuvers, &tuned.start, &tuned.result);
     if let Some((start, result)) = &tuned.held_out {
@@ -671,8 +847,10 @@ fn evaluation_json(maneuvers: &[Maneuver], e: &Evaluation) -> serde_json::Value 
         "score": e.score,
         "per_maneuver": maneuvers
             .iter()
-            .zip(&e.per_maneuver)
-            .map(|(m, s)| serde_json::json!({"maneuver": m.name, "score": s}))
+            .zip(e.per_maneuver.iter().zip(&e.limited_rows))
+            .map(|(m, (s, rows))| {
+                serde_json::json!({"maneuver": m.name, "score": s, "limited_rows": rows})
+            })
             .collect::<Vec<_>>(),
         "largest_limited_fraction": e.limited_fraction,
         "peak_limit_use_percent": e.limit_use_percent,
@@ -684,6 +862,7 @@ fn evaluation_json(maneuvers: &[Maneuver], e: &Evaluation) -> serde_json::Value 
 pub fn report_json(tuned: &Tuned, spec: &TuneSpec) -> serde_json::Value {
     serde_json::json!({
         "evaluations": tuned.evaluations,
+        "search": spec.search.name(),
         "seed": spec.seed,
         "parameters": tuned
             .values
@@ -699,4 +878,46 @@ pub fn report_json(tuned: &Tuned, spec: &TuneSpec) -> serde_json::Value {
             "tuned": evaluation_json(&spec.held_out, result),
         })),
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// On a bowl a CMA-ES run converges long before 3000 evaluations: the search restarts with
+    /// what is left, spends the budget exactly, and ends at the bowl's bottom.
+    #[test]
+    fn cma_es_restarts_until_its_budget_is_spent() {
+        const BUDGET: usize = 3000;
+        let bottom = [0.3, 0.7, 0.5];
+        let record = std::sync::Mutex::new((0usize, None::<(Vec<f64>, f64)>));
+        let cost = |x: &[f64]| {
+            let mut record = record.lock().expect("record");
+            if record.0 >= BUDGET {
+                return SPENT_COST;
+            }
+            record.0 += 1;
+            let f: f64 = x.iter().zip(&bottom).map(|(a, b)| (a - b).powi(2)).sum();
+            if record.1.as_ref().is_none_or(|(_, best)| f < *best) {
+                record.1 = Some((x.to_vec(), f));
+            }
+            f
+        };
+        let spent = || record.lock().expect("record").0;
+        let best = || {
+            record
+                .lock()
+                .expect("record")
+                .1
+                .as_ref()
+                .map(|(x, _)| x.clone())
+        };
+        let runs = cma_es_restarts(&cost, &spent, &best, &[0.5; 3], BUDGET, 1).expect("runs");
+        assert!(runs >= 2, "{runs} run(s)");
+        assert_eq!(spent(), BUDGET);
+        let found = best().expect("a best point");
+        for (x, b) in found.iter().zip(&bottom) {
+            assert!((x - b).abs() < 1e-3, "{found:?}");
+        }
+    }
 }

@@ -232,7 +232,10 @@ pub fn defaults(algorithm: &str, tree: &Value) -> Vec<Parameter> {
         ]
         .concat(),
         "mpc" => [
+            vec![range("limit_share", 0.5, 1.0, false)],
             per_axis("workspace_weights", 6, 0.02, 1.0, true),
+            per_axis("weights.perceived_force", 3, 0.1, 10.0, true),
+            per_axis("weights.perceived_rate", 3, 0.1, 10.0, true),
             per_axis("weights.position", 6, 1e-3, 10.0, true),
             per_axis("weights.acceleration", 6, 1e-5, 0.1, true),
         ]
