@@ -107,6 +107,8 @@ fn tune_writes_a_configuration_replay_takes_and_compares_it_on_held_out_maneuver
     assert_eq!(json["evaluations"], 6);
     assert_eq!(json["search"], "cma-es", "the default search");
     assert_eq!(json["parameters"][0]["key"], "translational.scale[0]");
+    let rows = &json["tuned"]["per_maneuver"][0]["limited_rows"];
+    assert!(rows.is_u64(), "rows limited per maneuver: {json}");
     let replayed = motion_server(&[
         "replay",
         "--input",

@@ -96,6 +96,11 @@ fn the_tuner_improves_a_bad_washout_and_stays_within_its_bounds() {
         let config = CueingConfig::from_toml(&tuned.cueing_toml).expect("the result validates");
         let again = tuning::evaluate(&config, &spec.platform, &spec.maneuvers, 1).expect("replays");
         assert_eq!(again.limited_fraction, 0.0, "{search:?}: within the bound");
+        assert!(
+            again.limit_use_percent <= 100.0 * (1.0 + 1e-9),
+            "{search:?}: {} % of a limit",
+            again.limit_use_percent
+        );
         assert_eq!(
             again.score, tuned.result.score,
             "{search:?}: the score it reported"
@@ -143,11 +148,18 @@ fn the_same_seed_gives_the_same_result_whatever_the_threads() {
 }
 
 /// By default no maneuver may end with more rows limited than the start has on it: `moog-mb-e`
-/// is limited on 3 rows of the take-off and 24 of the turn entries, and the tuned washout,
-/// replayed afresh, on no more of either — though a bound on the worst maneuver's share would
-/// let the take-off have 20 (tried: the search then took 6).
+/// is limited on 3 of the take-off's 5000 rows and 24 of the turn entries' 8000, and the tuned
+/// washout, replayed afresh, on no more of either, with either search — though a bound on the
+/// worst maneuver's share (0.3 %) would let the take-off have 15 (tried: Nelder–Mead then took
+/// 6).
 #[test]
 fn by_default_no_maneuver_gains_a_limited_row() {
+    for search in SEARCHES {
+        no_maneuver_gains_a_limited_row(search);
+    }
+}
+
+fn no_maneuver_gains_a_limited_row(search: SearchMethod) {
     let mut spec = spec(
         find(PresetKind::Cueing, "moog-mb-e")
             .expect("preset")
@@ -166,11 +178,15 @@ fn by_default_no_maneuver_gains_a_limited_row() {
     .collect();
     spec.maneuvers = vec![bundled("b737_takeoff"), bundled("b747_turn_entries")];
     spec.bounds.max_limited_fraction = None;
+    spec.search = search;
     let tuned = run(&spec).expect("tunes");
-    assert!(tuned.result.score < tuned.start.score, "it improved");
+    assert!(
+        tuned.result.score < tuned.start.score,
+        "{search:?}: it improved"
+    );
     let config = CueingConfig::from_toml(&tuned.cueing_toml).expect("the result validates");
     let start = CueingConfig::from_toml(&spec.cueing_toml).expect("the start validates");
-    for maneuver in &spec.maneuvers {
+    for (maneuver, start_rows) in spec.maneuvers.iter().zip([3, 24]) {
         let rows = |c: &CueingConfig| {
             let one = std::slice::from_ref(maneuver);
             tuning::evaluate(c, &spec.platform, one, 1)
@@ -178,27 +194,43 @@ fn by_default_no_maneuver_gains_a_limited_row() {
                 .limited_rows[0]
         };
         let (before, after) = (rows(&start), rows(&config));
-        assert!(before > 0, "{}: the start is limited", maneuver.name);
+        assert_eq!(
+            before, start_rows,
+            "{}: the start's rows limited",
+            maneuver.name
+        );
         assert!(
             after <= before,
-            "{}: {before} -> {after} rows limited",
+            "{search:?}, {}: {before} -> {after} rows limited",
             maneuver.name
         );
     }
 }
 
 /// A bound nothing meets (no limit used past 0.001 %) is an error that names it, never a
-/// configuration outside it.
+/// configuration outside it, with either search.
 #[test]
 fn a_bound_nothing_meets_is_an_error_not_a_result() {
-    let mut spec = spec(bad_classical(), 6, 2);
-    spec.bounds.max_limit_use_percent = 0.001;
-    match run(&spec) {
-        Err(TuneError::NoneFeasible {
-            max_limit_use_percent,
-            ..
-        }) => assert_eq!(max_limit_use_percent, 0.001),
-        other => panic!("expected NoneFeasible, got {:?}", other.map(|t| t.result)),
+    for search in SEARCHES {
+        let mut spec = spec(bad_classical(), 6, 2);
+        spec.bounds.max_limit_use_percent = 0.001;
+        spec.search = search;
+        match run(&spec) {
+            Err(e @ TuneError::NoneFeasible { .. }) => {
+                let message = e.to_string();
+                assert!(
+                    message.starts_with(
+                        "no configuration within the bounds was found (limited share ≤ 0, \
+                         limit use ≤ 0.001 %); the start has"
+                    ),
+                    "{search:?}: {message}"
+                );
+            }
+            other => panic!(
+                "{search:?}: expected NoneFeasible, got {:?}",
+                other.map(|t| t.result)
+            ),
+        }
     }
 }
 

@@ -34,7 +34,7 @@ pub struct TuneArgs {
     evaluations: usize,
     /// How to search: `cma-es` (global, restarted while evaluations remain) or `nelder-mead`
     /// (local, from the start).
-    #[arg(long, default_value = "cma-es")]
+    #[arg(long, default_value = SearchMethod::default().name())]
     search: String,
     /// The seed of the search's random draws: the same seed and inputs give the same result.
     #[arg(long, default_value_t = 1)]
@@ -59,6 +59,9 @@ pub struct TuneArgs {
 
 /// Runs the search with a progress bar and writes the result.
 pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
+    let Some(search) = SearchMethod::from_name(&args.search) else {
+        bail!("--search {}: must be cma-es or nelder-mead", args.search);
+    };
     let (_, cueing_toml) = config_source::cueing_and_text(&args.cueing)?;
     let platform = config_source::platform(&args.platform)?;
     let read = |paths: &[PathBuf]| -> anyhow::Result<Vec<Maneuver>> {
@@ -74,9 +77,6 @@ pub fn run(args: &TuneArgs) -> anyhow::Result<()> {
         .iter()
         .map(|p| Parameter::parse(p))
         .collect::<Result<Vec<_>, _>>()?;
-    let Some(search) = SearchMethod::from_name(&args.search) else {
-        bail!("--search {}: must be cma-es or nelder-mead", args.search);
-    };
     if args.evaluations == 0 {
         bail!("--evaluations 0: give at least 1");
     }

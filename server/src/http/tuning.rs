@@ -251,7 +251,7 @@ pub async fn start(
         })
         .collect::<Result<Vec<_>, _>>()?;
     let search = match request.search.as_deref() {
-        None => SearchMethod::CmaEs,
+        None => SearchMethod::default(),
         Some(name) => SearchMethod::from_name(name).ok_or_else(|| {
             Problem::bad_request(format!(
                 "search: {name:?} is not a search method: cma-es or nelder-mead"
