@@ -73,7 +73,7 @@ fn a_shown_preset_can_be_edited_and_passed_back() {
 }
 
 /// `tune` on two bundled maneuvers, one held out: it writes a configuration `replay` takes and
-/// a JSON comparison, and prints the table; a bad parameter is named.
+/// a JSON comparison, and prints the table; a bad parameter or search is named.
 #[test]
 fn tune_writes_a_configuration_replay_takes_and_compares_it_on_held_out_maneuvers() {
     let dir = TempDir::new("tune");
@@ -119,40 +119,32 @@ fn tune_writes_a_configuration_replay_takes_and_compares_it_on_held_out_maneuver
         &dir.path("commands.csv"),
     ]);
     assert!(replayed.status.success(), "{}", stderr(&replayed));
-    let o = motion_server(&[
-        "tune",
-        "--cueing",
-        "moog-mb-e",
-        "--input",
-        &maneuver("b747_throttle_impulse.csv"),
-        "--parameter",
-        "translational.scale[0]",
-        "--out",
-        &out,
-    ]);
-    assert!(!o.status.success());
-    assert!(
-        stderr(&o).contains("parameter `translational.scale[0]`: expected KEY=LO..HI"),
-        "{}",
-        stderr(&o)
-    );
-    let o = motion_server(&[
-        "tune",
-        "--cueing",
-        "moog-mb-e",
-        "--input",
-        &maneuver("b747_throttle_impulse.csv"),
-        "--search",
-        "annealing",
-        "--out",
-        &out,
-    ]);
-    assert!(!o.status.success());
-    assert!(
-        stderr(&o).contains("--search annealing: must be cma-es or nelder-mead"),
-        "{}",
-        stderr(&o)
-    );
+    for (flag, value, message) in [
+        (
+            "--parameter",
+            "translational.scale[0]",
+            "parameter `translational.scale[0]`: expected KEY=LO..HI",
+        ),
+        (
+            "--search",
+            "annealing",
+            "--search annealing: must be cma-es or nelder-mead",
+        ),
+    ] {
+        let o = motion_server(&[
+            "tune",
+            "--cueing",
+            "moog-mb-e",
+            "--input",
+            &maneuver("b747_throttle_impulse.csv"),
+            flag,
+            value,
+            "--out",
+            &out,
+        ]);
+        assert!(!o.status.success(), "{flag} {value}");
+        assert!(stderr(&o).contains(message), "{}", stderr(&o));
+    }
 }
 
 #[test]
