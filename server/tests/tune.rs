@@ -19,11 +19,21 @@ fn bundled(name: &str) -> Maneuver {
     Maneuver::from_file(&path).expect("a bundled maneuver")
 }
 
-fn held_out(name: &str) -> Maneuver {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../client/maneuvers/held-out")
-        .join(format!("{name}.csv"));
-    Maneuver::from_file(&path).expect("a held-out maneuver")
+/// Every maneuver of a folder of `client/maneuvers`, in file-name order.
+fn maneuvers_in(folder: &str) -> Vec<Maneuver> {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../client/maneuvers")
+        .join(folder);
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("the maneuvers' folder")
+        .map(|e| e.expect("an entry").path())
+        .filter(|p| p.extension().is_some_and(|x| x == "csv"))
+        .collect();
+    paths.sort();
+    paths
+        .iter()
+        .map(|p| Maneuver::from_file(p).expect("a maneuver"))
+        .collect()
 }
 
 fn platform() -> PlatformConfig {
@@ -95,7 +105,11 @@ fn the_tuner_improves_a_bad_washout_and_stays_within_its_bounds() {
         );
         let config = CueingConfig::from_toml(&tuned.cueing_toml).expect("the result validates");
         let again = tuning::evaluate(&config, &spec.platform, &spec.maneuvers, 1).expect("replays");
-        assert_eq!(again.limited_fraction, 0.0, "{search:?}: within the bound");
+        assert_eq!(
+            again.limited_fraction(),
+            0.0,
+            "{search:?}: within the bound"
+        );
         assert!(
             again.limit_use_percent <= 100.0 * (1.0 + 1e-9),
             "{search:?}: {} % of a limit",
@@ -257,25 +271,13 @@ fn a_budget_smaller_than_the_first_simplex_ends_cleanly() {
 /// are better than `moog-mb-e`.
 #[test]
 fn the_tuned_washouts_of_the_table_meet_the_goal() {
-    let tuning_set: Vec<Maneuver> = [
-        "b737_ground_rollout",
-        "b737_landing",
-        "b737_takeoff",
-        "b747_throttle_impulse",
-        "b747_turbulence",
-        "b747_turn_entries",
-    ]
-    .into_iter()
-    .map(bundled)
-    .collect();
-    let held: Vec<Maneuver> = [
-        "jsbsim_737_takeoff",
-        "jsbsim_737_turn",
-        "jsbsim_737_landing",
-    ]
-    .into_iter()
-    .map(held_out)
-    .collect();
+    let tuning_set = maneuvers_in("");
+    let held = maneuvers_in("held-out");
+    assert_eq!(
+        (tuning_set.len(), held.len()),
+        (6, 3),
+        "the table's maneuvers"
+    );
     let tuned = |file: &str| {
         let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
             .join("../tests/tuned")

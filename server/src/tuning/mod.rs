@@ -201,8 +201,6 @@ pub struct Evaluation {
     pub limited_rows: Vec<u64>,
     /// Per maneuver, the share of its accepted rows the envelope limited.
     pub limited_fractions: Vec<f64>,
-    /// The largest limited fraction of any maneuver.
-    pub limited_fraction: f64,
     /// The largest peak limit use of any coordinate on any maneuver, %.
     pub limit_use_percent: f64,
 }
@@ -212,14 +210,14 @@ pub struct Evaluation {
 /// (A maneuver's accepted rows are the same whatever the washout, so a fraction no larger than
 /// the start's is no more rows than the start's.)
 struct Caps {
-    limited_fraction: Vec<f64>,
+    max_limited_fractions: Vec<f64>,
     limit_use_percent: f64,
 }
 
 impl Caps {
     fn new(bounds: &Bounds, start: &Evaluation) -> Self {
         Self {
-            limited_fraction: bounds.max_limited_fraction.map_or_else(
+            max_limited_fractions: bounds.max_limited_fraction.map_or_else(
                 || start.limited_fractions.clone(),
                 |share| vec![share; start.limited_fractions.len()],
             ),
@@ -231,11 +229,16 @@ impl Caps {
 }
 
 impl Evaluation {
+    /// The largest limited fraction of any maneuver.
+    pub fn limited_fraction(&self) -> f64 {
+        self.limited_fractions.iter().copied().fold(0.0, f64::max)
+    }
+
     /// Within the bounds.
     fn feasible(&self, caps: &Caps) -> bool {
         self.limited_fractions
             .iter()
-            .zip(&caps.limited_fraction)
+            .zip(&caps.max_limited_fractions)
             .all(|(share, cap)| share <= cap)
             && self.limit_use_percent <= caps.limit_use_percent
     }
@@ -245,7 +248,7 @@ impl Evaluation {
         let excess = self
             .limited_fractions
             .iter()
-            .zip(&caps.limited_fraction)
+            .zip(&caps.max_limited_fractions)
             .map(|(share, cap)| (share - cap).max(0.0))
             .sum::<f64>()
             + (self.limit_use_percent - caps.limit_use_percent).max(0.0) / 100.0;
@@ -324,14 +327,12 @@ pub fn evaluate(
     let mut per_maneuver = Vec::with_capacity(maneuvers.len());
     let mut limited_rows = Vec::with_capacity(maneuvers.len());
     let mut limited_fractions = Vec::with_capacity(maneuvers.len());
-    let mut limited_fraction: f64 = 0.0;
     let mut limit_use_percent: f64 = 0.0;
     for report in reports {
         let report = report.expect("every maneuver replayed")?;
         per_maneuver.push(report.perceived_score());
         limited_rows.push(report.limited);
         limited_fractions.push(report.limited_fraction);
-        limited_fraction = limited_fraction.max(report.limited_fraction);
         limit_use_percent = limit_use_percent.max(peak_limit_use(&report));
     }
     let score = per_maneuver.iter().sum::<f64>() / per_maneuver.len().max(1) as f64;
@@ -341,7 +342,6 @@ pub fn evaluate(
         limited_rows,
         limited_fractions,
         limit_use_percent,
-        limited_fraction,
     })
 }
 
@@ -625,7 +625,7 @@ pub fn tune(
             return Err(TuneError::NoneFeasible {
                 max_limited_fraction: spec.bounds.max_limited_fraction,
                 max_limit_use_percent: spec.bounds.max_limit_use_percent,
-                start_limited_fraction: start.limited_fraction,
+                start_limited_fraction: start.limited_fraction(),
                 start_limit_use_percent: start.limit_use_percent,
             });
         }
@@ -759,7 +759,7 @@ pub fn annotated(tuned: &Tuned, spec: &TuneSpec, start_name: &str) -> String {
         names.join(", "),
         tuned.start.score,
         tuned.result.score,
-        tuned.result.limited_fraction,
+        tuned.result.limited_fraction(),
         tuned.result.limit_use_percent,
     );
     if let Some((start, result)) = &tuned.held_out {
@@ -833,8 +833,8 @@ pub fn table(tuned: &Tuned, spec: &TuneSpec) -> String {
                 s,
                 "{:<32}{:>12.4}{:>12.4}",
                 format!("{label}largest limited share"),
-                start.limited_fraction,
-                result.limited_fraction
+                start.limited_fraction(),
+                result.limited_fraction()
             );
             let _ = writeln!(
                 s,
@@ -861,7 +861,7 @@ fn evaluation_json(maneuvers: &[Maneuver], e: &Evaluation) -> serde_json::Value 
                 serde_json::json!({"maneuver": m.name, "score": s, "limited_rows": rows})
             })
             .collect::<Vec<_>>(),
-        "largest_limited_fraction": e.limited_fraction,
+        "largest_limited_fraction": e.limited_fraction(),
         "peak_limit_use_percent": e.limit_use_percent,
     })
 }
