@@ -2,7 +2,8 @@
 //! session on an HTTP/2 connection that are ready together leave in one `writev`.
 //!
 //! Without it, each command costs a system call of its own: a client's states arrive together
-//! (one read), each wakes its session's task, and each session's command wakes the connection's
+//! (one read), each wakes its session's response stream (hyper's task per stream, which steps
+//! the session), and each session's command wakes the connection's
 //! task, which tokio runs next (its LIFO slot) and which writes and flushes that one frame. On
 //! loopback the `writev` is most of a state's cost, since it also runs the receiver's TCP
 //! processing (`perf`, 2026-12-23: 0.7 `writev` per command with 64 sessions on one connection).

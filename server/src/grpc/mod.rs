@@ -1,7 +1,8 @@
 //! The gRPC transport: service `motion.v1.MotionCueing`.
 //!
 //! A thin adapter over [`crate::sessions`]: requests go to the registry, and a `StreamSession`
-//! becomes a session's state source and command sink ([`stream`]). Errors become
+//! becomes a session stepped in its response stream, with the request stream as its source
+//! once it parks ([`stream`]). Errors become
 //! `tonic::Status` here, with the message naming the field, the value and the bound.
 
 pub mod coalesce;
@@ -15,8 +16,10 @@ use motion_proto::v1 as pb;
 use motion_proto::v1::motion_cueing_server::MotionCueing;
 use tonic::{Request, Response, Status, Streaming};
 
+use crate::sessions::pushed::Pushed;
 use crate::sessions::{FirstState, Registry, open, replay_service};
-use stream::{CommandStream, GrpcCommands, GrpcStates};
+use stream::{CommandStream, GrpcCommands, Stepped, SteppedCommands};
+use tokio::sync::oneshot;
 
 /// Request metadata key carrying the session id on `StreamSession`, and response metadata key
 /// naming the new session of `ReplaySession`.
@@ -77,22 +80,35 @@ impl MotionCueing for Service {
         if let Ok(owner) = self.registry.owner(&id) {
             owner.check_key(key)?;
         }
-        let mut commands = None;
+        let mut queues = None;
+        let pushed = Pushed::new();
+        let states = stream::shared_states(request.into_inner());
+        let taken = Arc::clone(&states);
+        // Never sent on: dropped with the response stream, when the client is gone.
+        let (gone, lost) = oneshot::channel::<()>();
         self.registry
-            .start_stream(
+            .start_pushed(
                 &id,
-                GrpcStates(request.into_inner()),
+                &pushed,
                 |params| {
-                    let (sink, stream) =
-                        GrpcCommands::new(Duration::from_secs_f64(params.watchdog_timeout_s));
-                    commands = Some(stream);
+                    let (sink, stepped, commands) =
+                        SteppedCommands::new(Duration::from_secs_f64(params.watchdog_timeout_s));
+                    queues = Some((stepped, commands));
                     sink
                 },
+                async move {
+                    let _ = lost.await;
+                    "the client stopped receiving".to_owned()
+                },
+                move || stream::take_states(&taken),
                 FirstState::Watchdog,
             )
             .await?;
-        let commands = commands.ok_or_else(|| Status::internal("the session made no stream"))?;
-        Ok(Response::new(commands))
+        let (stepped, commands) =
+            queues.ok_or_else(|| Status::internal("the session made no stream"))?;
+        Ok(Response::new(Box::pin(Stepped::new(
+            pushed, states, stepped, commands, gone,
+        ))))
     }
 
     async fn close_session(

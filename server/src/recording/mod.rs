@@ -147,6 +147,63 @@ impl Drop for Alive {
     }
 }
 
+impl Shared {
+    /// See [`Recorder::behind`].
+    fn behind(&self) -> bool {
+        let half_full = self
+            .pending
+            .lock()
+            .is_ok_and(|pending| pending.len() > self.budget / 2);
+        half_full && self.since_taken() < WRITER_STALL
+    }
+
+    /// Time since the writer last took the pending frames.
+    fn since_taken(&self) -> Duration {
+        let taken_ns = self.taken_at_ns.load(Ordering::Acquire);
+        self.created
+            .elapsed()
+            .saturating_sub(Duration::from_nanos(taken_ns))
+    }
+
+    /// See [`Recorder::caught_up`]; `writer` is woken to take the buffer at once.
+    async fn caught_up(&self, writer: Option<&std::thread::Thread>) {
+        loop {
+            // Registered before the check, so a take between the two is not missed.
+            let taken = self.taken.notified();
+            tokio::pin!(taken);
+            taken.as_mut().enable();
+            if !self.alive.load(Ordering::Acquire) || !self.behind() {
+                return;
+            }
+            if let Some(writer) = writer {
+                writer.unpark();
+            }
+            // A stalled writer lets the window pass: `behind` is false then.
+            let _ = tokio::time::timeout(WRITER_STALL, taken).await;
+        }
+    }
+}
+
+/// A handle on a recorder's buffer, apart from the recorder: whether the session outruns the
+/// writer, and a wait until it has caught up ([`Recorder::backlog`]).
+#[derive(Clone)]
+pub struct Backlog {
+    shared: Arc<Shared>,
+    writer: Option<std::thread::Thread>,
+}
+
+impl Backlog {
+    /// See [`Recorder::behind`].
+    pub fn behind(&self) -> bool {
+        self.shared.behind()
+    }
+
+    /// See [`Recorder::caught_up`].
+    pub async fn caught_up(self) {
+        self.shared.caught_up(self.writer.as_ref()).await;
+    }
+}
+
 /// The session side of a recording: buffer messages, then finish. Dropped without
 /// [`Recorder::finish`] (a session that never started), its writer still writes what was
 /// buffered, finishes the file and ends.
@@ -268,45 +325,34 @@ impl Recorder {
     /// state. One that keeps real time never gets here; if the disk stalls under it, it goes on
     /// in real time until the buffer is full, then parks.
     pub fn behind(&self) -> bool {
-        let half_full = self
-            .shared
-            .pending
-            .lock()
-            .is_ok_and(|pending| pending.len() > self.shared.budget / 2);
-        half_full && self.since_taken() < WRITER_STALL
-    }
-
-    /// Time since the writer last took the pending frames.
-    fn since_taken(&self) -> Duration {
-        let taken_ns = self.shared.taken_at_ns.load(Ordering::Acquire);
-        self.shared
-            .created
-            .elapsed()
-            .saturating_sub(Duration::from_nanos(taken_ns))
+        self.shared.behind()
     }
 
     /// Waits, without blocking the thread, until the writer has taken what is buffered, or has
     /// stalled ([`WRITER_STALL`]) or stopped: then [`Recorder::state`] and
     /// [`Recorder::command`] say so once the buffer is full.
     pub async fn caught_up(&self) {
-        loop {
-            // Registered before the check, so a take between the two is not missed.
-            let taken = self.shared.taken.notified();
-            tokio::pin!(taken);
-            taken.as_mut().enable();
-            if !self.shared.alive.load(Ordering::Acquire) || !self.behind() {
-                return;
-            }
-            self.wake();
-            // A stalled writer lets the window pass: `behind` is false then.
-            let _ = tokio::time::timeout(WRITER_STALL, taken).await;
+        self.shared.caught_up(self.writer_thread()).await;
+    }
+
+    /// [`Recorder::behind`] and [`Recorder::caught_up`] for whoever reads the session's states
+    /// while the session (and its recorder) is held elsewhere: a gRPC stream stepping its
+    /// session inline.
+    pub fn backlog(&self) -> Backlog {
+        Backlog {
+            shared: Arc::clone(&self.shared),
+            writer: self.writer_thread().cloned(),
         }
+    }
+
+    fn writer_thread(&self) -> Option<&std::thread::Thread> {
+        self.writer.as_ref().map(JoinHandle::thread)
     }
 
     /// Wakes the writer thread.
     fn wake(&self) {
-        if let Some(writer) = &self.writer {
-            writer.thread().unpark();
+        if let Some(writer) = self.writer_thread() {
+            writer.unpark();
         }
     }
 

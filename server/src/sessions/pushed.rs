@@ -1,28 +1,35 @@
-//! A session stepped where its states arrive: in the transport's own callback (Zenoh's
-//! subscriber), with no hand-off to a task per state.
+//! A session stepped where its states arrive, with no hand-off to a task per state: in the
+//! transport's own callback (Zenoh's subscriber), or where the transport asks for the next
+//! command (a gRPC response stream, [`crate::grpc::stream`]).
 //!
-//! Handing each state from Zenoh's receiving thread to the session's task and its command back
+//! Handing each state from Zenoh's receiving thread to a session task and its command back
 //! costs two thread wake-ups per state; on this project's 2-core test machine that was the
 //! largest part of a Zenoh session's round trip (a ping-pong answered in the callback, 2026-12-23:
-//! 206 µs at p50, through a task 251 µs). Here the callback answers the state at once: it locks
-//! the session (held by nobody else while it streams), steps it, records the pair (a
-//! non-blocking hand-off to the writer thread) and sends the command (a put that never waits
-//! for a subscriber). The session's own task (`keep`) keeps only the clocks and the signals:
-//! the watchdog, a park request, the client's loss; once the session parks, the task takes it
-//! from the callback and parks it on the server's own clock, as every session does
-//! (`park_to_neutral`).
+//! 206 µs at p50, through a task 251 µs), and over gRPC a session task between the request and
+//! the response streams cost about 5 µs of a 110 µs round trip (2026-12-24). Here the transport
+//! answers the state at once: it locks the session (held by nobody else while it streams),
+//! steps it, records the pair (a non-blocking hand-off to the writer thread) and sends the
+//! command (a put that never waits for a subscriber; the response stream hands it over). The
+//! session's own task (`keep`) keeps only the clocks and the signals: the watchdog, a park
+//! request, the client's loss; once the session parks, the task takes it, and the transport's
+//! state source if it has one to give, and parks it on the server's own clock, as every session
+//! does (`park_to_neutral`).
 //!
-//! The callback checks the watchdog's deadline before it steps, as the task's biased select
-//! does: a state that comes after the deadline has passed parks the session unanswered, even
-//! when the task's timer has not run yet. A step that panics fails the session (as a gRPC
-//! session's task that panics does) instead of unwinding into Zenoh's receiving thread, and
-//! nothing is stepped after it.
+//! The transport checks the watchdog's deadline before it steps, as a biased select would: a
+//! state that comes after the deadline has passed parks the session unanswered, even when the
+//! task's timer has not run yet. A transport may say its client is not taking commands
+//! ([`Pushed::set_client_not_reading`]): a watchdog that passes then parks the session for that.
+//! While a transport waits for the recording's writer before it reads the next state
+//! ([`Pushed::hold_watchdog`]), the watchdog does not run. A step that panics fails the session
+//! instead of unwinding into Zenoh's receiving thread or hyper's task, and nothing is stepped
+//! after it.
 //!
 //! States that arrive before the session has started (a client that publishes as soon as it has
 //! the open reply) are held, at most [`HELD_BEFORE_START`], and answered in order when it starts;
 //! past that they are refused as unreadable, and counted; an end of the stream is kept whatever
 //! came before it.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use motion_cueing::RejectReason;
@@ -30,8 +37,10 @@ use motion_proto::v1 as pb;
 use tokio::sync::{Notify, watch};
 
 use super::slot::Slot;
-use super::task::{self, Answer, Answerer, CommandSink, FirstState, Inbound, Silent, Watchdog};
-use crate::recording::Recorder;
+use super::task::{
+    self, Answer, Answerer, CommandSink, FirstState, Inbound, StateSource, Watchdog,
+};
+use crate::recording::{Backlog, Recorder};
 use crate::session_core::{ParkReason, SessionCore};
 
 /// States held from before the session started (at 1 kHz, a quarter of a second).
@@ -46,9 +55,13 @@ pub trait PushSink: CommandSink + 'static {
 /// A session stepped from a callback.
 pub struct Pushed<Sink> {
     cell: Mutex<Inner<Sink>>,
-    /// Told when the callback began parking the session, failed, or brought the watchdog's
-    /// deadline closer.
+    /// Told when the callback began parking the session, failed, brought the watchdog's
+    /// deadline closer or released it.
     look_again: Notify,
+    /// Set by a transport whose client has not taken the last command handed to it (a gRPC
+    /// stream that hyper has not polled since, for want of the client's flow-control window):
+    /// a watchdog that passes then parks the session for that, not for the client's silence.
+    client_not_reading: AtomicBool,
 }
 
 struct Inner<Sink> {
@@ -74,8 +87,7 @@ enum Cell<Sink> {
     Waiting(Held),
     /// Streaming: the callback steps it.
     Running(Box<Running<Sink>>),
-    /// A step panicked: nothing is stepped any more, and the task ends the session as failed
-    /// (as a gRPC session's task that panics does).
+    /// A step panicked: nothing is stepped any more, and the task ends the session as failed.
     Failed,
     /// Parking or ended: the task has it; what still arrives is dropped.
     Done,
@@ -88,18 +100,35 @@ struct Running<Sink> {
     sink: Sink,
     answerer: Answerer,
     watchdog: Watchdog,
+    /// Since when the transport waits for the recording's writer before it reads the next
+    /// state (a client faster than the disk): that is not the client's silence, and the
+    /// watchdog is held.
+    held_since: Option<tokio::time::Instant>,
+}
+
+/// Why a session whose watchdog passed parks: the client stopped taking commands (as far as
+/// its transport can tell, `not_reading`), or sent no valid state.
+fn missed(watchdog: &mut Watchdog, not_reading: bool) -> ParkReason {
+    if not_reading {
+        ParkReason::StreamBroken(format!(
+            "the client read no command for {} ms",
+            watchdog.timeout().as_millis()
+        ))
+    } else {
+        watchdog.missed()
+    }
 }
 
 impl<Sink: PushSink> Running<Sink> {
     /// Answers `inbound`; true when the task must look again: the session now parks, or the
     /// watchdog's deadline came closer (the first valid state arms the watchdog, whose timeout
     /// may be shorter than the wait for a first state).
-    fn step(&mut self, inbound: Inbound) -> bool {
+    fn step(&mut self, inbound: Inbound, not_reading: bool) -> bool {
         let deadline = self.watchdog.deadline();
         // The watchdog first, as a task's biased select has it: a state that comes after the
         // deadline has passed, before the task's timer has run, does not keep the session.
         if tokio::time::Instant::now() >= deadline {
-            let reason = self.watchdog.missed();
+            let reason = missed(&mut self.watchdog, not_reading);
             self.core.start_parking(reason);
             return true;
         }
@@ -136,7 +165,7 @@ impl<Sink: PushSink> Running<Sink> {
             if self.core.park_reason().is_some() {
                 break;
             }
-            look_again |= self.step(inbound);
+            look_again |= self.step(inbound, false);
         }
         look_again
     }
@@ -150,6 +179,7 @@ impl<Sink: PushSink> Default for Pushed<Sink> {
                 scratch: Vec::new(),
             }),
             look_again: Notify::new(),
+            client_not_reading: AtomicBool::new(false),
         }
     }
 }
@@ -207,8 +237,9 @@ impl<Sink: PushSink> Pushed<Sink> {
             }
             // Once it parks, the task takes it; what still arrives is dropped.
             Cell::Running(running) if running.core.park_reason().is_none() => {
+                let not_reading = self.client_not_reading.load(Ordering::Acquire);
                 guarded(cell, |running| {
-                    read(scratch).is_some_and(|i| running.step(i))
+                    read(scratch).is_some_and(|i| running.step(i, not_reading))
                 })
             }
             Cell::Running(_) | Cell::Failed | Cell::Done => false,
@@ -235,6 +266,7 @@ impl<Sink: PushSink> Pushed<Sink> {
             sink,
             answerer: Answerer::default(),
             watchdog,
+            held_since: None,
         });
         let mut inner = self.inner();
         let held = match std::mem::replace(&mut inner.cell, Cell::Running(running)) {
@@ -256,12 +288,51 @@ impl<Sink: PushSink> Pushed<Sink> {
         }
     }
 
-    /// The watchdog's deadline while the session streams; `None` once it parks or failed.
+    /// The watchdog's deadline while the session streams (while it is held, a timeout from
+    /// now: it is looked at again when released); `None` once it parks or failed.
     fn deadline(&self) -> Option<tokio::time::Instant> {
         match &self.inner().cell {
-            Cell::Running(r) if r.core.park_reason().is_none() => Some(r.watchdog.deadline()),
+            Cell::Running(r) if r.core.park_reason().is_none() => Some(match r.held_since {
+                Some(_) => tokio::time::Instant::now() + r.watchdog.timeout(),
+                None => r.watchdog.deadline(),
+            }),
             _ => None,
         }
+    }
+
+    /// The transport has handed its client a command the client has not taken yet (`true`),
+    /// or is waiting for the client's next state (`false`).
+    pub fn set_client_not_reading(&self, not_reading: bool) {
+        self.client_not_reading
+            .store(not_reading, Ordering::Release);
+    }
+
+    /// The running session's recording buffer, for a transport that slows a client faster
+    /// than the disk ([`Pushed::hold_watchdog`]); `None` when it records nothing or is not
+    /// running.
+    pub fn backlog(&self) -> Option<Backlog> {
+        match &self.inner().cell {
+            Cell::Running(r) => r.recorder.as_ref().map(Recorder::backlog),
+            _ => None,
+        }
+    }
+
+    /// The transport waits for the recording's writer before it reads the next state: until
+    /// [`Pushed::release_watchdog`], the watchdog does not run.
+    pub fn hold_watchdog(&self) {
+        if let Cell::Running(r) = &mut self.inner().cell {
+            r.held_since.get_or_insert_with(tokio::time::Instant::now);
+        }
+    }
+
+    /// The wait for the writer is over: the watchdog's deadline moves by as long as it took.
+    pub fn release_watchdog(&self) {
+        if let Cell::Running(r) = &mut self.inner().cell
+            && let Some(since) = r.held_since.take()
+        {
+            r.watchdog.postpone(since.elapsed());
+        }
+        self.look_again.notify_one();
     }
 
     /// Begins parking for `reason` (a park request, the client's loss).
@@ -271,12 +342,15 @@ impl<Sink: PushSink> Pushed<Sink> {
         }
     }
 
-    /// The watchdog's deadline may have passed: parks when it has (a state may have moved it).
+    /// The watchdog's deadline may have passed: parks when it has (a state may have moved it)
+    /// and the watchdog is not held.
     fn check_watchdog(&self) {
+        let not_reading = self.client_not_reading.load(Ordering::Acquire);
         if let Cell::Running(r) = &mut self.inner().cell
+            && r.held_since.is_none()
             && r.watchdog.deadline() <= tokio::time::Instant::now()
         {
-            let reason = r.watchdog.missed();
+            let reason = missed(&mut r.watchdog, not_reading);
             r.core.start_parking(reason);
         }
     }
@@ -284,12 +358,15 @@ impl<Sink: PushSink> Pushed<Sink> {
 
 /// The session's task: waits for the watchdog, a park request (`park`), the client's loss
 /// (`lost`, resolving with why) or the callback's own parking; then parks the session on the
-/// server's clock and returns it for the registry to finish.
-pub(super) async fn keep<Sink: PushSink>(
+/// server's clock, reading and throwing away what the source `rest` takes from the transport
+/// still gets (`None`: the callback drops it), and returns the session for the registry to
+/// finish, with the source if its stream has not ended.
+pub(super) async fn keep<Sink: PushSink, Source: StateSource>(
     pushed: Arc<Pushed<Sink>>,
     mut park: watch::Receiver<Option<ParkReason>>,
     lost: impl Future<Output = String> + Send,
-) -> Option<(SessionCore, Option<Recorder>)> {
+    rest: impl FnOnce() -> Option<Source> + Send,
+) -> Option<(SessionCore, Option<Recorder>, Option<Source>)> {
     tokio::pin!(lost);
     while let Some(deadline) = pushed.deadline() {
         tokio::select! {
@@ -312,17 +389,35 @@ pub(super) async fn keep<Sink: PushSink>(
         answerer,
         ..
     } = *pushed.take()?;
-    task::park_to_neutral(
-        &slot,
-        &mut core,
-        &mut recorder,
-        answerer.last_seq,
-        &mut Silent,
-        &mut false,
-        sink,
-    )
-    .await;
-    Some((core, recorder))
+    let mut source = rest();
+    let mut open = source.is_some();
+    match &mut source {
+        Some(source) => {
+            task::park_to_neutral(
+                &slot,
+                &mut core,
+                &mut recorder,
+                answerer.last_seq,
+                source,
+                &mut open,
+                sink,
+            )
+            .await;
+        }
+        None => {
+            task::park_to_neutral(
+                &slot,
+                &mut core,
+                &mut recorder,
+                answerer.last_seq,
+                &mut task::Silent,
+                &mut open,
+                sink,
+            )
+            .await;
+        }
+    }
+    Some((core, recorder, source.filter(|_| open)))
 }
 
 #[cfg(test)]
@@ -331,15 +426,30 @@ mod tests {
     use std::time::Duration;
 
     use super::*;
-    use crate::sessions::ServiceError;
-    use crate::sessions::testing::{Commands, Lab, answers, end_reason, lab, opened, state};
+    use crate::sessions::testing::{
+        Commands, Ended, Lab, answers, end_reason, lab, opened, parked, state, state_with_surge,
+    };
+    use crate::sessions::{ErrorKind, ServiceError};
 
-    /// Commands the session sent, and how many `send_now` calls panic first.
+    /// Commands the session sent, how many `send_now` calls panic first, and the status the
+    /// sink was ended with.
     #[derive(Clone, Default)]
     struct Sent {
         commands: Commands,
         panics: Arc<AtomicUsize>,
         calls: Arc<AtomicUsize>,
+        ended: Ended,
+    }
+
+    impl Sent {
+        /// The kind of status the sink was ended with: `None` until it is, then `None` for OK.
+        fn status(&self) -> Option<Option<ErrorKind>> {
+            self.ended
+                .lock()
+                .expect("ended")
+                .as_ref()
+                .map(|s| s.as_ref().map(|e| e.kind))
+        }
     }
 
     impl PushSink for Sent {
@@ -359,7 +469,9 @@ mod tests {
             Ok(())
         }
         fn lost(&mut self) {}
-        async fn end(self, _status: Option<ServiceError>) {}
+        async fn end(self, status: Option<ServiceError>) {
+            *self.ended.lock().expect("ended") = Some(status);
+        }
     }
 
     async fn start(lab: &Lab, id: &str, pushed: &Arc<Pushed<Sent>>, sent: &Sent) {
@@ -370,6 +482,7 @@ mod tests {
                 pushed,
                 |_| sink,
                 std::future::pending(),
+                || None::<task::Silent>,
                 FirstState::Watchdog,
             )
             .await
@@ -446,5 +559,116 @@ mod tests {
         let commands = sent.commands.lock().expect("commands");
         let refused = commands.iter().filter(|c| c.rejected).count();
         assert_eq!(refused, extra);
+    }
+
+    // The tests below run on real time (the registry's SQLite thread would let a paused clock
+    // jump), with margins.
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_stalled_client_is_parked_by_the_watchdog_on_the_servers_clock() {
+        let lab = lab("pushed-watchdog").await;
+        let id = opened(&lab).await;
+        let (pushed, sent) = (Pushed::new(), Sent::default());
+        start(&lab, &id, &pushed, &sent).await;
+        // A surge that moves the platform, so parking has somewhere to bring it back from.
+        for seq in 1..=50 {
+            pushed.push(|_| Some(state_with_surge(seq, 3.0)));
+        }
+        // Then nothing, the stream still open.
+        assert_eq!(
+            end_reason(&lab, &id).await,
+            "watchdog: no valid state for 100 ms"
+        );
+        assert_eq!(sent.status(), Some(Some(ErrorKind::DeadlineExceeded)));
+        assert_eq!(answers(&sent.commands), (1..=50).collect::<Vec<_>>());
+        // Parking continues the last answer's clock at the nominal rate, each command answering
+        // the last state, and ends at neutral.
+        let parking = parked(&sent.commands, true);
+        assert!(!parking.is_empty(), "parking commands went out");
+        let mut time_s = parked(&sent.commands, false)
+            .last()
+            .expect("answers")
+            .time_s;
+        for c in &parking {
+            assert_eq!(c.seq, 50);
+            assert!(
+                (c.time_s - (time_s + 0.01)).abs() < 1e-9,
+                "{} after {time_s}",
+                c.time_s
+            );
+            time_s = c.time_s;
+        }
+        assert_eq!(
+            parking.last().map(|c| c.phase),
+            Some(pb::Phase::Parked as i32)
+        );
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_stream_that_ends_parks_and_ends_ok_and_refusals_are_answered() {
+        let lab = lab("pushed-ended").await;
+        let id = opened(&lab).await;
+        let (pushed, sent) = (Pushed::new(), Sent::default());
+        start(&lab, &id, &pushed, &sent).await;
+        pushed.push(|_| Some(state(1)));
+        pushed.push(|_| {
+            Some(Inbound::Unreadable {
+                reason: RejectReason::Unreadable { why: "not a state" },
+                detail: "test".into(),
+            })
+        });
+        pushed.push(|_| Some(state(2)));
+        pushed.push(|_| Some(Inbound::Ended));
+        assert_eq!(end_reason(&lab, &id).await, "the client ended its stream");
+        assert_eq!(sent.status(), Some(None));
+        // The unreadable message is answered with the last readable state's seq, refused.
+        assert_eq!(answers(&sent.commands), [1, 1, 2]);
+        let refused: Vec<bool> = parked(&sent.commands, false)
+            .iter()
+            .map(|c| c.rejected)
+            .collect();
+        assert_eq!(refused, [false, true, false]);
+    }
+
+    /// A transport that handed a command its client has not taken when the watchdog passes
+    /// (a gRPC stream hyper stopped polling for want of the client's window) parks the session
+    /// for that, and the client, reading again, is told `ABORTED`.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_client_that_takes_no_command_parks_as_not_reading() {
+        let lab = lab("pushed-not-reading").await;
+        let id = opened(&lab).await;
+        let (pushed, sent) = (Pushed::new(), Sent::default());
+        start(&lab, &id, &pushed, &sent).await;
+        pushed.push(|_| Some(state(1)));
+        pushed.set_client_not_reading(true);
+        assert_eq!(
+            end_reason(&lab, &id).await,
+            "the stream broke: the client read no command for 100 ms"
+        );
+        assert_eq!(sent.status(), Some(Some(ErrorKind::Aborted)));
+        assert_eq!(answers(&sent.commands), [1]);
+    }
+
+    /// While the transport waits for the recording's writer (a client faster than the disk),
+    /// the watchdog is held; released, its deadline moves by as long as the wait took.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn waiting_for_the_disk_is_not_the_clients_silence() {
+        let lab = lab("pushed-held").await;
+        let id = opened(&lab).await;
+        let (pushed, sent) = (Pushed::new(), Sent::default());
+        start(&lab, &id, &pushed, &sent).await;
+        pushed.push(|_| Some(state(1)));
+        pushed.hold_watchdog();
+        // Two and a half watchdog timeouts.
+        tokio::time::sleep(Duration::from_millis(250)).await;
+        let info = lab.registry.info(&id).await.expect("known");
+        assert!(info.ended_at.is_empty(), "held, the session goes on");
+        assert_eq!(info.phase, pb::Phase::Active as i32);
+        pushed.release_watchdog();
+        // Answered: the deadline moved by the wait, so this state is not late.
+        pushed.push(|_| Some(state(2)));
+        pushed.push(|_| Some(Inbound::Ended));
+        assert_eq!(end_reason(&lab, &id).await, "the client ended its stream");
+        assert_eq!(answers(&sent.commands), [1, 2]);
     }
 }

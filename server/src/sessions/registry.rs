@@ -411,32 +411,30 @@ impl Registry {
         Ok((id, owner))
     }
 
-    /// Starts the stream of a session that has not streamed yet: its task reads states from
-    /// `source` and sends commands to `sink` until the session has parked.
-    pub async fn start_stream<Sink: CommandSink + 'static>(
+    /// Starts a session stepped in its transport's callback ([`pushed`]): what `pushed` held
+    /// is answered now, later states as they come; a task keeps its clocks and parks it, and
+    /// `lost` resolves (with why) if the client is gone. Once it parks, `rest` takes the
+    /// transport's state source, if it has one to give (`None`: the callback drops what still
+    /// arrives): the task reads it while parking, as a streamed session's does, and drains it
+    /// afterwards ([`StateSource::DRAIN_AFTER_END`]).
+    pub async fn start_pushed<Sink: PushSink, Source: StateSource + 'static>(
         self: &Arc<Self>,
         id: &str,
-        source: impl StateSource + 'static,
+        pushed: &Arc<Pushed<Sink>>,
         sink: impl FnOnce(&SessionParams) -> Sink,
+        lost: impl Future<Output = String> + Send + 'static,
+        rest: impl FnOnce() -> Option<Source> + Send + 'static,
         first: FirstState,
     ) -> Result<(), ServiceError> {
-        let slot = match self.slot(id) {
-            Some(slot) => slot,
-            None if self.store.get(id).await.ok().flatten().is_some() => {
-                return Err(ServiceError::failed_precondition(format!(
-                    "session {id} has ended"
-                )));
-            }
-            None => return Err(unknown(id)),
-        };
+        let slot = self.streamable(id).await?;
         let (Ready { core, recorder }, park) = self.take_ready(&slot, "is already streaming")?;
         let sink = sink(core.params());
-        let running = Arc::clone(&slot);
+        pushed.start(Arc::clone(&slot), core, recorder, sink, first);
         let stopping = self.stopping.clone();
+        let pushed = Arc::clone(pushed);
         let task = tokio::spawn(async move {
-            let (core, recorder, rest) =
-                task::run(&running, core, recorder, source, sink, first, park).await;
-            if let Some(rest) = rest {
+            let (core, recorder, rest) = pushed::keep(pushed, park, lost, rest).await?;
+            if let Some(rest) = rest.filter(|_| Source::DRAIN_AFTER_END) {
                 tokio::spawn(task::drain(rest, stopping));
             }
             Some((core, recorder))
@@ -445,27 +443,15 @@ impl Registry {
         Ok(())
     }
 
-    /// Starts a session stepped in its transport's callback ([`pushed`]): what `pushed` held
-    /// is answered now, later states as they come; a task keeps its clocks and parks it, and
-    /// `lost` resolves (with why) if the client is gone.
-    pub async fn start_pushed<Sink: PushSink>(
-        self: &Arc<Self>,
-        id: &str,
-        pushed: &Arc<Pushed<Sink>>,
-        sink: impl FnOnce(&SessionParams) -> Sink,
-        lost: impl Future<Output = String> + Send + 'static,
-        first: FirstState,
-    ) -> Result<(), ServiceError> {
-        let slot = match self.slot(id) {
-            Some(slot) => slot,
-            None => return Err(unknown(id)),
-        };
-        let (Ready { core, recorder }, park) = self.take_ready(&slot, "is already streaming")?;
-        let sink = sink(core.params());
-        pushed.start(Arc::clone(&slot), core, recorder, sink, first);
-        let task = tokio::spawn(pushed::keep(Arc::clone(pushed), park, lost));
-        self.finish_when_done(slot, task);
-        Ok(())
+    /// The slot of a running session `id`, to stream; an ended one is refused as such.
+    async fn streamable(&self, id: &str) -> Result<Arc<Slot>, ServiceError> {
+        match self.slot(id) {
+            Some(slot) => Ok(slot),
+            None if self.store.get(id).await.ok().flatten().is_some() => Err(
+                ServiceError::failed_precondition(format!("session {id} has ended")),
+            ),
+            None => Err(unknown(id)),
+        }
     }
 
     /// Takes what a session that has not started is made of, and what tells its task to park;

@@ -1,12 +1,14 @@
-//! One streaming session's task, whatever the transport: states in, commands out, the watchdog,
-//! and parking on the server's own clock.
+//! What every streaming session is made of, whatever the transport: what a transport receives
+//! ([`Inbound`]), the answer to each message, the watchdog, and parking on the server's own
+//! clock.
 //!
-//! A transport hands the task a [`StateSource`] (what arrived: a state, a message that could not
-//! be read as one, the end of the stream, a lost client) and a [`CommandSink`] (where commands go).
+//! A transport steps its session where the messages arrive ([`super::pushed`]: Zenoh's
+//! callback, a gRPC response stream) and hands the session's task a [`CommandSink`] (where
+//! parking commands go) and, once the session parks, the [`StateSource`] still open, if any.
 //! Each state is answered as soon as it is computed, with its `seq`; a message that could not be
 //! read is refused like a bad state and answered with the last readable state's `seq`. The
-//! watchdog deadline moves only on a valid state. Other sessions never wait for this one: each has
-//! its own task. Recording is a non-blocking hand-off to the writer thread.
+//! watchdog deadline moves only on a valid state. Other sessions never wait for this one.
+//! Recording is a non-blocking hand-off to the writer thread.
 
 use std::sync::atomic::Ordering;
 use std::time::Duration;
@@ -48,7 +50,7 @@ pub enum Inbound {
 
 impl Inbound {
     /// Whether more may come after this.
-    pub(super) fn goes_on(&self) -> bool {
+    pub fn goes_on(&self) -> bool {
         matches!(self, Inbound::State(_) | Inbound::Unreadable { .. })
     }
 }
@@ -156,8 +158,8 @@ pub(super) enum Answer {
     Parked,
 }
 
-/// Answers a session's inbound messages one by one, whoever calls it: the session's task
-/// ([`run`]) or the transport's own callback ([`super::pushed`]).
+/// Answers a session's inbound messages one by one, for the transport that steps it
+/// ([`super::pushed`]).
 #[derive(Debug, Default)]
 pub(super) struct Answerer {
     /// The `seq` of the last readable state: a command answers it.
@@ -285,6 +287,11 @@ impl Watchdog {
         self.deadline
     }
 
+    /// How long a valid state keeps the session.
+    pub(super) fn timeout(&self) -> Duration {
+        self.timeout
+    }
+
     /// Why the session parks now that the deadline has passed.
     pub(super) fn missed(&mut self) -> ParkReason {
         self.missed.take().unwrap_or(ParkReason::Watchdog {
@@ -293,8 +300,9 @@ impl Watchdog {
     }
 }
 
-/// A source with nothing (more) to read: a session whose states arrive elsewhere.
-pub(super) struct Silent;
+/// A source with nothing (more) to read: a session whose states arrive elsewhere (Zenoh's
+/// callback drops what comes once it parks).
+pub struct Silent;
 
 impl StateSource for Silent {
     async fn next(&mut self) -> Inbound {
@@ -353,104 +361,13 @@ pub(super) fn requested(
     }
 }
 
-/// Runs the session until it is parked; returns it for the registry to finish, and the source
-/// if its stream has not ended yet.
-pub(super) async fn run<Source: StateSource>(
-    slot: &Slot,
-    mut core: SessionCore,
-    mut recorder: Option<Recorder>,
-    mut source: Source,
-    mut sink: impl CommandSink,
-    first: FirstState,
-    mut park: watch::Receiver<Option<ParkReason>>,
-) -> (SessionCore, Option<Recorder>, Option<Source>) {
-    let mut watchdog = Watchdog::new(first, core.params());
-    // One timer for the session, moved on each valid state (no timer created per state).
-    let watchdog_timer = tokio::time::sleep_until(watchdog.deadline());
-    tokio::pin!(watchdog_timer);
-    let mut answerer = Answerer::default();
-    // Whether the source's stream may still bring something.
-    let mut open = true;
-    while core.park_reason().is_none() {
-        // A client faster than real time has outrun the disk: its next state waits for the
-        // writer (the stream's flow control slows the client), and the time waited is not the
-        // client's silence.
-        if let Some(r) = &recorder
-            && r.behind()
-        {
-            let waiting = Instant::now();
-            tokio::select! {
-                biased;
-                changed = park.changed() => {
-                    if let Some(reason) = requested(changed, &park) {
-                        core.start_parking(reason);
-                    }
-                }
-                () = r.caught_up() => {
-                    watchdog.postpone(waiting.elapsed());
-                    watchdog_timer.as_mut().reset(watchdog.deadline());
-                }
-            }
-            continue;
-        }
-        tokio::select! {
-            biased;
-            changed = park.changed() => {
-                if let Some(reason) = requested(changed, &park) {
-                    core.start_parking(reason);
-                }
-            }
-            () = &mut watchdog_timer => core.start_parking(watchdog.missed()),
-            next = source.next() => {
-                open = next.goes_on();
-                match answerer.answer(slot, &mut core, &mut recorder, next) {
-                    Answer::Command { command, valid } => {
-                        if let Err(reason) = sink.send(command).await {
-                            core.start_parking(reason);
-                        }
-                        // A valid state feeds the watchdog once its command is handed over: while
-                        // a slow reader was waited for (at most the sink's patience) no state
-                        // could be read. A refused state feeds nothing, however long its send.
-                        if valid {
-                            watchdog.fed(&slot.id);
-                            watchdog_timer.as_mut().reset(watchdog.deadline());
-                        }
-                    }
-                    Answer::Parks { lost: true } => sink.lost(),
-                    Answer::Parks { lost: false } => {}
-                    Answer::Parked => break,
-                }
-            }
-        }
-    }
-    park_to_neutral(
-        slot,
-        &mut core,
-        &mut recorder,
-        answerer.last_seq,
-        &mut source,
-        &mut open,
-        sink,
-    )
-    .await;
-    let rest = (open && Source::DRAIN_AFTER_END).then_some(source);
-    (core, recorder, rest)
-}
-
 #[cfg(test)]
 mod tests {
-    use tokio::sync::mpsc;
-
     use super::*;
-    use crate::sessions::ServiceError;
-    use crate::sessions::testing::{
-        Commands, Ended, Lab, answers, end_reason, lab, opened, parked, state, state_with_surge,
-    };
 
     // The watchdog's rules on tokio's paused clock: time moves only when the test says so, so
-    // each deadline is checked to the nanosecond. (The tests below run whole sessions on a real
-    // store, whose SQLite thread would let a paused clock jump to the next timer while the
-    // runtime waits for it: they run on real time, with margins.)
+    // each deadline is checked to the nanosecond. (Whole sessions, on a real store, are tested
+    // in `pushed`, on real time.)
 
     fn params(watchdog_timeout_s: f64) -> crate::session_core::SessionParams {
         crate::session_core::SessionParams {
@@ -499,179 +416,5 @@ mod tests {
             start + Duration::from_secs(30) + Duration::from_millis(100)
         );
         assert_eq!(watchdog.missed(), ParkReason::Watchdog { timeout_s: 0.1 });
-    }
-
-    /// A transport's stream fed by the test; its end when the test drops the sender.
-    struct Fed(mpsc::UnboundedReceiver<Inbound>);
-
-    impl StateSource for Fed {
-        async fn next(&mut self) -> Inbound {
-            self.0.recv().await.unwrap_or(Inbound::Ended)
-        }
-    }
-
-    /// Keeps what it is sent; from command `stops_at` on (counting from 1), the client has
-    /// stopped reading.
-    struct Kept {
-        commands: Commands,
-        ended: Ended,
-        stops_at: Option<usize>,
-        /// Command `n` (counting from 1) waits this long for the client to take it.
-        slow_at: Option<(usize, Duration)>,
-    }
-
-    impl CommandSink for Kept {
-        async fn send(&mut self, command: pb::PlatformCommand) -> Result<(), ParkReason> {
-            let sent = self.commands.lock().expect("commands").len();
-            if let Some((n, wait)) = self.slow_at
-                && sent + 1 == n
-            {
-                tokio::time::sleep(wait).await;
-            }
-            let mut commands = self.commands.lock().expect("commands");
-            if self.stops_at.is_some_and(|n| commands.len() + 1 >= n) {
-                self.stops_at = None;
-                return Err(ParkReason::StreamBroken(
-                    "the client read no command for 100 ms".into(),
-                ));
-            }
-            commands.push(command);
-            Ok(())
-        }
-        fn lost(&mut self) {}
-        async fn end(self, status: Option<ServiceError>) {
-            *self.ended.lock().expect("ended") = Some(status);
-        }
-    }
-
-    /// A session streamed from a [`Fed`] source into a [`Kept`] sink.
-    async fn streamed(
-        lab: &Lab,
-        stops_at: Option<usize>,
-    ) -> (String, mpsc::UnboundedSender<Inbound>, Commands, Ended) {
-        streamed_with(lab, stops_at, None).await
-    }
-
-    async fn streamed_with(
-        lab: &Lab,
-        stops_at: Option<usize>,
-        slow_at: Option<(usize, Duration)>,
-    ) -> (String, mpsc::UnboundedSender<Inbound>, Commands, Ended) {
-        let id = opened(lab).await;
-        let (tx, rx) = mpsc::unbounded_channel();
-        let (commands, ended) = (Commands::default(), Ended::default());
-        let sink = Kept {
-            commands: commands.clone(),
-            ended: ended.clone(),
-            stops_at,
-            slow_at,
-        };
-        lab.registry
-            .start_stream(&id, Fed(rx), |_| sink, FirstState::Watchdog)
-            .await
-            .expect("starts");
-        (id, tx, commands, ended)
-    }
-
-    fn status(ended: &Ended) -> Option<Option<ErrorKind>> {
-        ended
-            .lock()
-            .expect("ended")
-            .as_ref()
-            .map(|s| s.as_ref().map(|e| e.kind))
-    }
-
-    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    async fn a_stalled_client_is_parked_by_the_watchdog_on_the_servers_clock() {
-        let lab = lab("task-watchdog").await;
-        let (id, tx, commands, ended) = streamed(&lab, None).await;
-        // A surge that moves the platform, so parking has somewhere to bring it back from.
-        for seq in 1..=50 {
-            tx.send(state_with_surge(seq, 3.0)).expect("fed");
-        }
-        // Then nothing, the stream still open.
-        assert_eq!(
-            end_reason(&lab, &id).await,
-            "watchdog: no valid state for 100 ms"
-        );
-        assert_eq!(status(&ended), Some(Some(ErrorKind::DeadlineExceeded)));
-        assert_eq!(answers(&commands), (1..=50).collect::<Vec<_>>());
-        // Parking continues the last answer's clock at the nominal rate, each command answering
-        // the last state, and ends at neutral.
-        let parking = parked(&commands, true);
-        assert!(!parking.is_empty(), "parking commands went out");
-        let last_answer = parked(&commands, false).last().expect("answers").time_s;
-        let mut time_s = last_answer;
-        for c in &parking {
-            assert_eq!(c.seq, 50);
-            assert!(
-                (c.time_s - (time_s + 0.01)).abs() < 1e-9,
-                "{} after {time_s}",
-                c.time_s
-            );
-            time_s = c.time_s;
-        }
-        assert_eq!(
-            parking.last().map(|c| c.phase),
-            Some(pb::Phase::Parked as i32)
-        );
-        drop(tx);
-    }
-
-    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    async fn a_client_that_stops_reading_is_parked_and_told_aborted() {
-        let lab = lab("task-slow").await;
-        let (id, tx, commands, ended) = streamed(&lab, Some(4)).await;
-        for seq in 1..=10 {
-            tx.send(state_with_surge(seq, 3.0)).expect("fed");
-        }
-        assert_eq!(
-            end_reason(&lab, &id).await,
-            "the stream broke: the client read no command for 100 ms"
-        );
-        assert_eq!(status(&ended), Some(Some(ErrorKind::Aborted)));
-        // The fourth state's command was the one the client did not take; nothing after it
-        // answers a state.
-        assert_eq!(answers(&commands), [1, 2, 3]);
-        drop(tx);
-    }
-
-    /// States waiting while the session waited for its client to take a command (longer than
-    /// the watchdog's 100 ms) are read, not taken for a silent simulator.
-    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    async fn waiting_for_a_slow_reader_is_not_the_simulators_silence() {
-        let lab = lab("task-slow-send").await;
-        let wait = Duration::from_millis(150);
-        let (id, tx, commands, ended) = streamed_with(&lab, None, Some((3, wait))).await;
-        for seq in 1..=10 {
-            tx.send(state(seq)).expect("fed");
-        }
-        drop(tx);
-        assert_eq!(end_reason(&lab, &id).await, "the client ended its stream");
-        assert_eq!(status(&ended), Some(None));
-        assert_eq!(answers(&commands), (1..=10).collect::<Vec<_>>());
-    }
-
-    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    async fn a_stream_that_ends_parks_and_ends_ok_and_refusals_are_answered() {
-        let lab = lab("task-ended").await;
-        let (id, tx, commands, ended) = streamed(&lab, None).await;
-        tx.send(state(1)).expect("fed");
-        tx.send(Inbound::Unreadable {
-            reason: RejectReason::Unreadable { why: "not a state" },
-            detail: "test".into(),
-        })
-        .expect("fed");
-        tx.send(state(2)).expect("fed");
-        drop(tx);
-        assert_eq!(end_reason(&lab, &id).await, "the client ended its stream");
-        assert_eq!(status(&ended), Some(None));
-        // The unreadable message is answered with the last readable state's seq, refused.
-        assert_eq!(answers(&commands), [1, 1, 2]);
-        let refused: Vec<bool> = parked(&commands, false)
-            .iter()
-            .map(|c| c.rejected)
-            .collect();
-        assert_eq!(refused, [false, true, false]);
     }
 }

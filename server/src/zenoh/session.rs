@@ -52,6 +52,7 @@ use crate::session_core::ParkReason;
 use crate::sessions::pushed::{PushSink, Pushed};
 use crate::sessions::{
     CommandSink, ErrorKind, FirstState, IDLE_OPEN_TIMEOUT, Inbound, Owner, Registry, ServiceError,
+    Silent,
 };
 use motion_proto::proof::What;
 
@@ -492,6 +493,8 @@ pub async fn attach(
             &pushed,
             |_| commands.publish_end_when_done(registry, tracker, id),
             lost,
+            // What still arrives once it parks is dropped in the callback.
+            || None::<Silent>,
             FirstState::Within(IDLE_OPEN_TIMEOUT),
         )
         .await
