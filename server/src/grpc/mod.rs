@@ -76,7 +76,7 @@ impl MotionCueing for Service {
             .metadata()
             .get(SESSION_KEY_METADATA)
             .and_then(|v| v.to_str().ok());
-        // Not running: `start_stream` says whether it ended or never was.
+        // Not running: `start_pushed` says whether it ended or never was.
         if let Ok(owner) = self.registry.owner(&id) {
             owner.check_key(key)?;
         }

@@ -1,5 +1,6 @@
-//! A gRPC `StreamSession` as a session's source and sink: states from the request stream,
-//! commands into a bounded queue that becomes the response stream.
+//! A gRPC `StreamSession` as a session stepped in its response stream, with the request stream
+//! as its state source once it parks; and the bounded queue of commands a replay (and a parking
+//! session) sends into, which becomes a response stream.
 //!
 //! While the session streams, it is stepped where its commands are wanted: the response stream
 //! ([`Stepped`]), when hyper polls it for the next command, reads the next state, steps the
@@ -36,8 +37,8 @@ use crate::session_core::ParkReason;
 use crate::sessions::pushed::{PushSink, Pushed};
 use crate::sessions::{CommandSink, Inbound, ServiceError, StateSource};
 
-/// Commands queued toward one client before the session waits for it (at most the watchdog
-/// timeout, then the session parks).
+/// Commands queued toward one client (a replay's, a parking session's) before the sender waits
+/// for it (at most its patience; a replay then parks).
 pub const COMMAND_QUEUE: usize = 256;
 
 /// A response stream of commands.
@@ -102,15 +103,16 @@ enum Client {
 /// The response stream of commands, through a bounded queue, and its final status.
 pub struct GrpcCommands {
     tx: mpsc::Sender<Result<pb::PlatformCommand, Status>>,
-    /// Taken by [`CommandSink::end`]; still here when dropped, the session's task failed.
+    /// Taken by [`CommandSink::end`]; still here when dropped, the session failed (its task,
+    /// or a step that panicked).
     status: Option<oneshot::Sender<Status>>,
     patience: Duration,
     client: Client,
 }
 
 impl Drop for GrpcCommands {
-    /// A sink dropped before its end (the session's task failed) ends the stream `INTERNAL`,
-    /// never `OK`.
+    /// A sink dropped before its end (the session failed) ends the stream `INTERNAL`, never
+    /// `OK`.
     fn drop(&mut self) {
         if let Some(status) = self.status.take() {
             let _ = status.send(Status::internal(
@@ -171,6 +173,12 @@ impl CommandSink for GrpcCommands {
         self.client = Client::Gone;
     }
 
+    fn not_reading(&mut self) {
+        if self.client == Client::Reading {
+            self.client = Client::Slow;
+        }
+    }
+
     /// Ends the stream with `status`: after the commands still queued, whenever the client
     /// reads them.
     async fn end(mut self, status: Option<ServiceError>) {
@@ -224,6 +232,10 @@ impl CommandSink for SteppedCommands {
 
     fn lost(&mut self) {
         self.queue.lost();
+    }
+
+    fn not_reading(&mut self) {
+        self.queue.not_reading();
     }
 
     async fn end(self, status: Option<ServiceError>) {
@@ -280,10 +292,11 @@ impl Wake for StateWaker {
 /// is queued (the last state's command, parking commands, the final status), or reads and steps
 /// the next state.
 ///
-/// Whether the client reads its commands is told from the polls: after a command is handed
-/// over, or once a state has come in after the last poll, the stream has work to do, and only
-/// hyper's wait for the client's flow-control window keeps it from being polled. Should the
-/// watchdog pass then, the session parks for a client that read no command.
+/// Whether the client reads its commands is told from the polls: once a state has come in
+/// after the last poll (or a command was handed over, and tonic has not polled again: its
+/// buffer was full), the stream has work to do, and only hyper's wait for the client's
+/// flow-control window keeps it from being polled. Should the watchdog pass then, the session
+/// parks for a client that read no command.
 pub struct Stepped {
     pushed: Arc<Pushed<SteppedCommands>>,
     states: SharedStates,
@@ -293,7 +306,8 @@ pub struct Stepped {
     state_waker: Waker,
     waker: Arc<StateWaker>,
     commands: CommandStream,
-    /// The session's recording buffer: whether the client outruns the disk.
+    /// The session's recording buffer, while the stream reads states: whether the client
+    /// outruns the disk.
     backlog: Option<Backlog>,
     /// The wait for the writer before the next state is read.
     waiting: Option<Pin<Box<dyn Future<Output = ()> + Send>>>,
@@ -381,11 +395,13 @@ impl futures::Stream for Stepped {
             // Taken by the session's task (it parks) or ended: only the queue is left.
             let Some(source) = states.as_mut() else {
                 drop(states);
+                this.backlog = None;
                 return this.pending();
             };
             // Cleared before the poll that registers the waker, so a state that comes in
-            // right after it is not missed.
-            this.pushed.set_client_not_reading(false);
+            // right after it is not missed; what it said is kept for the state this poll reads
+            // (it may be late for having waited on a client that did not read).
+            let not_reading = this.pushed.take_client_not_reading();
             let Poll::Ready(next) = source
                 .0
                 .poll_next_unpin(&mut Context::from_waker(&this.state_waker))
@@ -397,6 +413,9 @@ impl futures::Stream for Stepped {
                 *states = None;
             }
             drop(states);
+            if not_reading {
+                this.pushed.set_client_not_reading(true);
+            }
             this.pushed.push(|_| Some(inbound));
         }
     }

@@ -1,8 +1,8 @@
 //! Sessions, whatever carries them: opening (resolving and checking a request), the registry of
-//! live sessions and how each one ends, and the task that runs one session between a transport's
-//! [`StateSource`] and [`CommandSink`] — or, for a transport that calls back with each message
-//! (Zenoh) or polls for the next one (a gRPC response stream), the session stepped right there
-//! ([`pushed`]), its task keeping only the clocks.
+//! live sessions and how each one ends, and a live session stepped where its transport has its
+//! messages — Zenoh's callback, a gRPC response stream asked for its next command ([`pushed`])
+//! — with a task that keeps its clocks and parks it, sending into the transport's
+//! [`CommandSink`] and reading its [`StateSource`] while it parks ([`task`]).
 //!
 //! gRPC ([`crate::grpc`]) and Zenoh ([`crate::zenoh`]) are adapters over this module: identical
 //! input and configuration give identical commands over either.

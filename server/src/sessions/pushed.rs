@@ -31,6 +31,7 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
 
 use motion_cueing::RejectReason;
 use motion_proto::v1 as pb;
@@ -40,7 +41,7 @@ use super::slot::Slot;
 use super::task::{
     self, Answer, Answerer, CommandSink, FirstState, Inbound, StateSource, Watchdog,
 };
-use crate::recording::{Backlog, Recorder};
+use crate::recording::{Backlog, Recorder, WRITER_STALL};
 use crate::session_core::{ParkReason, SessionCore};
 
 /// States held from before the session started (at 1 kHz, a quarter of a second).
@@ -104,6 +105,24 @@ struct Running<Sink> {
     /// state (a client faster than the disk): that is not the client's silence, and the
     /// watchdog is held.
     held_since: Option<tokio::time::Instant>,
+}
+
+/// The longest a hold keeps the watchdog from running ([`Pushed::hold_watchdog`]). A wait for
+/// the recording's writer ends once the writer has taken the buffer, and a writer that took
+/// nothing for [`WRITER_STALL`] is not waited for; a hold longer than twice that is a transport
+/// that is not polled any more (a gRPC client that stopped reading while its stream waited for
+/// the disk), and the watchdog runs again.
+pub const HELD_AT_MOST: Duration = WRITER_STALL.saturating_mul(2);
+
+impl<Sink> Running<Sink> {
+    /// When the watchdog parks the session: its deadline, later by [`HELD_AT_MOST`] while it
+    /// is held.
+    fn deadline(&self) -> tokio::time::Instant {
+        match self.held_since {
+            Some(_) => self.watchdog.deadline() + HELD_AT_MOST,
+            None => self.watchdog.deadline(),
+        }
+    }
 }
 
 /// Why a session whose watchdog passed parks: the client stopped taking commands (as far as
@@ -288,23 +307,26 @@ impl<Sink: PushSink> Pushed<Sink> {
         }
     }
 
-    /// The watchdog's deadline while the session streams (while it is held, a timeout from
-    /// now: it is looked at again when released); `None` once it parks or failed.
+    /// When the watchdog parks the session while it streams (see [`Running::deadline`]; a
+    /// release makes the task look again); `None` once it parks or failed.
     fn deadline(&self) -> Option<tokio::time::Instant> {
         match &self.inner().cell {
-            Cell::Running(r) if r.core.park_reason().is_none() => Some(match r.held_since {
-                Some(_) => tokio::time::Instant::now() + r.watchdog.timeout(),
-                None => r.watchdog.deadline(),
-            }),
+            Cell::Running(r) if r.core.park_reason().is_none() => Some(r.deadline()),
             _ => None,
         }
     }
 
-    /// The transport has handed its client a command the client has not taken yet (`true`),
-    /// or is waiting for the client's next state (`false`).
+    /// The transport has work for its client that the client has not let it do (`true`: a
+    /// command handed over, or a state come in, and the transport not polled since), or is
+    /// waiting for the client's next state (`false`).
     pub fn set_client_not_reading(&self, not_reading: bool) {
         self.client_not_reading
             .store(not_reading, Ordering::Release);
+    }
+
+    /// What [`Pushed::set_client_not_reading`] last said, cleared.
+    pub fn take_client_not_reading(&self) -> bool {
+        self.client_not_reading.swap(false, Ordering::AcqRel)
     }
 
     /// The running session's recording buffer, for a transport that slows a client faster
@@ -318,19 +340,20 @@ impl<Sink: PushSink> Pushed<Sink> {
     }
 
     /// The transport waits for the recording's writer before it reads the next state: until
-    /// [`Pushed::release_watchdog`], the watchdog does not run.
+    /// [`Pushed::release_watchdog`], the watchdog does not run (for at most [`HELD_AT_MOST`]).
     pub fn hold_watchdog(&self) {
         if let Cell::Running(r) = &mut self.inner().cell {
             r.held_since.get_or_insert_with(tokio::time::Instant::now);
         }
     }
 
-    /// The wait for the writer is over: the watchdog's deadline moves by as long as it took.
+    /// The wait for the writer is over: the watchdog's deadline moves by as long as it took
+    /// (at most [`HELD_AT_MOST`]).
     pub fn release_watchdog(&self) {
         if let Cell::Running(r) = &mut self.inner().cell
             && let Some(since) = r.held_since.take()
         {
-            r.watchdog.postpone(since.elapsed());
+            r.watchdog.postpone(since.elapsed().min(HELD_AT_MOST));
         }
         self.look_again.notify_one();
     }
@@ -342,13 +365,12 @@ impl<Sink: PushSink> Pushed<Sink> {
         }
     }
 
-    /// The watchdog's deadline may have passed: parks when it has (a state may have moved it)
-    /// and the watchdog is not held.
+    /// The watchdog's deadline may have passed: parks when it has (a state may have moved it,
+    /// a hold delays it).
     fn check_watchdog(&self) {
         let not_reading = self.client_not_reading.load(Ordering::Acquire);
         if let Cell::Running(r) = &mut self.inner().cell
-            && r.held_since.is_none()
-            && r.watchdog.deadline() <= tokio::time::Instant::now()
+            && r.deadline() <= tokio::time::Instant::now()
         {
             let reason = missed(&mut r.watchdog, not_reading);
             r.core.start_parking(reason);
@@ -389,6 +411,11 @@ pub(super) async fn keep<Sink: PushSink, Source: StateSource>(
         answerer,
         ..
     } = *pushed.take()?;
+    let mut sink = sink;
+    // A client that is not taking commands now is not waited for while parking.
+    if pushed.client_not_reading.load(Ordering::Acquire) {
+        sink.not_reading();
+    }
     let mut source = rest();
     let mut open = source.is_some();
     match &mut source {
@@ -439,6 +466,8 @@ mod tests {
         panics: Arc<AtomicUsize>,
         calls: Arc<AtomicUsize>,
         ended: Ended,
+        /// Whether the session's task said the client is not reading.
+        not_reading: Arc<AtomicBool>,
     }
 
     impl Sent {
@@ -469,6 +498,9 @@ mod tests {
             Ok(())
         }
         fn lost(&mut self) {}
+        fn not_reading(&mut self) {
+            self.not_reading.store(true, Ordering::SeqCst);
+        }
         async fn end(self, status: Option<ServiceError>) {
             *self.ended.lock().expect("ended") = Some(status);
         }
@@ -647,6 +679,34 @@ mod tests {
         );
         assert_eq!(sent.status(), Some(Some(ErrorKind::Aborted)));
         assert_eq!(answers(&sent.commands), [1]);
+        assert!(
+            sent.not_reading.load(Ordering::SeqCst),
+            "parking does not wait for a client that is not reading"
+        );
+    }
+
+    /// A hold nobody releases (a gRPC stream that hyper stopped polling while it waited for
+    /// the disk) keeps the watchdog off for at most `HELD_AT_MOST`.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_hold_never_released_lets_the_watchdog_run_again() {
+        let lab = lab("pushed-held-forever").await;
+        let id = opened(&lab).await;
+        let (pushed, sent) = (Pushed::new(), Sent::default());
+        start(&lab, &id, &pushed, &sent).await;
+        let held = std::time::Instant::now();
+        pushed.push(|_| Some(state(1)));
+        pushed.hold_watchdog();
+        let ended = tokio::time::timeout(Duration::from_secs(5), end_reason(&lab, &id)).await;
+        assert_eq!(
+            ended.as_deref(),
+            Ok("watchdog: no valid state for 100 ms"),
+            "parked within 5 s"
+        );
+        let waited = held.elapsed();
+        assert!(
+            waited >= HELD_AT_MOST + Duration::from_millis(100),
+            "the hold counted for {waited:?}"
+        );
     }
 
     /// While the transport waits for the recording's writer (a client faster than the disk),

@@ -89,11 +89,14 @@ pub trait CommandSink: Send {
     ) -> impl Future<Output = Result<(), ParkReason>> + Send;
     /// The client is gone: nothing more needs to reach it.
     fn lost(&mut self);
+    /// The client is not taking commands now: later ones go out without waiting for it.
+    fn not_reading(&mut self) {}
     /// The session has parked; `status` is why, when it was not the client's doing.
     fn end(self, status: Option<ServiceError>) -> impl Future<Output = ()> + Send;
 }
 
-/// How long the task waits for the first state, and what it parks for when none comes.
+/// How long the watchdog waits for the first state, and what the session parks for when none
+/// comes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum FirstState {
     /// Within the watchdog timeout, as every later one (gRPC: the client started a stream).
