@@ -13,7 +13,9 @@
 //! A client that stops reading for longer than the watchdog timeout (hyper polls the stream no
 //! more once the client's flow-control window is full), or vanishes, breaks the stream, and the
 //! session parks on its own. A client faster than the disk is slowed: its next state is read
-//! only once the recording's writer has caught up, and that wait is not counted as its silence.
+//! only once the recording's writer has caught up, and that wait is not counted as its silence
+//! (for at most [`crate::sessions::pushed::HELD_AT_MOST`]: a client that stops reading during
+//! the wait is parked once the watchdog timeout and that have passed).
 //! The response stream always ends with the status of [`crate::sessions::end_status`]: it is
 //! handed over beside the queue, not through it, so a full queue never turns it into `OK`. The
 //! request stream is read to its end even after the session has parked
@@ -280,7 +282,7 @@ impl Wake for StateWaker {
     }
 
     fn wake_by_ref(self: &Arc<Self>) {
-        self.pushed.set_client_not_reading(true);
+        self.pushed.mark_unread();
         let task = self.task.lock().unwrap_or_else(|p| p.into_inner());
         if let Some(task) = task.as_ref() {
             task.wake_by_ref();
@@ -347,7 +349,7 @@ impl Stepped {
 
     /// Nothing to hand over yet, and the client is not waited for.
     fn pending(&self) -> Poll<Option<Result<pb::PlatformCommand, Status>>> {
-        self.pushed.set_client_not_reading(false);
+        self.pushed.clear_unread();
         Poll::Pending
     }
 }
@@ -370,17 +372,27 @@ impl futures::Stream for Stepped {
                 .unwrap_or_else(|p| p.into_inner())
                 .pop_front();
             if let Some(command) = stepped {
-                this.pushed.set_client_not_reading(true);
+                // Handed over: until hyper polls again, the client has not taken it.
+                this.pushed.mark_unread();
                 return Poll::Ready(Some(Ok(command)));
             }
             if let Poll::Ready(item) = this.commands.poll_next_unpin(cx) {
-                // Handed over: until hyper polls again, the client has not taken it.
-                this.pushed.set_client_not_reading(item.is_some());
+                if item.is_some() {
+                    this.pushed.mark_unread();
+                }
                 return Poll::Ready(item);
             }
             if let Some(waiting) = &mut this.waiting {
-                if waiting.as_mut().poll(cx).is_pending() {
-                    return this.pending();
+                // Polled with the request stream's waker: once the writer has caught up, the
+                // stream has work again, and hyper's not polling it says the client is not
+                // reading.
+                this.pushed.clear_unread();
+                if waiting
+                    .as_mut()
+                    .poll(&mut Context::from_waker(&this.state_waker))
+                    .is_pending()
+                {
+                    return Poll::Pending;
                 }
                 this.waiting = None;
                 this.pushed.release_watchdog();
@@ -401,7 +413,7 @@ impl futures::Stream for Stepped {
             // Cleared before the poll that registers the waker, so a state that comes in
             // right after it is not missed; what it said is kept for the state this poll reads
             // (it may be late for having waited on a client that did not read).
-            let not_reading = this.pushed.take_client_not_reading();
+            let unread = this.pushed.take_unread();
             let Poll::Ready(next) = source
                 .0
                 .poll_next_unpin(&mut Context::from_waker(&this.state_waker))
@@ -413,9 +425,7 @@ impl futures::Stream for Stepped {
                 *states = None;
             }
             drop(states);
-            if not_reading {
-                this.pushed.set_client_not_reading(true);
-            }
+            this.pushed.restore_unread(unread);
             this.pushed.push(|_| Some(inbound));
         }
     }

@@ -137,12 +137,16 @@ struct Shared {
     created: Instant,
 }
 
-/// Clears [`Shared::alive`] when the writer thread ends, however it ends.
+/// Clears [`Shared::alive`] when the writer thread ends, however it ends, and frees the
+/// buffer (nothing can be pushed any more; a [`Backlog`] may outlive the recording).
 struct Alive(Arc<Shared>);
 
 impl Drop for Alive {
     fn drop(&mut self) {
         self.0.alive.store(false, Ordering::Release);
+        if let Ok(mut pending) = self.0.pending.lock() {
+            *pending = Vec::new();
+        }
         self.0.taken.notify_waiters();
     }
 }

@@ -6,7 +6,7 @@
 //! costs two thread wake-ups per state; on this project's 2-core test machine that was the
 //! largest part of a Zenoh session's round trip (a ping-pong answered in the callback, 2026-12-23:
 //! 206 µs at p50, through a task 251 µs), and over gRPC a session task between the request and
-//! the response streams cost about 5 µs of a 110 µs round trip (2026-12-24). Here the transport
+//! the response streams cost about 4 µs of a 100 µs round trip (2026-12-24). Here the transport
 //! answers the state at once: it locks the session (held by nobody else while it streams),
 //! steps it, records the pair (a non-blocking hand-off to the writer thread) and sends the
 //! command (a put that never waits for a subscriber; the response stream hands it over). The
@@ -17,10 +17,11 @@
 //!
 //! The transport checks the watchdog's deadline before it steps, as a biased select would: a
 //! state that comes after the deadline has passed parks the session unanswered, even when the
-//! task's timer has not run yet. A transport may say its client is not taking commands
-//! ([`Pushed::set_client_not_reading`]): a watchdog that passes then parks the session for that.
-//! While a transport waits for the recording's writer before it reads the next state
-//! ([`Pushed::hold_watchdog`]), the watchdog does not run. A step that panics fails the session
+//! task's timer has not run yet. A transport may say its client is holding it up
+//! ([`Pushed::mark_unread`]: it has work the client does not let it do): a watchdog that passes
+//! after that parks the session for a client that read no command. While a transport waits for
+//! the recording's writer before it reads the next state ([`Pushed::hold_watchdog`]), the
+//! watchdog does not count the wait, for at most [`HELD_AT_MOST`]. A step that panics fails the session
 //! instead of unwinding into Zenoh's receiving thread or hyper's task, and nothing is stepped
 //! after it.
 //!
@@ -29,7 +30,7 @@
 //! past that they are refused as unreadable, and counted; an end of the stream is kept whatever
 //! came before it.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
@@ -59,11 +60,16 @@ pub struct Pushed<Sink> {
     /// Told when the callback began parking the session, failed, brought the watchdog's
     /// deadline closer or released it.
     look_again: Notify,
-    /// Set by a transport whose client has not taken the last command handed to it (a gRPC
-    /// stream that hyper has not polled since, for want of the client's flow-control window):
-    /// a watchdog that passes then parks the session for that, not for the client's silence.
-    client_not_reading: AtomicBool,
+    /// Since when (ns after `epoch`; 0: not) the transport has had work for its client that
+    /// the client has not let it do ([`Pushed::mark_unread`]): a watchdog that passes after
+    /// that parks the session for a client that read no command, not for its silence.
+    unread_since_ns: AtomicU64,
+    epoch: tokio::time::Instant,
 }
+
+/// What [`Pushed::take_unread`] took, for [`Pushed::restore_unread`].
+#[derive(Debug, Clone, Copy)]
+pub struct Unread(u64);
 
 struct Inner<Sink> {
     cell: Cell<Sink>,
@@ -126,9 +132,10 @@ impl<Sink> Running<Sink> {
 }
 
 /// Why a session whose watchdog passed parks: the client stopped taking commands (as far as
-/// its transport can tell, `not_reading`), or sent no valid state.
-fn missed(watchdog: &mut Watchdog, not_reading: bool) -> ParkReason {
-    if not_reading {
+/// its transport can tell: it had work the client did not let it do since `unread_since`,
+/// before the deadline), or sent no valid state.
+fn missed(watchdog: &mut Watchdog, unread_since: Option<tokio::time::Instant>) -> ParkReason {
+    if unread_since.is_some_and(|since| since <= watchdog.deadline()) {
         ParkReason::StreamBroken(format!(
             "the client read no command for {} ms",
             watchdog.timeout().as_millis()
@@ -142,12 +149,12 @@ impl<Sink: PushSink> Running<Sink> {
     /// Answers `inbound`; true when the task must look again: the session now parks, or the
     /// watchdog's deadline came closer (the first valid state arms the watchdog, whose timeout
     /// may be shorter than the wait for a first state).
-    fn step(&mut self, inbound: Inbound, not_reading: bool) -> bool {
+    fn step(&mut self, inbound: Inbound, unread_since: Option<tokio::time::Instant>) -> bool {
         let deadline = self.watchdog.deadline();
         // The watchdog first, as a task's biased select has it: a state that comes after the
         // deadline has passed, before the task's timer has run, does not keep the session.
         if tokio::time::Instant::now() >= deadline {
-            let reason = missed(&mut self.watchdog, not_reading);
+            let reason = missed(&mut self.watchdog, unread_since);
             self.core.start_parking(reason);
             return true;
         }
@@ -184,7 +191,7 @@ impl<Sink: PushSink> Running<Sink> {
             if self.core.park_reason().is_some() {
                 break;
             }
-            look_again |= self.step(inbound, false);
+            look_again |= self.step(inbound, None);
         }
         look_again
     }
@@ -198,7 +205,8 @@ impl<Sink: PushSink> Default for Pushed<Sink> {
                 scratch: Vec::new(),
             }),
             look_again: Notify::new(),
-            client_not_reading: AtomicBool::new(false),
+            unread_since_ns: AtomicU64::new(0),
+            epoch: tokio::time::Instant::now(),
         }
     }
 }
@@ -256,9 +264,9 @@ impl<Sink: PushSink> Pushed<Sink> {
             }
             // Once it parks, the task takes it; what still arrives is dropped.
             Cell::Running(running) if running.core.park_reason().is_none() => {
-                let not_reading = self.client_not_reading.load(Ordering::Acquire);
+                let unread_since = self.unread_since();
                 guarded(cell, |running| {
-                    read(scratch).is_some_and(|i| running.step(i, not_reading))
+                    read(scratch).is_some_and(|i| running.step(i, unread_since))
                 })
             }
             Cell::Running(_) | Cell::Failed | Cell::Done => false,
@@ -316,17 +324,46 @@ impl<Sink: PushSink> Pushed<Sink> {
         }
     }
 
-    /// The transport has work for its client that the client has not let it do (`true`: a
-    /// command handed over, or a state come in, and the transport not polled since), or is
-    /// waiting for the client's next state (`false`).
-    pub fn set_client_not_reading(&self, not_reading: bool) {
-        self.client_not_reading
-            .store(not_reading, Ordering::Release);
+    /// The transport has work for its client that the client has not let it do yet: a
+    /// command handed over, or a state come in, and the transport not polled since. The
+    /// earliest mark stands until [`Pushed::clear_unread`] or [`Pushed::take_unread`].
+    pub fn mark_unread(&self) {
+        let now = u64::try_from(self.epoch.elapsed().as_nanos())
+            .unwrap_or(u64::MAX)
+            .max(1);
+        let _ = self
+            .unread_since_ns
+            .compare_exchange(0, now, Ordering::AcqRel, Ordering::Acquire);
     }
 
-    /// What [`Pushed::set_client_not_reading`] last said, cleared.
-    pub fn take_client_not_reading(&self) -> bool {
-        self.client_not_reading.swap(false, Ordering::AcqRel)
+    /// The transport is waiting for the client's next state: it has nothing the client holds
+    /// up.
+    pub fn clear_unread(&self) {
+        self.unread_since_ns.store(0, Ordering::Release);
+    }
+
+    /// The mark, cleared (before a poll that registers a waker, which may mark it again).
+    pub fn take_unread(&self) -> Unread {
+        Unread(self.unread_since_ns.swap(0, Ordering::AcqRel))
+    }
+
+    /// Puts back a mark taken (the poll read what had waited since): the earlier one stands.
+    pub fn restore_unread(&self, taken: Unread) {
+        if taken.0 != 0 {
+            let _ = self
+                .unread_since_ns
+                .fetch_update(Ordering::AcqRel, Ordering::Acquire, |now| {
+                    (now == 0 || now > taken.0).then_some(taken.0)
+                });
+        }
+    }
+
+    /// Since when the transport has had work its client holds up, if it has.
+    fn unread_since(&self) -> Option<tokio::time::Instant> {
+        match self.unread_since_ns.load(Ordering::Acquire) {
+            0 => None,
+            ns => Some(self.epoch + Duration::from_nanos(ns)),
+        }
     }
 
     /// The running session's recording buffer, for a transport that slows a client faster
@@ -368,11 +405,11 @@ impl<Sink: PushSink> Pushed<Sink> {
     /// The watchdog's deadline may have passed: parks when it has (a state may have moved it,
     /// a hold delays it).
     fn check_watchdog(&self) {
-        let not_reading = self.client_not_reading.load(Ordering::Acquire);
+        let unread_since = self.unread_since();
         if let Cell::Running(r) = &mut self.inner().cell
             && r.deadline() <= tokio::time::Instant::now()
         {
-            let reason = missed(&mut r.watchdog, not_reading);
+            let reason = missed(&mut r.watchdog, unread_since);
             r.core.start_parking(reason);
         }
     }
@@ -413,7 +450,7 @@ pub(super) async fn keep<Sink: PushSink, Source: StateSource>(
     } = *pushed.take()?;
     let mut sink = sink;
     // A client that is not taking commands now is not waited for while parking.
-    if pushed.client_not_reading.load(Ordering::Acquire) {
+    if pushed.unread_since().is_some() {
         sink.not_reading();
     }
     let mut source = rest();
@@ -449,7 +486,7 @@ pub(super) async fn keep<Sink: PushSink, Source: StateSource>(
 
 #[cfg(test)]
 mod tests {
-    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
     use std::time::Duration;
 
     use super::*;
@@ -540,6 +577,40 @@ mod tests {
             [1],
             "the late state is not answered"
         );
+    }
+
+    /// A late state parks the session for a client that read no command only when its
+    /// transport had work held up since before the deadline; a state that merely came late
+    /// (the simulator paused, then went on) is the client's silence.
+    #[tokio::test(flavor = "current_thread")]
+    async fn a_late_state_parks_for_not_reading_only_when_held_up_since_before_the_deadline() {
+        for held_up_before_the_deadline in [false, true] {
+            let lab = lab(&format!("late-unread-{held_up_before_the_deadline}")).await;
+            let id = opened(&lab).await;
+            let (pushed, sent) = (Pushed::new(), Sent::default());
+            start(&lab, &id, &pushed, &sent).await;
+            pushed.push(|_| Some(state(1)));
+            if held_up_before_the_deadline {
+                pushed.mark_unread();
+            }
+            std::thread::sleep(Duration::from_millis(150));
+            if !held_up_before_the_deadline {
+                // The state came in after the deadline, and woke the transport.
+                pushed.mark_unread();
+            }
+            pushed.push(|_| Some(state(2)));
+            let expected = if held_up_before_the_deadline {
+                "the stream broke: the client read no command for 100 ms"
+            } else {
+                "watchdog: no valid state for 100 ms"
+            };
+            assert_eq!(end_reason(&lab, &id).await, expected);
+            assert_eq!(
+                answers(&sent.commands),
+                [1],
+                "the late state is not answered"
+            );
+        }
     }
 
     #[tokio::test(flavor = "current_thread")]
@@ -672,7 +743,7 @@ mod tests {
         let (pushed, sent) = (Pushed::new(), Sent::default());
         start(&lab, &id, &pushed, &sent).await;
         pushed.push(|_| Some(state(1)));
-        pushed.set_client_not_reading(true);
+        pushed.mark_unread();
         assert_eq!(
             end_reason(&lab, &id).await,
             "the stream broke: the client read no command for 100 ms"
