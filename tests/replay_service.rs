@@ -180,7 +180,22 @@ async fn a_replay_closed_half_way_parks_and_bad_requests_are_named() {
         })
         .await
         .expect("replays");
-    assert!(commands.message().await.expect("a command").is_some());
+    // Closed once the platform has left neutral (a session closed at neutral is parked at once,
+    // with no parking command to send).
+    loop {
+        let command = commands
+            .message()
+            .await
+            .expect("a command")
+            .expect("the replay goes on");
+        let pose = command.pose.unwrap_or_default();
+        if [pose.x, pose.y, pose.z, pose.roll, pose.pitch, pose.yaw]
+            .iter()
+            .any(|v| *v != 0.0)
+        {
+            break;
+        }
+    }
     let closed = client.close(&replay.session_id).await.expect("closes");
     assert!(
         closed.sample_count < 1000,
