@@ -220,10 +220,7 @@ impl SteppedCommands {
 
 impl PushSink for SteppedCommands {
     fn send_now(&mut self, command: pb::PlatformCommand) {
-        self.stepped
-            .lock()
-            .unwrap_or_else(|p| p.into_inner())
-            .push_back(command);
+        lock(&self.stepped).push_back(command);
     }
 }
 
@@ -249,11 +246,9 @@ impl CommandSink for SteppedCommands {
 /// session's task once it parks.
 pub type SharedStates = Arc<Mutex<Option<GrpcStates>>>;
 
-/// Locks `states`; nothing that holds the lock can leave it half done.
-fn lock(states: &SharedStates) -> MutexGuard<'_, Option<GrpcStates>> {
-    states
-        .lock()
-        .unwrap_or_else(|poisoned| poisoned.into_inner())
+/// Locks `m`; nothing in this module that holds one of its locks can leave it half done.
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
 /// The request stream of a session, shared with its response stream, and the taking of it for
@@ -283,7 +278,7 @@ impl Wake for StateWaker {
 
     fn wake_by_ref(self: &Arc<Self>) {
         self.pushed.mark_unread();
-        let task = self.task.lock().unwrap_or_else(|p| p.into_inner());
+        let task = lock(&self.task);
         if let Some(task) = task.as_ref() {
             task.wake_by_ref();
         }
@@ -360,17 +355,13 @@ impl futures::Stream for Stepped {
     fn poll_next(mut self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Option<Self::Item>> {
         let this = &mut *self;
         {
-            let mut task = this.waker.task.lock().unwrap_or_else(|p| p.into_inner());
+            let mut task = lock(&this.waker.task);
             if !task.as_ref().is_some_and(|t| t.will_wake(cx.waker())) {
                 *task = Some(cx.waker().clone());
             }
         }
         loop {
-            let stepped = this
-                .stepped
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .pop_front();
+            let stepped = lock(&this.stepped).pop_front();
             if let Some(command) = stepped {
                 // Handed over: until hyper polls again, the client has not taken it.
                 this.pushed.mark_unread();

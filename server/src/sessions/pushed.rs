@@ -543,6 +543,15 @@ mod tests {
         }
     }
 
+    /// A lab named `name` with a session started on a [`Sent`] sink.
+    async fn started(name: &str) -> (Lab, String, Arc<Pushed<Sent>>, Sent) {
+        let lab = lab(name).await;
+        let id = opened(&lab).await;
+        let (pushed, sent) = (Pushed::new(), Sent::default());
+        start(&lab, &id, &pushed, &sent).await;
+        (lab, id, pushed, sent)
+    }
+
     async fn start(lab: &Lab, id: &str, pushed: &Arc<Pushed<Sent>>, sent: &Sent) {
         let sink = sent.clone();
         lab.registry
@@ -561,10 +570,7 @@ mod tests {
     // One thread: while the test blocks it, the session's task cannot run its timer.
     #[tokio::test(flavor = "current_thread")]
     async fn a_state_after_the_watchdogs_deadline_parks_the_session_unanswered() {
-        let lab = lab("late").await;
-        let id = opened(&lab).await;
-        let (pushed, sent) = (Pushed::new(), Sent::default());
-        start(&lab, &id, &pushed, &sent).await;
+        let (lab, id, pushed, sent) = started("late").await;
         pushed.push(|_| Some(state(1)));
         std::thread::sleep(Duration::from_millis(150));
         pushed.push(|_| Some(state(2)));
@@ -585,10 +591,8 @@ mod tests {
     #[tokio::test(flavor = "current_thread")]
     async fn a_late_state_parks_for_not_reading_only_when_held_up_since_before_the_deadline() {
         for held_up_before_the_deadline in [false, true] {
-            let lab = lab(&format!("late-unread-{held_up_before_the_deadline}")).await;
-            let id = opened(&lab).await;
-            let (pushed, sent) = (Pushed::new(), Sent::default());
-            start(&lab, &id, &pushed, &sent).await;
+            let (lab, id, pushed, sent) =
+                started(&format!("late-unread-{held_up_before_the_deadline}")).await;
             pushed.push(|_| Some(state(1)));
             if held_up_before_the_deadline {
                 pushed.mark_unread();
@@ -615,10 +619,7 @@ mod tests {
 
     #[tokio::test(flavor = "current_thread")]
     async fn a_step_that_panics_fails_the_session_and_nothing_more_is_stepped() {
-        let lab = lab("panic").await;
-        let id = opened(&lab).await;
-        let (pushed, sent) = (Pushed::new(), Sent::default());
-        start(&lab, &id, &pushed, &sent).await;
+        let (lab, id, pushed, sent) = started("panic").await;
         pushed.push(|_| Some(state(1)));
         sent.panics.store(1, Ordering::SeqCst);
         pushed.push(|_| Some(state(2)));
@@ -669,10 +670,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_stalled_client_is_parked_by_the_watchdog_on_the_servers_clock() {
-        let lab = lab("pushed-watchdog").await;
-        let id = opened(&lab).await;
-        let (pushed, sent) = (Pushed::new(), Sent::default());
-        start(&lab, &id, &pushed, &sent).await;
+        let (lab, id, pushed, sent) = started("pushed-watchdog").await;
         // A surge that moves the platform, so parking has somewhere to bring it back from.
         for seq in 1..=50 {
             pushed.push(|_| Some(state_with_surge(seq, 3.0)));
@@ -709,10 +707,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_stream_that_ends_parks_and_ends_ok_and_refusals_are_answered() {
-        let lab = lab("pushed-ended").await;
-        let id = opened(&lab).await;
-        let (pushed, sent) = (Pushed::new(), Sent::default());
-        start(&lab, &id, &pushed, &sent).await;
+        let (lab, id, pushed, sent) = started("pushed-ended").await;
         pushed.push(|_| Some(state(1)));
         pushed.push(|_| {
             Some(Inbound::Unreadable {
@@ -738,10 +733,7 @@ mod tests {
     /// for that, and the client, reading again, is told `ABORTED`.
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_client_that_takes_no_command_parks_as_not_reading() {
-        let lab = lab("pushed-not-reading").await;
-        let id = opened(&lab).await;
-        let (pushed, sent) = (Pushed::new(), Sent::default());
-        start(&lab, &id, &pushed, &sent).await;
+        let (lab, id, pushed, sent) = started("pushed-not-reading").await;
         pushed.push(|_| Some(state(1)));
         pushed.mark_unread();
         assert_eq!(
@@ -760,10 +752,7 @@ mod tests {
     /// the disk) keeps the watchdog off for at most `HELD_AT_MOST`.
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_hold_never_released_lets_the_watchdog_run_again() {
-        let lab = lab("pushed-held-forever").await;
-        let id = opened(&lab).await;
-        let (pushed, sent) = (Pushed::new(), Sent::default());
-        start(&lab, &id, &pushed, &sent).await;
+        let (lab, id, pushed, _sent) = started("pushed-held-forever").await;
         let held = std::time::Instant::now();
         pushed.push(|_| Some(state(1)));
         pushed.hold_watchdog();
@@ -784,10 +773,7 @@ mod tests {
     /// the watchdog is held; released, its deadline moves by as long as the wait took.
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn waiting_for_the_disk_is_not_the_clients_silence() {
-        let lab = lab("pushed-held").await;
-        let id = opened(&lab).await;
-        let (pushed, sent) = (Pushed::new(), Sent::default());
-        start(&lab, &id, &pushed, &sent).await;
+        let (lab, id, pushed, sent) = started("pushed-held").await;
         pushed.push(|_| Some(state(1)));
         pushed.hold_watchdog();
         // Two and a half watchdog timeouts.
