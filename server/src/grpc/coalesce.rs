@@ -11,9 +11,17 @@
 //! [`Coalesced`] keeps what is written in a buffer of its own; the first flush after a write
 //! only wakes the connection's task again and returns `Pending`, which puts that task behind every
 //! task already waiting to run (the sessions with commands to hand over). The next flush writes
-//! the lot. Nothing waits on a timer: a lone session's command goes out one scheduler turn
-//! later (no other task is waiting), and a buffer past [`HELD_BYTES`] is written at once. The
+//! the lot. Nothing waits on a timer, and a buffer past [`HELD_BYTES`] is written at once. The
 //! same idea as Netty's `FlushConsolidationHandler`.
+//!
+//! A wait that gathers nothing is not repeated for ever: a lone session in lock step has no
+//! neighbour to wait for, and the extra turn of the connection's task cost its round trip about
+//! 4.5 µs of 120 at p50 (latency benchmark, 2026-12-24: never waiting against always, three
+//! runs each). After [`FRUITLESS_LIMIT`] waits in a row that gathered no more bytes, a flush
+//! writes at once; one flush in [`PROBE_EVERY`] still waits, and a wait that gathers something
+//! (other sessions' commands came in the meantime) makes every flush wait again. With 64
+//! sessions at 1 kHz on one connection, 95 % of the waits gathered something (counted with a
+//! temporary probe, same day), so a run of sixteen fruitless ones is rare there.
 
 use std::io::{self, IoSlice};
 use std::pin::Pin;
@@ -25,6 +33,24 @@ use tonic::transport::server::Connected;
 /// Bytes held before they are written without waiting (a few hundred commands).
 pub const HELD_BYTES: usize = 64 * 1024;
 
+/// Waits in a row that gathered nothing before flushes stop waiting.
+pub const FRUITLESS_LIMIT: u8 = 16;
+
+/// While flushes do not wait, one in this many still does, to find out whether other writers
+/// have come.
+pub const PROBE_EVERY: u8 = 64;
+
+/// Where the flush of what is held stands.
+#[derive(Debug, Clone, Copy)]
+enum Wait {
+    /// No turn waited yet.
+    NotYet,
+    /// Waiting a turn, since `held` had this many bytes.
+    Since(usize),
+    /// Waited (or not waiting): written at the next flush.
+    Over,
+}
+
 /// An I/O stream whose writes wait for the second flush.
 #[derive(Debug)]
 pub struct Coalesced<Io> {
@@ -32,9 +58,13 @@ pub struct Coalesced<Io> {
     held: Vec<u8>,
     /// How much of `held` is written.
     written: usize,
-    /// Whether the connection's task has already been sent to the back of the queue for what
-    /// `held` has.
-    deferred: bool,
+    /// Whether the connection's task has been sent to the back of the queue for what `held`
+    /// has.
+    wait: Wait,
+    /// Waits in a row that gathered nothing (at most [`FRUITLESS_LIMIT`]).
+    fruitless: u8,
+    /// Flushes written at once since the last wait.
+    undeferred: u8,
 }
 
 impl<Io> Coalesced<Io> {
@@ -44,7 +74,9 @@ impl<Io> Coalesced<Io> {
             io,
             held: Vec::with_capacity(4096),
             written: 0,
-            deferred: false,
+            wait: Wait::NotYet,
+            fruitless: 0,
+            undeferred: 0,
         }
     }
 
@@ -66,8 +98,29 @@ impl<Io: AsyncWrite + Unpin> Coalesced<Io> {
         }
         self.held.clear();
         self.written = 0;
-        self.deferred = false;
+        self.wait = Wait::NotYet;
         Poll::Ready(Ok(()))
+    }
+
+    /// Whether this flush waits a turn: while waits gather something, and once in
+    /// [`PROBE_EVERY`] flushes otherwise.
+    fn waits(&mut self) -> bool {
+        if self.fruitless < FRUITLESS_LIMIT || self.undeferred + 1 >= PROBE_EVERY {
+            self.undeferred = 0;
+            true
+        } else {
+            self.undeferred += 1;
+            false
+        }
+    }
+
+    /// What the wait now ending gathered: more bytes than it started with, or nothing.
+    fn judge_wait(&mut self, held_then: usize) {
+        self.fruitless = if self.held.len() > held_then {
+            0
+        } else {
+            (self.fruitless + 1).min(FRUITLESS_LIMIT)
+        };
     }
 
     /// Makes room for `len` more bytes: writes what is held if they would not fit.
@@ -120,11 +173,19 @@ impl<Io: AsyncWrite + Unpin> AsyncWrite for Coalesced<Io> {
         if this.held.is_empty() {
             return Pin::new(&mut this.io).poll_flush(cx);
         }
-        if !this.deferred {
-            // Woken while it runs, the task goes to the back of its worker's queue.
-            this.deferred = true;
-            cx.waker().wake_by_ref();
-            return Poll::Pending;
+        let wait = this.wait;
+        match wait {
+            Wait::NotYet if this.waits() => {
+                // Woken while it runs, the task goes to the back of its worker's queue.
+                this.wait = Wait::Since(this.held.len());
+                cx.waker().wake_by_ref();
+                return Poll::Pending;
+            }
+            Wait::Since(held_then) => {
+                this.judge_wait(held_then);
+                this.wait = Wait::Over;
+            }
+            Wait::NotYet | Wait::Over => this.wait = Wait::Over,
         }
         ready!(this.poll_write_held(cx))?;
         Pin::new(&mut this.io).poll_flush(cx)
@@ -190,6 +251,79 @@ mod tests {
         assert!(Pin::new(&mut near).poll_flush(&mut cx).is_ready());
         far.read_exact(&mut got).await.expect("arrived");
         assert_eq!(&got, b"command");
+    }
+
+    /// Writes `bytes` and flushes: whether the first poll of the flush wrote them (no wait), and
+    /// then the flush polled to its end. (It yields first: the duplex stream counts its polls
+    /// against the test task's cooperative budget, which a poll of the task renews.)
+    async fn write_and_flush(near: &mut Coalesced<tokio::io::DuplexStream>, bytes: &[u8]) -> bool {
+        tokio::task::yield_now().await;
+        let mut cx = Context::from_waker(std::task::Waker::noop());
+        let pinned = Pin::new(&mut *near);
+        assert!(pinned.poll_write(&mut cx, bytes).is_ready(), "held");
+        let at_once = Pin::new(&mut *near).poll_flush(&mut cx).is_ready();
+        if !at_once {
+            assert!(Pin::new(&mut *near).poll_flush(&mut cx).is_ready());
+        }
+        at_once
+    }
+
+    #[tokio::test]
+    async fn a_lone_writer_stops_waiting_after_fruitless_waits_and_probes_now_and_then() {
+        let (near, mut far) = tokio::io::duplex(1 << 20);
+        let mut near = Coalesced::new(near);
+        for _ in 0..FRUITLESS_LIMIT {
+            assert!(
+                !write_and_flush(&mut near, b"c").await,
+                "waits while waits may gather"
+            );
+        }
+        for _ in 0..2 {
+            for n in 1..PROBE_EVERY {
+                assert!(
+                    write_and_flush(&mut near, b"c").await,
+                    "flush {n} after a fruitless wait"
+                );
+            }
+            assert!(!write_and_flush(&mut near, b"c").await, "the probe waits");
+        }
+        let sent = usize::from(FRUITLESS_LIMIT) + 2 * usize::from(PROBE_EVERY);
+        let mut got = vec![0u8; sent];
+        far.read_exact(&mut got).await.expect("all of it arrived");
+        assert!(got.iter().all(|&b| b == b'c'));
+    }
+
+    #[tokio::test]
+    async fn a_wait_that_gathers_more_makes_every_flush_wait_again() {
+        let (near, mut far) = tokio::io::duplex(1 << 20);
+        let mut near = Coalesced::new(near);
+        for _ in 0..FRUITLESS_LIMIT {
+            write_and_flush(&mut near, b"a").await;
+        }
+        for _ in 1..PROBE_EVERY {
+            assert!(write_and_flush(&mut near, b"a").await, "not waiting");
+        }
+        // The probe waits; another session's frame comes in during the wait.
+        tokio::task::yield_now().await;
+        let mut cx = Context::from_waker(std::task::Waker::noop());
+        assert!(Pin::new(&mut near).poll_write(&mut cx, b"a").is_ready());
+        assert!(
+            Pin::new(&mut near).poll_flush(&mut cx).is_pending(),
+            "the probe"
+        );
+        assert!(Pin::new(&mut near).poll_write(&mut cx, b"b").is_ready());
+        assert!(Pin::new(&mut near).poll_flush(&mut cx).is_ready());
+        for n in 0..3 {
+            assert!(
+                !write_and_flush(&mut near, b"c").await,
+                "flush {n} waits again"
+            );
+        }
+        let sent = usize::from(FRUITLESS_LIMIT) + usize::from(PROBE_EVERY) + 1 + 3;
+        let mut got = vec![0u8; sent];
+        far.read_exact(&mut got).await.expect("all of it arrived");
+        let at = usize::from(FRUITLESS_LIMIT) + usize::from(PROBE_EVERY);
+        assert_eq!(&got[at - 1..], b"abccc", "in order");
     }
 
     #[tokio::test]
