@@ -20,8 +20,10 @@
 //! runs each). After [`FRUITLESS_LIMIT`] waits in a row that gathered no more bytes, a flush
 //! writes at once; one flush in [`PROBE_EVERY`] still waits, and a wait that gathers something
 //! (other sessions' commands came in the meantime) makes every flush wait again. With 64
-//! sessions at 1 kHz on one connection, 95 % of the waits gathered something (counted with a
-//! temporary probe, same day), so a run of sixteen fruitless ones is rare there.
+//! sessions on one connection, at 1 kHz and at 250 Hz, 93–95 % of the waits gathered something
+//! (counted with a temporary probe, same day), yet with a limit of four, runs of fruitless ones
+//! stopped the waits for 5 % of the flushes; the limit is 200 so that such runs stop them far
+//! less often.
 
 use std::io::{self, IoSlice};
 use std::pin::Pin;
@@ -33,8 +35,10 @@ use tonic::transport::server::Connected;
 /// Bytes held before they are written without waiting (a few hundred commands).
 pub const HELD_BYTES: usize = 64 * 1024;
 
-/// Waits in a row that gathered nothing before flushes stop waiting.
-pub const FRUITLESS_LIMIT: u8 = 16;
+/// Waits in a row that gathered nothing before flushes stop waiting: a fifth of a second of a
+/// lone session at 1 kHz (a limit of four also stopped the waits of a connection with 64
+/// sessions on it, for 5 % of its flushes).
+pub const FRUITLESS_LIMIT: u8 = 200;
 
 /// While flushes do not wait, one in this many still does, to find out whether other writers
 /// have come.
