@@ -55,7 +55,7 @@ enum Wait {
     Over,
 }
 
-/// An I/O stream whose writes wait for the second flush.
+/// An I/O stream whose writes wait for the second flush, while such waits gather something.
 #[derive(Debug)]
 pub struct Coalesced<Io> {
     io: Io,

@@ -444,11 +444,10 @@ pub(super) async fn keep<Sink: PushSink, Source: StateSource>(
         slot,
         mut core,
         mut recorder,
-        sink,
+        mut sink,
         answerer,
         ..
     } = *pushed.take()?;
-    let mut sink = sink;
     // A client that is not taking commands now is not waited for while parking.
     if pushed.unread_since().is_some() {
         sink.not_reading();
