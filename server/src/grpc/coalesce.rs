@@ -9,18 +9,20 @@
 //! processing (`perf`, 2026-12-23: 0.7 `writev` per command with 64 sessions on one connection).
 //!
 //! [`Coalesced`] keeps what is written in a buffer of its own; the first flush after a write
-//! only wakes the connection's task again and returns `Pending`, which puts that task behind every
-//! task already waiting to run (the sessions with commands to hand over). The next flush writes
-//! the lot. Nothing waits on a timer, and a buffer past [`HELD_BYTES`] is written at once. The
-//! same idea as Netty's `FlushConsolidationHandler`.
+//! (while such waits gather something, below) only wakes the connection's task again and returns
+//! `Pending`, which puts that task behind every task already waiting to run (the sessions with
+//! commands to hand over). The next flush writes the lot. Nothing waits on a timer, and a buffer
+//! past [`HELD_BYTES`] is written at once. The same idea as Netty's `FlushConsolidationHandler`.
 //!
 //! A wait that gathers nothing is not repeated for ever: a lone session in lock step has no
 //! neighbour to wait for, and the extra turn of the connection's task cost its round trip about
 //! 4.5 µs of 120 at p50 (latency benchmark, 2026-12-24: never waiting against always, three
-//! runs each). After [`FRUITLESS_LIMIT`] waits in a row that gathered no more bytes, a flush
-//! writes at once; one flush in [`PROBE_EVERY`] still waits, and a wait that gathers something
-//! (other sessions' commands came in the meantime) makes every flush wait again. With 64
-//! sessions on one connection, at 1 kHz and at 250 Hz, 93–95 % of the waits gathered something
+//! runs each; 3–6 µs in interleaved runs of this code against the code before it, see
+//! `docs/src/performance.md`). After [`FRUITLESS_LIMIT`] waits in a row that gathered no more
+//! bytes, a flush writes at once; one flush in [`PROBE_EVERY`] still waits, and a wait that
+//! gathers more bytes (other sessions' commands, or any frame hyper wrote in the meantime; bytes
+//! past [`HELD_BYTES`] count too) makes every flush wait again. With 64 sessions on one
+//! connection, at 1 kHz and at 250 Hz, 93–95 % of the waits gathered something
 //! (counted with a temporary probe, same day), yet with a limit of four, runs of fruitless ones
 //! stopped the waits for 5 % of the flushes; the limit is 200 so that such runs stop them far
 //! less often.
@@ -62,8 +64,7 @@ pub struct Coalesced<Io> {
     held: Vec<u8>,
     /// How much of `held` is written.
     written: usize,
-    /// Whether the connection's task has been sent to the back of the queue for what `held`
-    /// has.
+    /// Where the flush of what `held` has stands: not decided, waiting a turn, or to be written.
     wait: Wait,
     /// Waits in a row that gathered nothing (at most [`FRUITLESS_LIMIT`]).
     fruitless: u8,
@@ -123,13 +124,17 @@ impl<Io: AsyncWrite + Unpin> Coalesced<Io> {
         self.fruitless = if self.held.len() > held_then {
             0
         } else {
-            (self.fruitless + 1).min(FRUITLESS_LIMIT)
+            self.fruitless.saturating_add(1).min(FRUITLESS_LIMIT)
         };
     }
 
     /// Makes room for `len` more bytes: writes what is held if they would not fit.
     fn poll_room(&mut self, cx: &mut Context<'_>, len: usize) -> Poll<io::Result<()>> {
         if self.held.len() + len > HELD_BYTES {
+            // A wait that more than fills the buffer has gathered something.
+            if let Wait::Since(_) = self.wait {
+                self.fruitless = 0;
+            }
             ready!(self.poll_write_held(cx))?;
         }
         Poll::Ready(Ok(()))
@@ -223,7 +228,23 @@ impl<Io: Connected> Connected for Coalesced<Io> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicUsize, Ordering};
     use tokio::io::{AsyncReadExt as _, AsyncWriteExt as _};
+
+    /// Counts its wake-ups.
+    #[derive(Default)]
+    struct Wakes(AtomicUsize);
+
+    impl std::task::Wake for Wakes {
+        fn wake(self: Arc<Self>) {
+            self.wake_by_ref();
+        }
+
+        fn wake_by_ref(self: &Arc<Self>) {
+            self.0.fetch_add(1, Ordering::Relaxed);
+        }
+    }
 
     #[tokio::test]
     async fn held_bytes_leave_on_the_second_flush_in_order_and_whole() {
@@ -243,8 +264,15 @@ mod tests {
         let (near, mut far) = tokio::io::duplex(1 << 20);
         let mut near = Coalesced::new(near);
         near.write_all(b"command").await.expect("held");
-        let mut cx = Context::from_waker(std::task::Waker::noop());
+        let wakes = Arc::new(Wakes::default());
+        let waker = std::task::Waker::from(Arc::clone(&wakes));
+        let mut cx = Context::from_waker(&waker);
         assert!(Pin::new(&mut near).poll_flush(&mut cx).is_pending());
+        assert_eq!(
+            wakes.0.load(Ordering::Relaxed),
+            1,
+            "the deferring poll has the task polled again"
+        );
         let mut got = [0u8; 7];
         let early = tokio::time::timeout(
             std::time::Duration::from_millis(20),
@@ -282,7 +310,9 @@ mod tests {
                 "waits while waits may gather"
             );
         }
-        for _ in 0..2 {
+        // Past where a count of fruitless waits that kept growing would wrap.
+        let rounds = usize::from(u8::MAX - FRUITLESS_LIMIT) + 2;
+        for _ in 0..rounds {
             for n in 1..PROBE_EVERY {
                 assert!(
                     write_and_flush(&mut near, b"c").await,
@@ -291,43 +321,134 @@ mod tests {
             }
             assert!(!write_and_flush(&mut near, b"c").await, "the probe waits");
         }
-        let sent = usize::from(FRUITLESS_LIMIT) + 2 * usize::from(PROBE_EVERY);
+        let sent = usize::from(FRUITLESS_LIMIT) + rounds * usize::from(PROBE_EVERY);
         let mut got = vec![0u8; sent];
         far.read_exact(&mut got).await.expect("all of it arrived");
         assert!(got.iter().all(|&b| b == b'c'));
+    }
+
+    /// A socket that takes one byte a call and refuses every other call (a full send buffer).
+    #[derive(Default)]
+    struct Grudging {
+        taken: Vec<u8>,
+        refuse: bool,
+    }
+
+    impl AsyncWrite for Grudging {
+        fn poll_write(
+            self: Pin<&mut Self>,
+            cx: &mut Context<'_>,
+            buf: &[u8],
+        ) -> Poll<io::Result<usize>> {
+            let this = self.get_mut();
+            this.refuse = !this.refuse;
+            if !this.refuse {
+                // Room frees at once: the writer may try again straight away.
+                cx.waker().wake_by_ref();
+                return Poll::Pending;
+            }
+            this.taken.extend_from_slice(&buf[..buf.len().min(1)]);
+            Poll::Ready(Ok(buf.len().min(1)))
+        }
+
+        fn poll_flush(self: Pin<&mut Self>, _: &mut Context<'_>) -> Poll<io::Result<()>> {
+            Poll::Ready(Ok(()))
+        }
+
+        fn poll_shutdown(self: Pin<&mut Self>, _: &mut Context<'_>) -> Poll<io::Result<()>> {
+            Poll::Ready(Ok(()))
+        }
+    }
+
+    /// Writes `bytes` and flushes to the end: whether the flush waited a turn (its first poll
+    /// wrote nothing).
+    fn grudging_flush_waits(near: &mut Coalesced<Grudging>, bytes: &[u8]) -> bool {
+        let mut cx = Context::from_waker(std::task::Waker::noop());
+        assert!(Pin::new(&mut *near).poll_write(&mut cx, bytes).is_ready());
+        // Its first write takes a byte: a first poll that writes nothing has waited.
+        near.io.refuse = false;
+        let before = near.io.taken.len();
+        let mut polls = 0;
+        let mut waited = None;
+        while Pin::new(&mut *near).poll_flush(&mut cx).is_pending() {
+            waited.get_or_insert(near.io.taken.len() == before);
+            polls += 1;
+            assert!(polls < 4 * bytes.len() + 4, "the flush ends");
+        }
+        waited.unwrap_or(false)
+    }
+
+    #[test]
+    fn a_flush_the_socket_pushes_back_counts_once() {
+        let mut near = Coalesced::new(Grudging::default());
+        for n in 0..FRUITLESS_LIMIT {
+            assert!(grudging_flush_waits(&mut near, b"cc"), "wait {n}");
+        }
+        for _ in 0..3 {
+            for n in 1..PROBE_EVERY {
+                assert!(!grudging_flush_waits(&mut near, b"cc"), "flush {n} at once");
+            }
+            assert!(grudging_flush_waits(&mut near, b"cc"), "the probe waits");
+        }
+        let sent = 2 * (usize::from(FRUITLESS_LIMIT) + 3 * usize::from(PROBE_EVERY));
+        assert_eq!(near.io.taken, vec![b'c'; sent], "everything, in order");
+    }
+
+    /// Brings a lone writer to the point where it has stopped waiting and its probe is waiting
+    /// a turn for an `a`: the bytes written so far, all `a`s.
+    async fn a_pending_probe(near: &mut Coalesced<tokio::io::DuplexStream>) -> usize {
+        for _ in 0..FRUITLESS_LIMIT {
+            write_and_flush(near, b"a").await;
+        }
+        for _ in 1..PROBE_EVERY {
+            assert!(write_and_flush(near, b"a").await, "not waiting");
+        }
+        tokio::task::yield_now().await;
+        let mut cx = Context::from_waker(std::task::Waker::noop());
+        assert!(Pin::new(&mut *near).poll_write(&mut cx, b"a").is_ready());
+        assert!(
+            Pin::new(&mut *near).poll_flush(&mut cx).is_pending(),
+            "the probe"
+        );
+        usize::from(FRUITLESS_LIMIT) + usize::from(PROBE_EVERY)
+    }
+
+    /// Writes a `c` `count` times: each flush must wait a turn again.
+    async fn every_flush_waits(near: &mut Coalesced<tokio::io::DuplexStream>, count: usize) {
+        for n in 0..count {
+            assert!(!write_and_flush(near, b"c").await, "flush {n} waits again");
+        }
+    }
+
+    #[tokio::test]
+    async fn a_wait_that_fills_the_buffer_makes_every_flush_wait_again() {
+        let (near, mut far) = tokio::io::duplex(1 << 20);
+        let mut near = Coalesced::new(near);
+        let probed = a_pending_probe(&mut near).await;
+        // More than the buffer holds comes in during the wait: it is written through.
+        let big = vec![b'b'; HELD_BYTES + 1];
+        near.write_all(&big).await.expect("written through");
+        every_flush_waits(&mut near, 3).await;
+        let sent = probed + big.len() + 3;
+        let mut got = vec![0u8; sent];
+        far.read_exact(&mut got).await.expect("all of it arrived");
+        assert_eq!(&got[sent - 3..], b"ccc", "in order");
     }
 
     #[tokio::test]
     async fn a_wait_that_gathers_more_makes_every_flush_wait_again() {
         let (near, mut far) = tokio::io::duplex(1 << 20);
         let mut near = Coalesced::new(near);
-        for _ in 0..FRUITLESS_LIMIT {
-            write_and_flush(&mut near, b"a").await;
-        }
-        for _ in 1..PROBE_EVERY {
-            assert!(write_and_flush(&mut near, b"a").await, "not waiting");
-        }
-        // The probe waits; another session's frame comes in during the wait.
-        tokio::task::yield_now().await;
+        let probed = a_pending_probe(&mut near).await;
+        // Another session's frame comes in during the wait.
         let mut cx = Context::from_waker(std::task::Waker::noop());
-        assert!(Pin::new(&mut near).poll_write(&mut cx, b"a").is_ready());
-        assert!(
-            Pin::new(&mut near).poll_flush(&mut cx).is_pending(),
-            "the probe"
-        );
         assert!(Pin::new(&mut near).poll_write(&mut cx, b"b").is_ready());
         assert!(Pin::new(&mut near).poll_flush(&mut cx).is_ready());
-        for n in 0..3 {
-            assert!(
-                !write_and_flush(&mut near, b"c").await,
-                "flush {n} waits again"
-            );
-        }
-        let sent = usize::from(FRUITLESS_LIMIT) + usize::from(PROBE_EVERY) + 1 + 3;
+        every_flush_waits(&mut near, 3).await;
+        let sent = probed + 1 + 3;
         let mut got = vec![0u8; sent];
         far.read_exact(&mut got).await.expect("all of it arrived");
-        let at = usize::from(FRUITLESS_LIMIT) + usize::from(PROBE_EVERY);
-        assert_eq!(&got[at - 1..], b"abccc", "in order");
+        assert_eq!(&got[probed - 1..], b"abccc", "in order");
     }
 
     #[tokio::test]
