@@ -154,7 +154,9 @@ impl Lockstep {
     }
 }
 
-/// Zenoh in client mode to `endpoint`, multicast scouting off.
+/// Zenoh in `mode` on `endpoint` (`key` says listen or connect), multicast scouting off. A
+/// peer (a ping-pong's answering side) holds no batch back to gather more, as the service's
+/// server does not.
 fn zenoh_config(mode: &str, key: &str, endpoint: &str) -> zenoh::Config {
     let mut config = zenoh::Config::default();
     for (k, v) in [
@@ -163,6 +165,11 @@ fn zenoh_config(mode: &str, key: &str, endpoint: &str) -> zenoh::Config {
         (key, format!("[\"{endpoint}\"]")),
     ] {
         config.insert_json5(k, &v).expect("zenoh config");
+    }
+    if mode == "peer" {
+        config
+            .insert_json5("transport/link/tx/queue/batching/time_limit", "0")
+            .expect("zenoh config");
     }
     config
 }

@@ -4,6 +4,7 @@
 //! ```sh
 //! cargo bench -p motion-server --bench capacity
 //! cargo bench -p motion-server --bench capacity -- --seconds 2 --sessions 1,8,16 --transports grpc
+//! cargo bench -p motion-server --bench capacity -- --transports zenoh --rates 250 --links 128
 //! ```
 //!
 //! The server is the release `motion-server` binary in a process of its own (its defaults, a
@@ -12,7 +13,9 @@
 //! the CPU) across the measured window, RSS `/proc/PID/status` at its end.
 //!
 //! One client process multiplexes the N sessions: gRPC streams on one HTTP/2 connection, or
-//! Zenoh sessions on one Zenoh session, through the client library as a simulator uses it. One
+//! Zenoh sessions on one Zenoh session, through the client library as a simulator uses it
+//! (`--links K` spreads them round robin over K connections or Zenoh sessions, up to one each as
+//! a lab's simulators have; the default is one). One
 //! ticker sends every session its state at each tick of the rate (the bundled
 //! `b747_turn_entries.csv`, looped and re-timed); a reader per session notes when each state's
 //! command arrives. States never wait for commands (a simulator at its frame rate), so a server
@@ -256,7 +259,7 @@ struct Log {
 
 async fn run(
     server: &Server,
-    connection: &mut Connection,
+    connections: &mut [Connection],
     states: &[v1::VehicleState],
     sessions: usize,
     rate_hz: f64,
@@ -264,9 +267,10 @@ async fn run(
 ) -> Run {
     let ticks = ((WARM_UP + window).as_secs_f64() * rate_hz).round() as usize;
     let first_measured = (WARM_UP.as_secs_f64() * rate_hz).round() as usize;
+    let links = connections.len();
     let mut ids = Vec::with_capacity(sessions);
-    for _ in 0..sessions {
-        let opened = connection
+    for i in 0..sessions {
+        let opened = connections[i % links]
             .open(v1::OpenSessionRequest {
                 nominal_rate_hz: rate_hz,
                 watchdog_timeout_ms: 2_000,
@@ -279,8 +283,8 @@ async fn run(
     let mut senders = Vec::with_capacity(sessions);
     let mut logs = Vec::with_capacity(sessions);
     let mut readers = Vec::with_capacity(sessions);
-    for id in &ids {
-        let (tx, mut commands) = connection.stream(id).await.expect("streams");
+    for (i, id) in ids.iter().enumerate() {
+        let (tx, mut commands) = connections[i % links].stream(id).await.expect("streams");
         let log = Arc::new(Mutex::new(Log {
             sent: vec![None; ticks],
             answered: vec![None; ticks],
@@ -341,8 +345,8 @@ async fn run(
     for reader in readers {
         let _ = tokio::time::timeout(Duration::from_secs(60), reader).await;
     }
-    let closing = ids.iter().map(|id| {
-        let mut connection = connection.clone();
+    let closing = ids.iter().enumerate().map(|(i, id)| {
+        let mut connection = connections[i % links].clone();
         async move {
             let _ = connection.close(id).await;
         }
@@ -383,12 +387,14 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[(((p / 100.0) * (sorted.len() - 1) as f64).round() as usize).min(sorted.len() - 1)]
 }
 
-/// `--seconds S`, `--sessions 1,8,…`, `--transports grpc,zenoh`, `--rates 1000,250`.
+/// `--seconds S`, `--sessions 1,8,…`, `--transports grpc,zenoh`, `--rates 1000,250`,
+/// `--links K`.
 struct Options {
     window: Duration,
     sessions: Vec<usize>,
     transports: Vec<Transport>,
     rates_hz: Vec<f64>,
+    links: usize,
 }
 
 fn options() -> Options {
@@ -397,6 +403,7 @@ fn options() -> Options {
         sessions: DEFAULT_SESSIONS.to_vec(),
         transports: vec![Transport::Grpc, Transport::Zenoh],
         rates_hz: RATES_HZ.to_vec(),
+        links: 1,
     };
     let args: Vec<String> = std::env::args().skip(1).collect();
     let value = |flag: &str| {
@@ -420,6 +427,10 @@ fn options() -> Options {
             .map(|n| n.parse().expect("--rates: numbers"))
             .collect();
     }
+    if let Some(s) = value("--links") {
+        options.links = s.parse().expect("--links: a number");
+        assert!(options.links > 0, "--links: at least one");
+    }
     if let Some(s) = value("--transports") {
         options.transports = s
             .split(',')
@@ -442,10 +453,11 @@ fn main() {
     let runtime = tokio::runtime::Runtime::new().expect("runtime");
     let server = Server::start();
     println!(
-        "capacity of one motion-server (pid {}), {} s windows after {} ms warm-up, recording on",
+        "capacity of one motion-server (pid {}), {} s windows after {} ms warm-up, recording on, the sessions over up to {} client connection(s)",
         server.pid(),
         options.window.as_secs_f64(),
-        WARM_UP.as_millis()
+        WARM_UP.as_millis(),
+        options.links
     );
     println!(
         "| transport | rate | sessions | p50 µs | p99 µs | p99.9 µs | lost | refused | server CPU µs/state | ÷ TCP echo's | client CPU µs/state | both, cores | server RSS MB |"
@@ -467,11 +479,23 @@ fn main() {
     };
     runtime.block_on(async {
         for &transport in &options.transports {
-            let mut connection = connect(&server, transport).await;
+            let mut connections = Vec::with_capacity(options.links);
+            for _ in 0..options.links {
+                connections.push(connect(&server, transport).await);
+            }
             for &rate_hz in &options.rates_hz {
                 let mut largest = None;
                 for &n in &options.sessions {
-                    let r = run(&server, &mut connection, &states, n, rate_hz, options.window).await;
+                    let links = options.links.min(n);
+                    let r = run(
+                        &server,
+                        &mut connections[..links],
+                        &states,
+                        n,
+                        rate_hz,
+                        options.window,
+                    )
+                    .await;
                     let (p50, p99, p999) = (
                         percentile(&r.round_trips_us, 50.0),
                         percentile(&r.round_trips_us, 99.0),

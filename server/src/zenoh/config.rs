@@ -1,6 +1,8 @@
 //! The server's Zenoh configuration: peer mode on `tcp/127.0.0.1:7447` by default, a JSON5 file
 //! for real deployments, and always **multicast scouting off** — peers find each other through
-//! explicit `listen` / `connect` endpoints, never by sending to a multicast group.
+//! explicit `listen` / `connect` endpoints, never by sending to a multicast group. Whatever a
+//! file says, two transmit settings the sessions' commands rely on are the server's own: a queue
+//! of 16 batches at their priority, and no batch held back to gather more.
 
 use std::path::{Path, PathBuf};
 
@@ -138,13 +140,6 @@ impl ZenohOptions {
                     "listen/endpoints",
                     json_list(&[DEFAULT_LISTEN.into()]),
                 )?;
-                // The most batches Zenoh queues per link for commands' priority before
-                // congestion control drops (see `session`).
-                set(
-                    &mut c,
-                    "transport/link/tx/queue/size/real_time",
-                    "16".into(),
-                )?;
                 c
             }
         };
@@ -158,6 +153,15 @@ impl ZenohOptions {
             &mut config,
             "transport/link/tx/queue/size/real_time",
             "16".into(),
+        )?;
+        // A link's transmit task never holds a batch back to gather more (what comes in while it
+        // writes is batched anyway). With Zenoh's default of 1 ms, a task that found another
+        // callback writing into the batch it came to take backed off on a Tokio timer, whose
+        // millisecond ticks held the commands for up to two of them.
+        set(
+            &mut config,
+            "transport/link/tx/queue/batching/time_limit",
+            "0".into(),
         )?;
         if !self.listen.is_empty() {
             set(&mut config, "listen/endpoints", json_list(&self.listen))?;
@@ -192,6 +196,7 @@ mod tests {
         assert_eq!(get(&c, "scouting/multicast/enabled"), "false");
         assert_eq!(get(&c, "scouting/gossip/enabled"), "false");
         assert_eq!(get(&c, "transport/link/tx/queue/size/real_time"), "16");
+        assert_eq!(get(&c, "transport/link/tx/queue/batching/time_limit"), "0");
     }
 
     #[test]
@@ -201,7 +206,7 @@ mod tests {
         let file = dir.join("zenoh.json5");
         std::fs::write(
             &file,
-            "{ mode: \"peer\", scouting: { multicast: { enabled: true } },\n  listen: { endpoints: [\"tcp/127.0.0.1:7450\"] } }\n",
+            "{ mode: \"peer\", scouting: { multicast: { enabled: true } },\n  listen: { endpoints: [\"tcp/127.0.0.1:7450\"] },\n  transport: { link: { tx: { queue: { batching: { time_limit: 5 } } } } } }\n",
         )
         .expect("writes");
         let options = ZenohOptions {
@@ -213,6 +218,8 @@ mod tests {
         assert_eq!(get(&c, "listen/endpoints"), "[\"tcp/127.0.0.1:7450\"]");
         assert_eq!(get(&c, "connect/endpoints"), "[\"tcp/127.0.0.1:7451\"]");
         assert_eq!(get(&c, "scouting/multicast/enabled"), "false");
+        assert_eq!(get(&c, "transport/link/tx/queue/size/real_time"), "16");
+        assert_eq!(get(&c, "transport/link/tx/queue/batching/time_limit"), "0");
         std::fs::write(&file, "{ mode: \"peer\", bogus_key: 1 }").expect("writes");
         let err = options.config().expect_err("unknown key");
         assert!(err.to_string().starts_with("Zenoh configuration "), "{err}");
