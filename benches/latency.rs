@@ -156,7 +156,7 @@ impl Lockstep {
 
 /// Zenoh in `mode` on `endpoint` (`key` says listen or connect), multicast scouting off. A
 /// peer (a ping-pong's answering side) holds no batch back to gather more, as the service's
-/// server does not.
+/// server holds none.
 fn zenoh_config(mode: &str, key: &str, endpoint: &str) -> zenoh::Config {
     let mut config = zenoh::Config::default();
     for (k, v) in [
