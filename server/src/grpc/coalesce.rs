@@ -246,10 +246,22 @@ mod tests {
         }
     }
 
+    /// A coalescing writer on one end of an in-memory socket, and the socket's other end.
+    fn a_pair() -> (Coalesced<tokio::io::DuplexStream>, tokio::io::DuplexStream) {
+        let (near, far) = tokio::io::duplex(1 << 20);
+        (Coalesced::new(near), far)
+    }
+
+    /// The next `len` bytes that arrive at `far`.
+    async fn received(far: &mut tokio::io::DuplexStream, len: usize) -> Vec<u8> {
+        let mut got = vec![0u8; len];
+        far.read_exact(&mut got).await.expect("all of it arrived");
+        got
+    }
+
     #[tokio::test]
     async fn held_bytes_leave_on_the_second_flush_in_order_and_whole() {
-        let (near, mut far) = tokio::io::duplex(1 << 20);
-        let mut near = Coalesced::new(near);
+        let (mut near, mut far) = a_pair();
         near.write_all(b"first ").await.expect("held");
         near.write_all(b"second").await.expect("held");
         // `flush` polls until done: the first poll defers, the second writes.
@@ -261,8 +273,7 @@ mod tests {
 
     #[tokio::test]
     async fn nothing_is_written_before_a_flush_and_the_first_flush_poll_only_defers() {
-        let (near, mut far) = tokio::io::duplex(1 << 20);
-        let mut near = Coalesced::new(near);
+        let (mut near, mut far) = a_pair();
         near.write_all(b"command").await.expect("held");
         let wakes = Arc::new(Wakes::default());
         let waker = std::task::Waker::from(Arc::clone(&wakes));
@@ -302,8 +313,7 @@ mod tests {
 
     #[tokio::test]
     async fn a_lone_writer_stops_waiting_after_fruitless_waits_and_probes_now_and_then() {
-        let (near, mut far) = tokio::io::duplex(1 << 20);
-        let mut near = Coalesced::new(near);
+        let (mut near, mut far) = a_pair();
         for _ in 0..FRUITLESS_LIMIT {
             assert!(
                 !write_and_flush(&mut near, b"c").await,
@@ -322,8 +332,7 @@ mod tests {
             assert!(!write_and_flush(&mut near, b"c").await, "the probe waits");
         }
         let sent = usize::from(FRUITLESS_LIMIT) + rounds * usize::from(PROBE_EVERY);
-        let mut got = vec![0u8; sent];
-        far.read_exact(&mut got).await.expect("all of it arrived");
+        let got = received(&mut far, sent).await;
         assert!(got.iter().all(|&b| b == b'c'));
     }
 
@@ -422,23 +431,20 @@ mod tests {
 
     #[tokio::test]
     async fn a_wait_that_fills_the_buffer_makes_every_flush_wait_again() {
-        let (near, mut far) = tokio::io::duplex(1 << 20);
-        let mut near = Coalesced::new(near);
+        let (mut near, mut far) = a_pair();
         let probed = a_pending_probe(&mut near).await;
         // More than the buffer holds comes in during the wait: it is written through.
         let big = vec![b'b'; HELD_BYTES + 1];
         near.write_all(&big).await.expect("written through");
         every_flush_waits(&mut near, 3).await;
         let sent = probed + big.len() + 3;
-        let mut got = vec![0u8; sent];
-        far.read_exact(&mut got).await.expect("all of it arrived");
+        let got = received(&mut far, sent).await;
         assert_eq!(&got[sent - 3..], b"ccc", "in order");
     }
 
     #[tokio::test]
     async fn a_wait_that_gathers_more_makes_every_flush_wait_again() {
-        let (near, mut far) = tokio::io::duplex(1 << 20);
-        let mut near = Coalesced::new(near);
+        let (mut near, mut far) = a_pair();
         let probed = a_pending_probe(&mut near).await;
         // Another session's frame comes in during the wait.
         let mut cx = Context::from_waker(std::task::Waker::noop());
@@ -446,15 +452,13 @@ mod tests {
         assert!(Pin::new(&mut near).poll_flush(&mut cx).is_ready());
         every_flush_waits(&mut near, 3).await;
         let sent = probed + 1 + 3;
-        let mut got = vec![0u8; sent];
-        far.read_exact(&mut got).await.expect("all of it arrived");
+        let got = received(&mut far, sent).await;
         assert_eq!(&got[probed - 1..], b"abccc", "in order");
     }
 
     #[tokio::test]
     async fn more_than_the_held_limit_is_written_without_a_flush() {
-        let (near, mut far) = tokio::io::duplex(1 << 20);
-        let mut near = Coalesced::new(near);
+        let (mut near, mut far) = a_pair();
         let big: Vec<u8> = (0..2 * HELD_BYTES + 200).map(|i| i as u8).collect();
         near.write_all(&big[..100]).await.expect("held");
         near.write_all(&big[100..]).await.expect("written through");
@@ -468,8 +472,7 @@ mod tests {
 
     #[tokio::test]
     async fn shutdown_writes_what_is_held_first() {
-        let (near, mut far) = tokio::io::duplex(1 << 20);
-        let mut near = Coalesced::new(near);
+        let (mut near, mut far) = a_pair();
         near.write_all(b"last words").await.expect("held");
         near.shutdown().await.expect("shut");
         let mut got = Vec::new();
