@@ -11,7 +11,11 @@ use common::{TestServer, drive_lockstep, maneuver, open_request};
 use serde_json::Value;
 
 /// A viewer on a plain socket that sends its request and reads nothing until told to.
-struct Viewer(std::net::TcpStream);
+struct Viewer {
+    socket: std::net::TcpStream,
+    /// What it has read so far.
+    raw: Vec<u8>,
+}
 
 impl Viewer {
     fn open(server: &TestServer, path: &str) -> Self {
@@ -22,31 +26,61 @@ impl Viewer {
             "GET /api/v1{path} HTTP/1.1\r\nHost: {http}\r\nConnection: close\r\n\r\n"
         )
         .expect("sends");
-        Self(socket)
+        Self {
+            socket,
+            raw: Vec::new(),
+        }
+    }
+
+    /// Reads until the response's headers have come: the server has taken this viewer on.
+    fn wait_for_headers(&mut self) {
+        self.read_until(|text| text.contains("\r\n\r\n"));
+    }
+
+    /// Reads until the first whole event has come.
+    fn wait_for_an_event(&mut self) {
+        self.read_until(|text| !events(text).is_empty());
+    }
+
+    fn read_until(&mut self, done: impl Fn(&str) -> bool) {
+        let mut chunk = [0_u8; 4096];
+        while !done(&String::from_utf8_lossy(&self.raw)) {
+            let n = self.socket.read(&mut chunk).expect("reads");
+            assert!(n > 0, "the response ended early: {:?}", self.text());
+            self.raw.extend_from_slice(&chunk[..n]);
+        }
+    }
+
+    fn text(&self) -> String {
+        String::from_utf8_lossy(&self.raw).into_owned()
     }
 
     /// Everything the server sent, to the end of the response: the status line and the events
     /// (`event` name and its data, parsed).
     fn read_all(mut self) -> (String, Vec<(String, Value)>) {
-        let mut raw = Vec::new();
-        self.0.read_to_end(&mut raw).expect("reads");
-        let text = String::from_utf8_lossy(&raw).into_owned();
+        self.socket.read_to_end(&mut self.raw).expect("reads");
+        let text = self.text();
         let status = text.lines().next().unwrap_or_default().to_owned();
-        let mut events = Vec::new();
-        let (mut name, mut data) = (String::new(), String::new());
-        for line in text.lines() {
-            if let Some(n) = line.strip_prefix("event: ") {
-                name = n.to_owned();
-            } else if let Some(d) = line.strip_prefix("data: ") {
-                data.push_str(d);
-            } else if line.is_empty() && !name.is_empty() {
-                let parsed = serde_json::from_str(&data).unwrap_or(Value::Null);
-                events.push((std::mem::take(&mut name), parsed));
-                data.clear();
-            }
-        }
-        (status, events)
+        (status, events(&text))
     }
+}
+
+/// The whole events in a response read so far.
+fn events(text: &str) -> Vec<(String, Value)> {
+    let mut events = Vec::new();
+    let (mut name, mut data) = (String::new(), String::new());
+    for line in text.lines() {
+        if let Some(n) = line.strip_prefix("event: ") {
+            name = n.to_owned();
+        } else if let Some(d) = line.strip_prefix("data: ") {
+            data.push_str(d);
+        } else if line.is_empty() && !name.is_empty() {
+            let parsed = serde_json::from_str(&data).unwrap_or(Value::Null);
+            events.push((std::mem::take(&mut name), parsed));
+            data.clear();
+        }
+    }
+    events
 }
 
 fn xyz(v: &Value) -> [f64; 3] {
@@ -61,11 +95,13 @@ async fn a_viewer_that_never_reads_misses_frames_and_delays_no_command() {
         .open(open_request("moog-mb-e", "stewart-utias"))
         .await
         .expect("opens");
-    // At 60 frames a second, the most it may ask for.
-    let slow = Viewer::open(
+    // At 60 frames a second, the most it may ask for; taken on before the first state, after
+    // which it reads nothing until the session has ended.
+    let mut slow = Viewer::open(
         &server,
         &format!("/sessions/{}/live?hz=60", opened.session_id),
     );
+    slow.wait_for_headers();
     let states: Vec<_> = motion_client::maneuver::read(&maneuver("b737_landing.csv"))
         .expect("reads")
         .into_iter()
@@ -121,21 +157,35 @@ async fn a_frame_shows_what_the_session_sent_and_draws_the_legs_it_commanded() {
         .into_iter()
         .take(1200)
         .collect();
-    let flown = drive_lockstep(&mut client, &opened.session_id, &states).await;
-    assert!(flown.end.is_ok(), "{:?}", flown.end);
-    // The session has parked but is not closed: still running, its last frame the last parking
-    // command.
-    let viewer = Viewer::open(&server, &format!("/sessions/{}/live", opened.session_id));
-    tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+    // In lock step with the stream kept open: the session is running, its last frame the
+    // answer to the last state.
+    let (states_tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
+    let mut answered = None;
+    for state in &states {
+        states_tx.send(*state).await.expect("sends");
+        answered = Some(commands.message().await.expect("answer").expect("command"));
+    }
+    let last = answered.expect("answers");
+    let mut viewer = Viewer::open(&server, &format!("/sessions/{}/live", opened.session_id));
+    viewer.wait_for_an_event();
+    // Closing parks it: the parking commands go out on the stream until the server ends it.
+    let parking = tokio::spawn(async move {
+        let mut parking = Vec::new();
+        while let Ok(Some(command)) = commands.message().await {
+            parking.push(command);
+        }
+        parking
+    });
     let info = client.close(&opened.session_id).await.expect("closes");
+    let parking = parking.await.expect("reads the parking commands");
+    drop(states_tx);
     let (_, events) = viewer.read_all();
     let (name, frame) = events.first().expect("a frame first");
     assert_eq!(name, "frame", "{events:?}");
-    let last = flown.parking.last().expect("parking commands");
     assert_eq!(frame["seq"], last.seq);
     assert_eq!(frame["time_s"].as_f64(), Some(last.time_s));
-    assert_eq!(frame["phase"], "PARKED");
-    assert_eq!(frame["samples"], info.sample_count);
+    assert_eq!(frame["phase"], "ACTIVE");
+    assert_eq!(frame["samples"], states.len());
     // The vehicle's cues are the last state's; the felt ones the last command's.
     let state = states.last().expect("states");
     let f = state.specific_force.expect("force");
@@ -164,7 +214,16 @@ async fn a_frame_shows_what_the_session_sent_and_draws_the_legs_it_commanded() {
             "leg {i}: {drawn} vs {length}"
         );
     }
-    // Parked at neutral: no limit used.
+    // The end: the session's summary, after the last parking command's frame (none is lost
+    // however the ticks fall). Parked at neutral: no limit used.
+    let [.., (name, frame), (end, _)] = &events[..] else {
+        panic!("a frame and the end: {events:?}");
+    };
+    assert_eq!((name.as_str(), end.as_str()), ("frame", "ended"));
+    let parked = parking.last().expect("parking commands");
+    assert_eq!(frame["seq"], parked.seq);
+    assert_eq!(frame["phase"], "PARKED");
+    assert_eq!(frame["samples"], info.sample_count);
     let used: Vec<&Value> = frame["limit_use"]
         .as_array()
         .expect("limit use")
@@ -177,7 +236,6 @@ async fn a_frame_shows_what_the_session_sent_and_draws_the_legs_it_commanded() {
             .all(|u| u["use"].as_f64().is_some_and(|x| x < 1e-6)),
         "{used:?}"
     );
-    assert_eq!(events.last().map(|(n, _)| n.as_str()), Some("ended"));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -210,11 +268,13 @@ async fn a_session_takes_eight_viewers_and_refuses_a_ninth() {
         .await
         .expect("opens");
     let path = format!("/sessions/{}/live", opened.session_id);
-    let viewers: Vec<Viewer> = (0..motion_server::sessions::MAX_VIEWERS_PER_SESSION)
+    let mut viewers: Vec<Viewer> = (0..motion_server::sessions::MAX_VIEWERS_PER_SESSION)
         .map(|_| Viewer::open(&server, &path))
         .collect();
-    // Each is counted once its request is served: wait for the eighth's headers.
-    tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+    // Each is counted once its request is served: wait for every one's headers.
+    for viewer in &mut viewers {
+        viewer.wait_for_headers();
+    }
     let (status, _) = Viewer::open(&server, &path).read_all();
     assert_eq!(status, "HTTP/1.1 429 Too Many Requests");
     // Closing the session ends every viewer's stream with its summary; their places are free.
