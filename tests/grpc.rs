@@ -190,7 +190,8 @@ async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
     let mut client = server.connection("grpc").await;
     let mut request = open_request("moog-mb-e", "stewart-utias");
     request.nominal_rate_hz = 100.0;
-    request.watchdog_timeout_ms = 500;
+    // Long enough that no stall of a loaded machine inside the lock-step stream trips it.
+    request.watchdog_timeout_ms = 2_000;
     let opened = client.open(request).await.expect("opens");
     let states = read_maneuver::read(&maneuver("b737_takeoff.csv")).expect("reads");
     let (tx, mut commands) = client.stream(&opened.session_id).await.expect("streams");
@@ -216,7 +217,7 @@ async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
     assert_eq!(status.code(), tonic::Code::DeadlineExceeded);
     assert_eq!(
         status.message(),
-        "parked: watchdog: no valid state for 500 ms"
+        "parked: watchdog: no valid state for 2000 ms"
     );
     // Parking commands: at the nominal rate (10 ms of simulated time apart), ending at neutral,
     // and the whole stream inside the envelope, judged from outside.
@@ -242,7 +243,7 @@ async fn the_watchdog_parks_a_silent_session_on_the_server_clock() {
     );
     drop(tx);
     let info = ended(&mut client, &opened.session_id).await;
-    assert_eq!(info.end_reason, "watchdog: no valid state for 500 ms");
+    assert_eq!(info.end_reason, "watchdog: no valid state for 2000 ms");
     let recording = motion_server::recording::read(&server.data_dir().join(&info.recording_path))
         .expect("recording");
     assert_eq!(

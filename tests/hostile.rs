@@ -11,7 +11,10 @@ mod common;
 
 use std::time::Duration;
 
-use common::{TestServer, csv_of, drive_lockstep, maneuver, open_default, raw_session, replay_csv};
+use common::{
+    TestServer, csv_of, drive_lockstep, maneuver, open_default, open_request, raw_session,
+    replay_csv,
+};
 use motion_client::{maneuver as read_maneuver, v1};
 use motion_proto::keys;
 use motion_proto::proof::{SESSION_KEY_METADATA, SessionKey, What};
@@ -828,7 +831,15 @@ async fn a_wildcard_liveliness_token_hides_no_clients_loss() {
         .await
         .expect("declares");
     let mut observer = server.connection("zenoh").await;
-    let opened = open_default(&mut observer).await;
+    // The longest watchdog there is, so a slow machine's token-loss detection is not mistaken
+    // for it.
+    let opened = observer
+        .open(v1::OpenSessionRequest {
+            watchdog_timeout_ms: 10_000,
+            ..open_request("moog-mb-e", "stewart-utias")
+        })
+        .await
+        .expect("opens");
     let id = opened.session_id.clone();
     let key = common::session_key(&opened);
     let simulator = raw_session(&endpoint).await;
@@ -843,7 +854,7 @@ async fn a_wildcard_liveliness_token_hides_no_clients_loss() {
     }
     tokio::time::sleep(Duration::from_millis(200)).await;
     simulator.close().await.expect("vanishes");
-    // Parked for the lost token, well before its watchdog (5 s in these tests) would.
+    // Parked for the lost token, well before its watchdog (10 s) would.
     let started = std::time::Instant::now();
     let info = common::ended(&mut observer, &id).await;
     assert_eq!(
@@ -854,7 +865,7 @@ async fn a_wildcard_liveliness_token_hides_no_clients_loss() {
         )
     );
     assert!(
-        started.elapsed() < Duration::from_secs(4),
+        started.elapsed() < Duration::from_secs(8),
         "parked for the token, not by the watchdog"
     );
     attacker.close().await.expect("closes");

@@ -113,6 +113,9 @@ async fn the_jsbsim_bridge_lands_a_737_through_a_session_and_its_commands_equal_
             "100",
             "--pilot",
             "jsbsim",
+            // Far above what a loaded machine can stall the lock-step bridge for.
+            "--watchdog-ms",
+            "5000",
         ],
     )
     .arg("--server")

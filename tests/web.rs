@@ -438,6 +438,10 @@ async fn a_running_session_is_watched_live_in_the_page() {
         .await
         .expect("opens");
     let id = opened.session_id.clone();
+    // The browser first (it can take seconds to start on a loaded machine), the session
+    // listed in its page before it streams, so the stream is still running when it is watched.
+    let browser = Driver::start().await;
+    browser.go(&format!("{page}#/sessions")).await;
     // 8 s of the take-off at its own pace (200 Hz): engaging for 2 s, then active.
     let states: Vec<_> = read_maneuver::read(&maneuver("b737_takeoff.csv"))
         .expect("reads")
@@ -455,8 +459,6 @@ async fn a_running_session_is_watched_live_in_the_page() {
             client.close(&id).await.expect("closes")
         }
     });
-    let browser = Driver::start().await;
-    browser.go(&format!("{page}#/sessions")).await;
     browser
         .click(&format!("a.live-link[href='#/session/{id}/live']"))
         .await;

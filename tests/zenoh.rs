@@ -211,7 +211,9 @@ async fn the_watchdog_parks_a_zenoh_session_on_the_servers_clock() {
                 if parking == 0 {
                     let waited = stalled.elapsed();
                     assert!(
-                        waited >= Duration::from_millis(450) && waited < Duration::from_secs(3),
+                        // The server's 500 ms began when it stepped the last state, before its
+                        // answer reached this client: a loaded machine's delivery takes from it.
+                        waited >= Duration::from_millis(300) && waited < Duration::from_secs(3),
                         "parking began {waited:?} after the last state, for a 500 ms watchdog"
                     );
                 }

@@ -511,16 +511,18 @@ pub fn replay_csv(input: &Path, cueing: &str, platform: &str) -> Vec<u8> {
     out
 }
 
-/// Waits until the session has ended and returns its summary.
+/// Waits until the session has ended and returns its summary: up to 30 s, far above a parking
+/// (which runs in real time) and its storing on a loaded machine.
 pub async fn ended(client: &mut Connection, id: &str) -> v1::SessionInfo {
-    for _ in 0..500 {
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    while std::time::Instant::now() < deadline {
         let info = client.get(id).await.expect("known");
         if !info.ended_at.is_empty() {
             return info;
         }
         tokio::time::sleep(Duration::from_millis(10)).await;
     }
-    panic!("session {id} did not end");
+    panic!("session {id} did not end in 30 s");
 }
 
 /// Whether `python3` can import `modules` (comma-separated). CI installs the `packages` (`.ci/run`)

@@ -7,7 +7,7 @@ import uuid
 
 from motion_client import Client, MotionError, Rest, read_recording, vehicle_state
 
-from live import GRPC, REST
+from live import GRPC, REST, WATCHDOG_MS
 
 
 class RestAndRecordings(unittest.TestCase):
@@ -15,7 +15,8 @@ class RestAndRecordings(unittest.TestCase):
     def setUpClass(cls):
         cls.pilot = f"rest-{uuid.uuid4()}"
         with Client(GRPC) as client:
-            with client.open(rate_hz=100, pilot=cls.pilot, task="hover") as session:
+            with client.open(rate_hz=100, watchdog_ms=WATCHDOG_MS, pilot=cls.pilot,
+                             task="hover") as session:
                 cls.states = [vehicle_state(k / 100, (0.01 * k, 0.0, -9.81), seq=k)
                               for k in range(150)]
                 cls.commands = [session.step(s) for s in cls.states]

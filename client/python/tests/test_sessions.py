@@ -6,7 +6,7 @@ import unittest
 
 from motion_client import Client, MotionError, ZenohClient, is_parking, vehicle_state
 
-from live import GRPC, ZENOH
+from live import GRPC, WATCHDOG_MS, ZENOH
 
 
 def push(k: int, rate: float = 200.0):
@@ -22,7 +22,7 @@ class Transports:
 
     def test_a_session_in_lock_step_answers_every_state_then_parks_and_closes(self):
         client = self.client()
-        session = client.open(rate_hz=200, pilot="python-package")
+        session = client.open(rate_hz=200, watchdog_ms=WATCHDOG_MS, pilot="python-package")
         commands = [session.step(push(k)) for k in range(200)]
         self.assertEqual([c.seq for c in commands], list(range(200)))
         self.assertFalse(any(is_parking(c) for c in commands))
@@ -35,7 +35,7 @@ class Transports:
         self.assertEqual(client.session(session.id).sample_count, 200)
 
     def test_a_bad_state_is_refused_and_counted_never_fed_to_the_filters(self):
-        with self.client().open(rate_hz=200) as session:
+        with self.client().open(rate_hz=200, watchdog_ms=WATCHDOG_MS) as session:
             session.step(push(0))
             bad = push(1)
             bad.specific_force.x = math.nan
@@ -83,7 +83,7 @@ class Zenoh(Transports, unittest.TestCase):
 
 def fly(client) -> list[bytes]:
     """The commands (serialized) that answer 200 states of the push in lock step."""
-    with client.open(rate_hz=200) as session:
+    with client.open(rate_hz=200, watchdog_ms=WATCHDOG_MS) as session:
         return [session.step(push(k)).SerializeToString() for k in range(200)]
 
 
