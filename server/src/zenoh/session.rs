@@ -24,15 +24,16 @@
 //! the callback steps the session (about a microsecond), hands the pair to the recorder without
 //! waiting, and puts the command, which never waits for a subscriber. A client that sends ahead
 //! of real time is answered state by state as its link delivers them (its own link's Zenoh
-//! congestion control throttles it); only its own session's states wait for it. Commands go out at priority `RealTime`, not express — a link that is
-//! free sends each at once, a busy one batches what waits (express, one command a batch, a link
-//! queue of 16 batches held 16 commands, and eight 1 kHz sessions on two cores lost 2–5 % of
-//! their commands in `tests/soak.rs`) — with congestion control `Drop`: a subscriber that cannot
-//! keep up loses commands, and the session never waits for it. When the session has ended, a
-//! DELETE on the command key carries its `SessionEnded` (off the async runtime, with the
-//! commands' congestion control: a subscriber whose link is full may miss it, and sees the
-//! session's token go), then, half a second later, the session's token goes (withdrawn at once,
-//! its declaration could overtake the end on a busy link).
+//! congestion control throttles it); only its own session's states wait for it. Commands go out
+//! at priority `RealTime`, not express — a link that is free sends each at once, a busy one
+//! batches what waits (express, one command a batch, a link queue of 16 batches held 16
+//! commands, and eight 1 kHz sessions on two cores lost 2–5 % of their commands in
+//! `tests/soak.rs`, and some at 1 kHz in the capacity benchmark) — with congestion control
+//! `Drop`: a subscriber that cannot keep up loses commands, and the session never waits for it.
+//! When the session has ended, a DELETE on the command key carries its `SessionEnded` (off the
+//! async runtime, with the commands' congestion control: a subscriber whose link is full may miss
+//! it, and sees the session's token go), then, half a second later, the session's token goes
+//! (withdrawn at once, its declaration could overtake the end on a busy link).
 
 use std::sync::Arc;
 
