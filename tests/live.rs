@@ -21,6 +21,10 @@ impl Viewer {
     fn open(server: &TestServer, path: &str) -> Self {
         let http = server.http.expect("REST");
         let mut socket = std::net::TcpStream::connect(http).expect("connects");
+        // A server that stops answering fails the test instead of hanging it.
+        socket
+            .set_read_timeout(Some(std::time::Duration::from_secs(60)))
+            .expect("a read timeout");
         write!(
             socket,
             "GET /api/v1{path} HTTP/1.1\r\nHost: {http}\r\nConnection: close\r\n\r\n"
