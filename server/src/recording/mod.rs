@@ -48,8 +48,13 @@ pub fn read(path: &Path) -> Result<Recording, ReadError> {
 /// Chunks are closed and flushed at least this often.
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 
-/// How often the writer thread takes what is buffered. 10 ms of a 1 kHz session is 20 messages.
-pub const POLL_INTERVAL: Duration = Duration::from_millis(10);
+/// How often the writer thread takes what is buffered. 50 ms of a 1 kHz session is 100 messages,
+/// a tenth of what the buffer holds at half. Each session has a writer thread, and its wake-ups
+/// are not free: with 128 sessions at 250 Hz on the 2-core test machine, taking every 50 ms
+/// instead of every 10 ms cut the server's CPU per state by a fifth (the capacity benchmark,
+/// docs "Performance"). A crash loses no more for it: chunks are closed every
+/// [`FLUSH_INTERVAL`] anyway.
+pub const POLL_INTERVAL: Duration = Duration::from_millis(50);
 
 /// Seconds of a session's messages at its nominal rate the buffer holds: the longest the disk
 /// may stall before the session parks as faulted.
