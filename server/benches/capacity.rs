@@ -5,6 +5,7 @@
 //! cargo bench -p motion-server --bench capacity
 //! cargo bench -p motion-server --bench capacity -- --seconds 2 --sessions 1,8,16 --transports grpc
 //! cargo bench -p motion-server --bench capacity -- --transports zenoh --rates 250 --links 128
+//! cargo bench -p motion-server --bench capacity -- --rates 250 --sessions 32,64,128 --phases 16
 //! ```
 //!
 //! The server is the release `motion-server` binary in a process of its own (its defaults, a
@@ -15,12 +16,14 @@
 //! One client process multiplexes the N sessions: gRPC streams on one HTTP/2 connection, or
 //! Zenoh sessions on one Zenoh session, through the client library as a simulator uses it
 //! (`--links K` spreads them round robin over K connections or Zenoh sessions, up to one each as
-//! a lab's simulators have; the default is one). One
-//! ticker sends every session its state at each tick of the rate (the bundled
-//! `b747_turn_entries.csv`, looped and re-timed); a reader per session notes when each state's
-//! command arrives. States never wait for commands (a simulator at its frame rate), so a server
-//! that falls behind shows as latency and, where commands are dropped, as losses. The first
-//! half second is warm-up; the window after it is measured.
+//! a lab's simulators have; the default is one). One ticker thread sends every session its state
+//! at each tick of the rate (the bundled `b747_turn_entries.csv`, looped and re-timed): all at
+//! once by default, the worst case of simulators whose frames are in step; `--phases P` spreads
+//! the sessions round robin over P instants evenly spaced in each period, as simulators with
+//! clocks of their own would send. A reader per session notes when each state's command
+//! arrives. States never wait for commands (a simulator at its frame rate), so a server that
+//! falls behind shows as latency and, where commands are dropped, as losses. The first half
+//! second is warm-up; the window after it is measured.
 //!
 //! Per run: the round trip (state sent → its command read) p50/p99/p99.9, commands lost (states
 //! of the window without their command), states the server refused (commands flagged
@@ -262,7 +265,7 @@ async fn run(
     connections: &mut [Connection],
     states: &[v1::VehicleState],
     sessions: usize,
-    rate_hz: f64,
+    (rate_hz, phases): (f64, usize),
     window: Duration,
 ) -> Run {
     let ticks = ((WARM_UP + window).as_secs_f64() * rate_hz).round() as usize;
@@ -311,30 +314,46 @@ async fn run(
         logs.push(log);
     }
 
-    let period = Duration::from_secs_f64(1.0 / rate_hz);
-    let mut ticker = tokio::time::interval(period);
-    ticker.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
-    let (mut cpu_start, mut client_cpu_start) = (0, 0);
-    let mut window_start = Instant::now();
-    for k in 0..ticks {
-        ticker.tick().await;
-        if k == first_measured {
-            cpu_start = server.cpu_ns();
-            client_cpu_start = cpu_ns("self");
-            window_start = Instant::now();
-        }
-        let state = v1::VehicleState {
-            seq: k as u64,
-            time_s: k as f64 / rate_hz,
-            ..states[k % states.len()]
-        };
-        for (tx, log) in senders.iter().zip(&logs) {
-            if let Ok(mut log) = log.lock() {
-                log.sent[k] = Some(Instant::now());
+    // The ticker: a thread of its own, since Tokio's timer counts whole milliseconds and the
+    // phases of a 1 kHz period are fractions of one. Late, it sends at once (no tick skipped).
+    let ticker = {
+        let (senders, logs, states) = (senders.clone(), logs.clone(), states.to_vec());
+        let (server_pid, phases) = (server.pid().to_string(), phases.clamp(1, sessions));
+        let handle = tokio::runtime::Handle::current();
+        let period = Duration::from_secs_f64(1.0 / rate_hz);
+        tokio::task::spawn_blocking(move || {
+            let (mut cpu_start, mut client_cpu_start) = (0, 0);
+            let mut window_start = Instant::now();
+            let start = Instant::now();
+            for k in 0..ticks {
+                let state = v1::VehicleState {
+                    seq: k as u64,
+                    time_s: k as f64 / rate_hz,
+                    ..states[k % states.len()]
+                };
+                for phase in 0..phases {
+                    let at = start + period.mul_f64(k as f64 + phase as f64 / phases as f64);
+                    if let Some(wait) = at.checked_duration_since(Instant::now()) {
+                        std::thread::sleep(wait);
+                    }
+                    if k == first_measured && phase == 0 {
+                        cpu_start = cpu_ns(&server_pid);
+                        client_cpu_start = cpu_ns("self");
+                        window_start = Instant::now();
+                    }
+                    let group = senders.iter().zip(&logs).skip(phase).step_by(phases);
+                    for (tx, log) in group {
+                        if let Ok(mut log) = log.lock() {
+                            log.sent[k] = Some(Instant::now());
+                        }
+                        handle.block_on(tx.send(state)).expect("sends");
+                    }
+                }
             }
-            tx.send(state).await.expect("sends");
-        }
-    }
+            (cpu_start, client_cpu_start, window_start)
+        })
+    };
+    let (cpu_start, client_cpu_start, window_start) = ticker.await.expect("the ticker ran");
     // The window ends when its last states have had a little time to be answered.
     tokio::time::sleep(Duration::from_millis(20)).await;
     let cpu_end = server.cpu_ns();
@@ -388,13 +407,14 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 /// `--seconds S`, `--sessions 1,8,…`, `--transports grpc,zenoh`, `--rates 1000,250`,
-/// `--links K`.
+/// `--links K`, `--phases P`.
 struct Options {
     window: Duration,
     sessions: Vec<usize>,
     transports: Vec<Transport>,
     rates_hz: Vec<f64>,
     links: usize,
+    phases: usize,
 }
 
 fn options() -> Options {
@@ -404,6 +424,7 @@ fn options() -> Options {
         transports: vec![Transport::Grpc, Transport::Zenoh],
         rates_hz: RATES_HZ.to_vec(),
         links: 1,
+        phases: 1,
     };
     let args: Vec<String> = std::env::args().skip(1).collect();
     let value = |flag: &str| {
@@ -431,6 +452,10 @@ fn options() -> Options {
         options.links = s.parse().expect("--links: a number");
         assert!(options.links > 0, "--links: at least one");
     }
+    if let Some(s) = value("--phases") {
+        options.phases = s.parse().expect("--phases: a number");
+        assert!(options.phases > 0, "--phases: at least one");
+    }
     if let Some(s) = value("--transports") {
         options.transports = s
             .split(',')
@@ -453,11 +478,12 @@ fn main() {
     let runtime = tokio::runtime::Runtime::new().expect("runtime");
     let server = Server::start();
     println!(
-        "capacity of one motion-server (pid {}), {} s windows after {} ms warm-up, recording on, the sessions over up to {} client connection(s)",
+        "capacity of one motion-server (pid {}), {} s windows after {} ms warm-up, recording on, the sessions over up to {} client connection(s), their states sent at {} phase(s) of each period",
         server.pid(),
         options.window.as_secs_f64(),
         WARM_UP.as_millis(),
-        options.links
+        options.links,
+        options.phases
     );
     println!(
         "| transport | rate | sessions | p50 µs | p99 µs | p99.9 µs | lost | refused | server CPU µs/state | ÷ TCP echo's | client CPU µs/state | both, cores | server RSS MB |"
@@ -492,7 +518,7 @@ fn main() {
                         &mut connections[..links],
                         &states,
                         n,
-                        rate_hz,
+                        (rate_hz, options.phases),
                         options.window,
                     )
                     .await;
