@@ -2,8 +2,8 @@
 //!
 //! One file per session, `<data-dir>/recordings/<session-id>.mcap`, in the layout of
 //! [`motion_proto::recording`] (states, commands, `session` and `summary` metadata). Chunks are
-//! closed at least every second ([`FLUSH_INTERVAL`]), so a crash loses at most the last second
-//! and the rest stays readable.
+//! closed at the writer's first wake-up ([`POLL_INTERVAL`]) a second ([`FLUSH_INTERVAL`]) after
+//! the last, so a crash loses at most the last 1.05 s and the rest stays readable.
 //!
 //! The session encodes each message straight into a buffer the recorder shares with a dedicated
 //! writer thread, which swaps it for its own empty one every [`POLL_INTERVAL`] (or at once when
@@ -52,8 +52,8 @@ pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 /// a tenth of what the buffer holds at half. Each session has a writer thread, and its wake-ups
 /// are not free: with 128 sessions at 250 Hz on the 2-core test machine, taking every 50 ms
 /// instead of every 10 ms cut the server's CPU per state by a fifth (the capacity benchmark,
-/// docs "Performance"). A crash loses no more for it: chunks are closed every
-/// [`FLUSH_INTERVAL`] anyway.
+/// docs "Performance"). A crash loses at most 40 ms more for it: the last 1.05 s instead of
+/// 1.01 s (chunks are closed at the first wake-up a [`FLUSH_INTERVAL`] after the last).
 pub const POLL_INTERVAL: Duration = Duration::from_millis(50);
 
 /// Seconds of a session's messages at its nominal rate the buffer holds: the longest the disk

@@ -4,7 +4,7 @@
 //!
 //! The readers ([`motion_proto::recording::read`], [`StateReader`]) stop at the first record that
 //! does not read and hand out what came before it as a recording that "ends early", which is
-//! right for a recording whose server was killed: it loses at most its last second. A file
+//! right for a recording whose server was killed: it loses at most its last second or so. A file
 //! damaged in the middle (bytes overwritten on disk, a chunk cut short, a message
 //! that is no protobuf) would then replay "successfully" with whatever came before the damage,
 //! and the readers even take the messages of a damaged chunk that come before its CRC is checked
