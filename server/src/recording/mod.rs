@@ -45,7 +45,8 @@ pub fn read(path: &Path) -> Result<Recording, ReadError> {
     motion_proto::recording::read(path)
 }
 
-/// Chunks are closed and flushed at least this often.
+/// Chunks are closed and flushed at the writer's first wake-up once this has passed since the
+/// last flush.
 pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 
 /// How often the writer thread takes what is buffered. 50 ms of a 1 kHz session is 100 messages,
