@@ -318,7 +318,16 @@ async fn run(
     // phases of a 1 kHz period are fractions of one. Late, it sends at once (no tick skipped).
     let ticker = {
         let (senders, logs, states) = (senders.clone(), logs.clone(), states.to_vec());
-        let (server_pid, phases) = (server.pid().to_string(), phases.clamp(1, sessions));
+        let (server_pid, phases) = (server.pid().to_string(), phases.min(sessions).max(1));
+        // Session `i` is on link `i % links`: its phase counts along its link, so that each
+        // link's sessions are spread over the phases too.
+        let groups: Vec<Vec<usize>> = (0..phases)
+            .map(|phase| {
+                (0..sessions)
+                    .filter(|i| (i / links) % phases == phase)
+                    .collect()
+            })
+            .collect();
         let handle = tokio::runtime::Handle::current();
         let period = Duration::from_secs_f64(1.0 / rate_hz);
         tokio::task::spawn_blocking(move || {
@@ -331,7 +340,7 @@ async fn run(
                     time_s: k as f64 / rate_hz,
                     ..states[k % states.len()]
                 };
-                for phase in 0..phases {
+                for (phase, group) in groups.iter().enumerate() {
                     let at = start + period.mul_f64(k as f64 + phase as f64 / phases as f64);
                     if let Some(wait) = at.checked_duration_since(Instant::now()) {
                         std::thread::sleep(wait);
@@ -341,12 +350,11 @@ async fn run(
                         client_cpu_start = cpu_ns("self");
                         window_start = Instant::now();
                     }
-                    let group = senders.iter().zip(&logs).skip(phase).step_by(phases);
-                    for (tx, log) in group {
-                        if let Ok(mut log) = log.lock() {
+                    for &i in group {
+                        if let Ok(mut log) = logs[i].lock() {
                             log.sent[k] = Some(Instant::now());
                         }
-                        handle.block_on(tx.send(state)).expect("sends");
+                        handle.block_on(senders[i].send(state)).expect("sends");
                     }
                 }
             }
@@ -478,7 +486,7 @@ fn main() {
     let runtime = tokio::runtime::Runtime::new().expect("runtime");
     let server = Server::start();
     println!(
-        "capacity of one motion-server (pid {}), {} s windows after {} ms warm-up, recording on, the sessions over up to {} client connection(s), their states sent at {} phase(s) of each period",
+        "capacity of one motion-server (pid {}), {} s windows after {} ms warm-up, recording on, the sessions over up to {} client connection(s), their states sent at up to {} phase(s) of each period",
         server.pid(),
         options.window.as_secs_f64(),
         WARM_UP.as_millis(),

@@ -2,8 +2,9 @@
 //!
 //! One file per session, `<data-dir>/recordings/<session-id>.mcap`, in the layout of
 //! [`motion_proto::recording`] (states, commands, `session` and `summary` metadata). Chunks are
-//! closed at the writer's first wake-up ([`POLL_INTERVAL`]) a second ([`FLUSH_INTERVAL`]) after
-//! the last, so a crash loses at most the last 1.05 s and the rest stays readable.
+//! closed when full and at the latest at the writer's first wake-up ([`POLL_INTERVAL`]) a second
+//! ([`FLUSH_INTERVAL`]) after the last, so a crash loses at most the last 1.05 s and the rest
+//! stays readable.
 //!
 //! The session encodes each message straight into a buffer the recorder shares with a dedicated
 //! writer thread, which swaps it for its own empty one every [`POLL_INTERVAL`] (or at once when
