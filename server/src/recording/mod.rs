@@ -53,9 +53,10 @@ pub const FLUSH_INTERVAL: Duration = Duration::from_secs(1);
 /// How often the writer thread takes what is buffered. 50 ms of a 1 kHz session is 100 messages,
 /// a tenth of what the buffer holds at half. Each session has a writer thread, and its wake-ups
 /// are not free: with 128 sessions at 250 Hz on the 2-core test machine, taking every 50 ms
-/// instead of every 10 ms cut the server's CPU per state by a fifth (the capacity benchmark,
-/// docs "Performance"). A crash loses at most 40 ms more for it: the last 1.05 s instead of
-/// 1.01 s (chunks are closed at the first wake-up a [`FLUSH_INTERVAL`] after the last).
+/// instead of every 10 ms cut the server's CPU per state by a fifth, though on a machine the
+/// sessions fill the tail grew (the capacity benchmark, docs "Performance"). A crash loses at
+/// most 40 ms more for it: the last 1.05 s instead of 1.01 s (chunks are closed at the first
+/// wake-up a [`FLUSH_INTERVAL`] after the last).
 pub const POLL_INTERVAL: Duration = Duration::from_millis(50);
 
 /// Seconds of a session's messages at its nominal rate the buffer holds: the longest the disk
