@@ -163,6 +163,14 @@ impl ZenohOptions {
             "transport/link/tx/queue/batching/time_limit",
             "0".into(),
         )?;
+        // A live session's commands are put from Zenoh's transmit thread (`outbox`), where a
+        // wait for room on a full link could only wait for that thread itself: a command that
+        // finds its link's queue full is dropped at once.
+        set(
+            &mut config,
+            "transport/link/tx/queue/congestion_control/drop/wait_before_drop",
+            "0".into(),
+        )?;
         if !self.listen.is_empty() {
             set(&mut config, "listen/endpoints", json_list(&self.listen))?;
         }
@@ -197,6 +205,13 @@ mod tests {
         assert_eq!(get(&c, "scouting/gossip/enabled"), "false");
         assert_eq!(get(&c, "transport/link/tx/queue/size/real_time"), "16");
         assert_eq!(get(&c, "transport/link/tx/queue/batching/time_limit"), "0");
+        assert_eq!(
+            get(
+                &c,
+                "transport/link/tx/queue/congestion_control/drop/wait_before_drop"
+            ),
+            "0"
+        );
     }
 
     #[test]
@@ -206,7 +221,7 @@ mod tests {
         let file = dir.join("zenoh.json5");
         std::fs::write(
             &file,
-            "{ mode: \"peer\", scouting: { multicast: { enabled: true } },\n  listen: { endpoints: [\"tcp/127.0.0.1:7450\"] },\n  transport: { link: { tx: { queue: { batching: { time_limit: 5 } } } } } }\n",
+            "{ mode: \"peer\", scouting: { multicast: { enabled: true } },\n  listen: { endpoints: [\"tcp/127.0.0.1:7450\"] },\n  transport: { link: { tx: { queue: { batching: { time_limit: 5 }, congestion_control: { drop: { wait_before_drop: 2000 } } } } } } }\n",
         )
         .expect("writes");
         let options = ZenohOptions {
@@ -220,6 +235,13 @@ mod tests {
         assert_eq!(get(&c, "scouting/multicast/enabled"), "false");
         assert_eq!(get(&c, "transport/link/tx/queue/size/real_time"), "16");
         assert_eq!(get(&c, "transport/link/tx/queue/batching/time_limit"), "0");
+        assert_eq!(
+            get(
+                &c,
+                "transport/link/tx/queue/congestion_control/drop/wait_before_drop"
+            ),
+            "0"
+        );
         std::fs::write(&file, "{ mode: \"peer\", bogus_key: 1 }").expect("writes");
         let err = options.config().expect_err("unknown key");
         assert!(err.to_string().starts_with("Zenoh configuration "), "{err}");

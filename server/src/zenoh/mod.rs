@@ -20,6 +20,7 @@
 mod access;
 mod config;
 pub mod lab;
+mod outbox;
 mod payload;
 mod session;
 
@@ -56,6 +57,8 @@ pub struct ZenohTransport {
     queries: TaskTracker,
     /// One per running session: publishes its end once it has ended.
     ends: TaskTracker,
+    /// Where live sessions' commands are put from (Zenoh's transmit thread).
+    outbox: outbox::Outbox,
 }
 
 /// Zenoh could not be joined.
@@ -180,15 +183,18 @@ impl ZenohTransport {
             session,
             queries: TaskTracker::new(),
             ends: TaskTracker::new(),
+            outbox: outbox::Outbox::start(),
         };
         let zenoh = transport.session.clone();
         let tracker = transport.ends.clone();
+        let outbox = transport.outbox.clone();
         let r = Arc::clone(&registry);
         transport
             .serve(keys::OPEN, true, move |query| {
                 let (zenoh, tracker, registry) = (zenoh.clone(), tracker.clone(), Arc::clone(&r));
+                let outbox = outbox.clone();
                 async move {
-                    let opened = open_session(&zenoh, &registry, &tracker, &query).await;
+                    let opened = open_session(&zenoh, &outbox, &registry, &tracker, &query).await;
                     reply(query, opened).await;
                 }
             })
@@ -295,6 +301,7 @@ impl ZenohTransport {
 /// Opens a session from a query and declares its Zenoh side before the reply.
 async fn open_session(
     zenoh: &zenoh::Session,
+    outbox: &outbox::Outbox,
     registry: &Arc<Registry>,
     tracker: &TaskTracker,
     query: &Query,
@@ -318,7 +325,7 @@ async fn open_session(
         ))
     })?;
     let opened = open::open(registry, request).await?;
-    if let Err(e) = session::attach(zenoh, registry, tracker, &opened.session_id).await {
+    if let Err(e) = session::attach(zenoh, outbox, registry, tracker, &opened.session_id).await {
         let _ = registry.close(&opened.session_id).await;
         return Err(e);
     }
@@ -355,13 +362,7 @@ async fn replay_session(
         let id = opened.response.session_id.clone();
         let declared = match registry.owner(&id) {
             Ok(owner) => {
-                session::CommandSide::declare(
-                    &zenoh,
-                    owner,
-                    &id,
-                    zenoh::qos::CongestionControl::Block,
-                )
-                .await
+                session::CommandSide::declare(&zenoh, owner, &id, session::Route::Replay).await
             }
             Err(e) => Err(e),
         };

@@ -1,6 +1,7 @@
 //! One session over Zenoh: its subscriber, publisher and liveliness. Each state is stepped in
-//! the subscriber's own callback and its command put from there ([`crate::sessions::pushed`]);
-//! the session's task keeps the watchdog, the client's liveliness and the parking.
+//! the subscriber's own callback ([`crate::sessions::pushed`]) and its command queued from there
+//! for Zenoh's transmit thread ([`super::outbox`]); the session's task keeps the watchdog, the
+//! client's liveliness and the parking.
 //!
 //! Opening declares everything before the reply leaves, so nothing the client sends after the
 //! reply is lost: the subscriber on the state key, the liveliness subscriber on the client's
@@ -22,7 +23,8 @@
 //!
 //! Nothing here waits in Zenoh's receiving threads (a handful serve every link of the server):
 //! the callback steps the session (about a microsecond), hands the pair to the recorder without
-//! waiting, and puts the command, which never waits for a subscriber. A client that sends ahead
+//! waiting, and queues the command without waiting; Zenoh's transmit thread puts it, and the put
+//! never waits for a subscriber. A client that sends ahead
 //! of real time is answered state by state as its link delivers them (its own link's Zenoh
 //! congestion control throttles it); only its own session's states wait for it. Commands go out
 //! at priority `RealTime`, not express — a link that is free sends each at once, a busy one
@@ -30,10 +32,11 @@
 //! commands, and eight 1 kHz sessions on two cores lost 2–5 % of their commands in
 //! `tests/soak.rs`, and some at 1 kHz in the capacity benchmark) — with congestion control
 //! `Drop`: a subscriber that cannot keep up loses commands, and the session never waits for it.
-//! When the session has ended, a DELETE on the command key carries its `SessionEnded` (off the
-//! async runtime, with the commands' congestion control: a subscriber whose link is full may miss
-//! it, and sees the session's token go), then, half a second later, the session's token goes
-//! (withdrawn at once, its declaration could overtake the end on a busy link).
+//! When the session has ended, a DELETE on the command key carries its `SessionEnded` (through the
+//! commands' queue, after the last of them, with their congestion control: a subscriber whose link
+//! is full may miss it, and sees the session's token go; a replay's from a blocking thread), then,
+//! half a second later, the session's token goes (withdrawn at once, its declaration could
+//! overtake the end on a busy link).
 
 use std::sync::Arc;
 
@@ -48,6 +51,7 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::{Sample, SampleKind};
 
+use super::outbox::Outbox;
 use super::payload::decode_state;
 use crate::session_core::ParkReason;
 use crate::sessions::pushed::{PushSink, Pushed};
@@ -246,7 +250,9 @@ async fn token_left(zenoh: &zenoh::Session, key: &str) -> bool {
 
 /// The command key.
 pub struct ZenohCommands {
-    publisher: Publisher<'static>,
+    publisher: Arc<Publisher<'static>>,
+    /// A live session's queue to Zenoh's transmit thread; a replay (none) puts itself.
+    outbox: Option<Outbox>,
     /// Proves each command is the server's.
     owner: Arc<Owner>,
     failed: bool,
@@ -255,18 +261,22 @@ pub struct ZenohCommands {
 }
 
 impl ZenohCommands {
-    /// Seals and puts a command. A live session's (Drop): returns at once (after at most
-    /// Zenoh's `wait_before_drop` when a link's queue has just filled) whether or not every
-    /// subscriber got it. A replay's (Block) waits for room; it runs on a thread of its own.
+    /// Seals and puts a command. A live session's (Drop) is queued for Zenoh's transmit thread
+    /// ([`Outbox`]) and returns at once, whether or not every subscriber gets it. A replay's
+    /// (Block) is put here and waits for room; it runs on a thread of its own.
     fn put(&mut self, command: &pb::PlatformCommand) {
         let mut payload = command.encode_to_vec();
         let proof = self.owner.seal_sent(What::Command, &mut payload).to_vec();
-        if let Err(e) = self.publisher.put(payload).attachment(proof).wait()
-            && !self.failed
-        {
-            self.failed = true;
-            tracing::warn!(key = %self.publisher.key_expr(), "publishing commands: {e}");
-        }
+        let Some(outbox) = &self.outbox else {
+            if let Err(e) = self.publisher.put(payload).attachment(proof).wait()
+                && !self.failed
+            {
+                self.failed = true;
+                tracing::warn!(key = %self.publisher.key_expr(), "publishing commands: {e}");
+            }
+            return;
+        };
+        outbox.put(&self.publisher, payload, proof);
     }
 }
 
@@ -312,7 +322,9 @@ pub struct CommandSide {
 
 /// What publishes a session's end once it is finished.
 struct Ending {
-    end_publisher: Publisher<'static>,
+    end_publisher: Arc<Publisher<'static>>,
+    /// A live session's end goes through its commands' queue, after them.
+    outbox: Option<Outbox>,
     owner: Arc<Owner>,
     token: zenoh::liveliness::LivelinessToken,
     status: tokio::sync::oneshot::Receiver<Option<ServiceError>>,
@@ -326,17 +338,28 @@ fn declare_failed(id: &str, what: &str) -> impl FnOnce(zenoh::Error) -> ServiceE
 /// How long the session's liveliness token outlives the end it follows.
 const END_BEFORE_TOKEN: std::time::Duration = std::time::Duration::from_millis(500);
 
+/// How a session's commands go out.
+pub enum Route {
+    /// A live session's: congestion control `Drop` (it never waits for a subscriber), put from
+    /// Zenoh's transmit thread through this queue.
+    Live(Outbox),
+    /// A replay's: `Block` (it loses nothing: as fast as possible is as fast as its subscriber
+    /// takes them), put from the replay's own thread.
+    Replay,
+}
+
 impl CommandSide {
-    /// Declares the command publishers and the session's liveliness token. A live session's
-    /// commands go out with congestion control `Drop` (it never waits for a subscriber); a
-    /// replay's with `Block` (it loses nothing: as fast as possible is as fast as its subscriber
-    /// takes them).
+    /// Declares the command publishers and the session's liveliness token.
     pub async fn declare(
         zenoh: &zenoh::Session,
         owner: Arc<Owner>,
         id: &str,
-        commands: CongestionControl,
+        route: Route,
     ) -> Result<Self, ServiceError> {
+        let (commands, outbox) = match route {
+            Route::Live(outbox) => (CongestionControl::Drop, Some(outbox)),
+            Route::Replay => (CongestionControl::Block, None),
+        };
         let publisher = zenoh
             .declare_publisher(keys::command(id))
             .express(false)
@@ -363,13 +386,15 @@ impl CommandSide {
         let (status_tx, status_rx) = tokio::sync::oneshot::channel();
         Ok(Self {
             sink: ZenohCommands {
-                publisher,
+                publisher: Arc::new(publisher),
+                outbox: outbox.clone(),
                 owner: Arc::clone(&owner),
                 failed: false,
                 status: status_tx,
             },
             ending: Ending {
-                end_publisher,
+                end_publisher: Arc::new(end_publisher),
+                outbox,
                 owner,
                 token,
                 status: status_rx,
@@ -387,6 +412,7 @@ impl CommandSide {
     ) -> ZenohCommands {
         let Ending {
             end_publisher,
+            outbox,
             owner,
             token,
             status,
@@ -407,16 +433,19 @@ impl CommandSide {
                     let mut ended = ended_message(status, info).encode_to_vec();
                     let mut end = owner.seal_sent(What::Ended, &mut ended).to_vec();
                     end.extend_from_slice(&ended);
-                    // A blocking put may wait for a congested subscriber: off the runtime's
-                    // workers.
-                    let sent = tokio::task::spawn_blocking(move || {
-                        end_publisher.delete().attachment(end).wait()
-                    })
-                    .await;
-                    match sent {
-                        Ok(Ok(())) => {}
-                        Ok(Err(e)) => tracing::warn!(session = %id, "publishing the end: {e}"),
-                        Err(e) => tracing::warn!(session = %id, "publishing the end: {e}"),
+                    let sent = match outbox {
+                        Some(outbox) => outbox.delete(end_publisher, end).await,
+                        // A replay's blocking put may wait for a congested subscriber: off the
+                        // runtime's workers.
+                        None => tokio::task::spawn_blocking(move || {
+                            end_publisher.delete().attachment(end).wait()
+                        })
+                        .await
+                        .map_err(|e| e.to_string())
+                        .and_then(|put| put.map_err(|e| e.to_string())),
+                    };
+                    if let Err(e) = sent {
+                        tracing::warn!(session = %id, "publishing the end: {e}");
                     }
                 }
                 Err(e) => tracing::error!(session = %id, "waiting for the end: {e}"),
@@ -461,6 +490,7 @@ pub async fn wait_for_client(zenoh: &zenoh::Session, key: &str, wait: std::time:
 /// Declares a just-opened session's Zenoh side and starts it.
 pub async fn attach(
     zenoh: &zenoh::Session,
+    outbox: &Outbox,
     registry: &Arc<Registry>,
     tracker: &tokio_util::task::TaskTracker,
     id: &str,
@@ -481,7 +511,7 @@ pub async fn attach(
         .await
         .map_err(declare_failed(id, "the client liveliness subscriber"))?;
     let commands =
-        CommandSide::declare(zenoh, Arc::clone(&owner), id, CongestionControl::Drop).await?;
+        CommandSide::declare(zenoh, Arc::clone(&owner), id, Route::Live(outbox.clone())).await?;
     // The subscribers stay declared while the session's task waits on this, until it parks.
     let lost = async move {
         let _declared = (subscriber, client_subscriber);
