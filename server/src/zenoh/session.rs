@@ -47,11 +47,11 @@ use prost::Message as _;
 use tokio::sync::watch;
 use zenoh::Wait as _;
 use zenoh::bytes::Encoding;
-use zenoh::pubsub::{Publisher, Subscriber};
+use zenoh::pubsub::Subscriber;
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::{Sample, SampleKind};
 
-use super::outbox::Outbox;
+use super::outbox::{Outbox, Queued};
 use super::payload::decode_state;
 use crate::session_core::ParkReason;
 use crate::sessions::pushed::{PushSink, Pushed};
@@ -250,7 +250,7 @@ async fn token_left(zenoh: &zenoh::Session, key: &str) -> bool {
 
 /// The command key.
 pub struct ZenohCommands {
-    publisher: Arc<Publisher<'static>>,
+    publisher: Arc<Queued>,
     /// A live session's queue to Zenoh's transmit thread; a replay (none) puts itself.
     outbox: Option<Outbox>,
     /// Proves each command is the server's.
@@ -268,11 +268,12 @@ impl ZenohCommands {
         let mut payload = command.encode_to_vec();
         let proof = self.owner.seal_sent(What::Command, &mut payload).to_vec();
         let Some(outbox) = &self.outbox else {
-            if let Err(e) = self.publisher.put(payload).attachment(proof).wait()
+            let publisher = self.publisher.publisher();
+            if let Err(e) = publisher.put(payload).attachment(proof).wait()
                 && !self.failed
             {
                 self.failed = true;
-                tracing::warn!(key = %self.publisher.key_expr(), "publishing commands: {e}");
+                tracing::warn!(key = %publisher.key_expr(), "publishing commands: {e}");
             }
             return;
         };
@@ -322,7 +323,7 @@ pub struct CommandSide {
 
 /// What publishes a session's end once it is finished.
 struct Ending {
-    end_publisher: Arc<Publisher<'static>>,
+    end_publisher: Arc<Queued>,
     /// A live session's end goes through its commands' queue, after them.
     outbox: Option<Outbox>,
     owner: Arc<Owner>,
@@ -340,11 +341,13 @@ const END_BEFORE_TOKEN: std::time::Duration = std::time::Duration::from_millis(5
 
 /// How a session's commands go out.
 pub enum Route {
-    /// A live session's: congestion control `Drop` (it never waits for a subscriber), put from
-    /// Zenoh's transmit thread through this queue.
+    /// A live session's: priority `RealTime`, congestion control `Drop` (it never waits for a
+    /// subscriber), put from Zenoh's transmit thread through this queue.
     Live(Outbox),
-    /// A replay's: `Block` (it loses nothing: as fast as possible is as fast as its subscriber
-    /// takes them), put from the replay's own thread.
+    /// A replay's: priority `DataHigh`, `Block` (it loses nothing: as fast as possible is as fast
+    /// as its subscriber takes them), put from the replay's own thread. A put that waits for room
+    /// holds its link's queue for its priority, so a replay never shares live commands' priority:
+    /// a live command to the same subscriber would wait behind it, on the transmit thread.
     Replay,
 }
 
@@ -356,14 +359,14 @@ impl CommandSide {
         id: &str,
         route: Route,
     ) -> Result<Self, ServiceError> {
-        let (commands, outbox) = match route {
-            Route::Live(outbox) => (CongestionControl::Drop, Some(outbox)),
-            Route::Replay => (CongestionControl::Block, None),
+        let (commands, priority, outbox) = match route {
+            Route::Live(outbox) => (CongestionControl::Drop, Priority::RealTime, Some(outbox)),
+            Route::Replay => (CongestionControl::Block, Priority::DataHigh, None),
         };
         let publisher = zenoh
             .declare_publisher(keys::command(id))
             .express(false)
-            .priority(Priority::RealTime)
+            .priority(priority)
             .congestion_control(commands)
             .encoding(Encoding::APPLICATION_PROTOBUF.with_schema(keys::PLATFORM_COMMAND_SCHEMA))
             .await
@@ -374,7 +377,7 @@ impl CommandSide {
         let end_publisher = zenoh
             .declare_publisher(keys::command(id))
             .express(true)
-            .priority(Priority::RealTime)
+            .priority(priority)
             .congestion_control(commands)
             .await
             .map_err(declare_failed(id, "the end publisher"))?;
@@ -386,14 +389,14 @@ impl CommandSide {
         let (status_tx, status_rx) = tokio::sync::oneshot::channel();
         Ok(Self {
             sink: ZenohCommands {
-                publisher: Arc::new(publisher),
+                publisher: Queued::new(publisher),
                 outbox: outbox.clone(),
                 owner: Arc::clone(&owner),
                 failed: false,
                 status: status_tx,
             },
             ending: Ending {
-                end_publisher: Arc::new(end_publisher),
+                end_publisher: Queued::new(end_publisher),
                 outbox,
                 owner,
                 token,
@@ -438,7 +441,7 @@ impl CommandSide {
                         // A replay's blocking put may wait for a congested subscriber: off the
                         // runtime's workers.
                         None => tokio::task::spawn_blocking(move || {
-                            end_publisher.delete().attachment(end).wait()
+                            end_publisher.publisher().delete().attachment(end).wait()
                         })
                         .await
                         .map_err(|e| e.to_string())
