@@ -186,3 +186,115 @@ async fn a_client_flooding_its_session_is_answered_state_by_state_and_never_hold
     assert!(answers.try_recv().is_ok(), "the flooder heard its session");
     raw.close().await.expect("closes");
 }
+
+/// A replay's commands wait for room on a stuck subscriber's link (congestion control `Block`),
+/// and a message waiting for room holds that link's queue for its priority. Live commands are put
+/// from Zenoh's transmit thread, which also sends every link: had they shared the replay's
+/// priority, each live command to that subscriber would have held the thread until Zenoh gave up
+/// on the link (`wait_before_close`, 5 s), and every session with it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_replay_waiting_for_a_stuck_subscriber_never_holds_up_a_live_session() {
+    let _alone = ONE_AT_A_TIME.lock().await;
+    let server = TestServer::builder("zenoh-replay-stuck")
+        .zenoh_config(|c| {
+            c.insert_json5("transport/link/tcp/so_sndbuf", "8192")
+                .expect("so_sndbuf");
+        })
+        .start()
+        .await;
+    let endpoint = server.zenoh.clone().expect("zenoh");
+    // A recorded session to replay, flown before anyone is stuck.
+    let (parent, parent_info) = common::fly(
+        &server,
+        "b747_turbulence.csv",
+        5000,
+        open_request("moog-mb-e", "stewart-utias"),
+    )
+    .await;
+    // A monitor on every session's commands whose handler stops at the first one until released.
+    let slow = raw_session(&format!("{endpoint}#so_rcvbuf=4096")).await;
+    let (release, released) = std::sync::mpsc::channel::<()>();
+    let released = std::sync::Mutex::new(released);
+    let _stuck = slow
+        .declare_subscriber(keys::ALL_COMMANDS)
+        .callback(move |_| {
+            if let Ok(r) = released.lock() {
+                let _ = r.recv_timeout(Duration::from_secs(120));
+            }
+        })
+        .await
+        .expect("subscribes");
+    // The replay, as fast as its subscribers take it: it soon waits for the monitor's link.
+    let mut replayer = server.connection("zenoh").await;
+    let (_, mut replayed) = replayer
+        .replay(v1::ReplaySessionRequest {
+            parent_session_id: parent,
+            ..Default::default()
+        })
+        .await
+        .expect("replays");
+    let replay = tokio::spawn(async move {
+        let mut count = 0usize;
+        while let Some(_command) = replayed.message().await.expect("the replay's commands") {
+            count += 1;
+        }
+        count
+    });
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    // Meanwhile a simulator in lock step on a live session.
+    let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
+    let watchdog_ms = 2_000;
+    let mut client = server.connection("zenoh").await;
+    let opened = client
+        .open(v1::OpenSessionRequest {
+            watchdog_timeout_ms: watchdog_ms,
+            ..open_request("moog-mb-e", "stewart-utias")
+        })
+        .await
+        .expect("opens");
+    let driven = motion_client::drive::drive(
+        &mut client,
+        &opened.session_id,
+        &states[..2000],
+        motion_client::drive::Pacing::Lockstep,
+        |_| {},
+    )
+    .await
+    .expect("drives");
+    assert!(
+        !replay.is_finished(),
+        "the replay was still waiting for the monitor while the live session ran"
+    );
+    assert!(driven.end.is_ok(), "{:?}", driven.end);
+    let offline = replay_csv(
+        &maneuver("b747_turbulence.csv"),
+        "moog-mb-e",
+        "stewart-utias",
+    );
+    let offline_rows: Vec<&[u8]> = offline.split(|b| *b == b'\n').take(2001).collect();
+    let live = csv_of(&driven.answers);
+    let live_rows: Vec<&[u8]> = live.split(|b| *b == b'\n').take(2001).collect();
+    assert!(live_rows == offline_rows, "every command, in order");
+    let slowest_us = driven.round_trip_percentile_us(100.0);
+    assert!(
+        slowest_us < f64::from(watchdog_ms) * 1e3,
+        "a command took {slowest_us:.0} µs: the live session waited behind the replay"
+    );
+    client.close(&opened.session_id).await.expect("closes");
+    // Released (or cut off by Zenoh), the monitor no longer holds the replay, which ends whole:
+    // its own client read every command.
+    drop(release);
+    let count = tokio::time::timeout(Duration::from_secs(60), replay)
+        .await
+        .expect("the replay ends")
+        .expect("the replay's reader");
+    let recorded =
+        motion_server::recording::read(&server.data_dir().join(&parent_info.recording_path))
+            .expect("the parent's recording");
+    assert_eq!(
+        count,
+        recorded.commands.len(),
+        "every recorded command, parking included"
+    );
+    slow.close().await.expect("closes");
+}
