@@ -19,25 +19,32 @@ use zenoh::handlers::FifoChannel;
 /// Held by each test for its whole run.
 static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_subscriber_that_stops_reading_never_stalls_a_session_or_the_others() {
-    let _alone = ONE_AT_A_TIME.lock().await;
-    // Small socket buffers on the server's side of every link, so a reader that stops fills its
-    // link within a few dozen commands.
-    let server = TestServer::builder("zenoh-slow")
+/// A server with small socket buffers on its side of every link, so a reader that stops fills
+/// its link within a few dozen commands.
+async fn server_with_small_buffers(name: &str) -> TestServer {
+    TestServer::builder(name)
         .zenoh_config(|c| {
             c.insert_json5("transport/link/tcp/so_sndbuf", "8192")
                 .expect("so_sndbuf");
         })
         .start()
-        .await;
-    let endpoint = server.zenoh.clone().expect("zenoh");
-    // A monitor on every session's commands whose handler stops at the first one until released
-    // (it blocks one of Zenoh's receiving threads, as a slow subscriber of this process would).
+        .await
+}
+
+/// A monitor stuck on every session's commands: its handler stops at the first one until the
+/// returned sender is dropped (it blocks one of Zenoh's receiving threads, as a slow subscriber
+/// of this process would). Keep the session and the subscriber while it should stay stuck.
+async fn stuck_monitor(
+    endpoint: &str,
+) -> (
+    zenoh::Session,
+    zenoh::pubsub::Subscriber<()>,
+    std::sync::mpsc::Sender<()>,
+) {
     let slow = raw_session(&format!("{endpoint}#so_rcvbuf=4096")).await;
     let (release, released) = std::sync::mpsc::channel::<()>();
     let released = std::sync::Mutex::new(released);
-    let _stuck = slow
+    let stuck = slow
         .declare_subscriber(keys::ALL_COMMANDS)
         .callback(move |_| {
             if let Ok(r) = released.lock() {
@@ -46,37 +53,55 @@ async fn a_subscriber_that_stops_reading_never_stalls_a_session_or_the_others() 
         })
         .await
         .expect("subscribes");
+    (slow, stuck, release)
+}
+
+/// How late a command may come in these tests: a session's watchdog, which a session that waited
+/// for a stuck subscriber would pass.
+const WATCHDOG_MS: u32 = 2_000;
+
+/// Opens a Zenoh session with a watchdog of [`WATCHDOG_MS`], drives `states` in lock step (every
+/// state waits for its command) and closes it.
+async fn drive_watched(
+    server: &TestServer,
+    states: &[v1::VehicleState],
+) -> (motion_client::drive::Driven, v1::SessionInfo) {
+    use motion_client::drive::{Pacing, drive};
+    let mut client = server.connection("zenoh").await;
+    let opened = client
+        .open(v1::OpenSessionRequest {
+            watchdog_timeout_ms: WATCHDOG_MS,
+            ..open_request("moog-mb-e", "stewart-utias")
+        })
+        .await
+        .expect("opens");
+    let driven = drive(
+        &mut client,
+        &opened.session_id,
+        states,
+        Pacing::Lockstep,
+        |_| {},
+    )
+    .await
+    .expect("drives");
+    let info = client.close(&opened.session_id).await.expect("closes");
+    (driven, info)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_subscriber_that_stops_reading_never_stalls_a_session_or_the_others() {
+    let _alone = ONE_AT_A_TIME.lock().await;
+    let server = server_with_small_buffers("zenoh-slow").await;
+    let endpoint = server.zenoh.clone().expect("zenoh");
+    let (slow, _stuck, release) = stuck_monitor(&endpoint).await;
 
     // Two sessions at once, each driven in lock step: every state waits for its command.
     let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
-    let watchdog_ms = 2_000;
-    let drive = || {
-        let connecting = server.connection("zenoh");
-        let states = states.clone();
-        async move {
-            use motion_client::drive::{Pacing, drive};
-            let mut client = connecting.await;
-            let opened = client
-                .open(v1::OpenSessionRequest {
-                    watchdog_timeout_ms: watchdog_ms,
-                    ..open_request("moog-mb-e", "stewart-utias")
-                })
-                .await
-                .expect("opens");
-            let driven = drive(
-                &mut client,
-                &opened.session_id,
-                &states,
-                Pacing::Lockstep,
-                |_| {},
-            )
-            .await
-            .expect("drives");
-            let info = client.close(&opened.session_id).await.expect("closes");
-            (driven, info)
-        }
-    };
-    let results = futures::future::join_all([drive(), drive()]).await;
+    let results = futures::future::join_all([
+        drive_watched(&server, &states),
+        drive_watched(&server, &states),
+    ])
+    .await;
     let replay = replay_csv(
         &maneuver("b747_turbulence.csv"),
         "moog-mb-e",
@@ -91,7 +116,7 @@ async fn a_subscriber_that_stops_reading_never_stalls_a_session_or_the_others() 
         // 5 s before giving up on a link).
         let slowest_us = driven.round_trip_percentile_us(100.0);
         assert!(
-            slowest_us < f64::from(watchdog_ms) * 1e3,
+            slowest_us < f64::from(WATCHDOG_MS) * 1e3,
             "a command took {slowest_us:.0} µs: the session waited for the stuck subscriber"
         );
     }
@@ -195,13 +220,7 @@ async fn a_client_flooding_its_session_is_answered_state_by_state_and_never_hold
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_replay_waiting_for_a_stuck_subscriber_never_holds_up_a_live_session() {
     let _alone = ONE_AT_A_TIME.lock().await;
-    let server = TestServer::builder("zenoh-replay-stuck")
-        .zenoh_config(|c| {
-            c.insert_json5("transport/link/tcp/so_sndbuf", "8192")
-                .expect("so_sndbuf");
-        })
-        .start()
-        .await;
+    let server = server_with_small_buffers("zenoh-replay-stuck").await;
     let endpoint = server.zenoh.clone().expect("zenoh");
     // A recorded session to replay, flown before anyone is stuck.
     let (parent, parent_info) = common::fly(
@@ -211,19 +230,7 @@ async fn a_replay_waiting_for_a_stuck_subscriber_never_holds_up_a_live_session()
         open_request("moog-mb-e", "stewart-utias"),
     )
     .await;
-    // A monitor on every session's commands whose handler stops at the first one until released.
-    let slow = raw_session(&format!("{endpoint}#so_rcvbuf=4096")).await;
-    let (release, released) = std::sync::mpsc::channel::<()>();
-    let released = std::sync::Mutex::new(released);
-    let _stuck = slow
-        .declare_subscriber(keys::ALL_COMMANDS)
-        .callback(move |_| {
-            if let Ok(r) = released.lock() {
-                let _ = r.recv_timeout(Duration::from_secs(120));
-            }
-        })
-        .await
-        .expect("subscribes");
+    let (slow, _stuck, release) = stuck_monitor(&endpoint).await;
     // The replay, as fast as its subscribers take it: it soon waits for the monitor's link.
     let mut replayer = server.connection("zenoh").await;
     let (_, mut replayed) = replayer
@@ -243,24 +250,7 @@ async fn a_replay_waiting_for_a_stuck_subscriber_never_holds_up_a_live_session()
     tokio::time::sleep(Duration::from_millis(300)).await;
     // Meanwhile a simulator in lock step on a live session.
     let states = read_maneuver::read(&maneuver("b747_turbulence.csv")).expect("reads");
-    let watchdog_ms = 2_000;
-    let mut client = server.connection("zenoh").await;
-    let opened = client
-        .open(v1::OpenSessionRequest {
-            watchdog_timeout_ms: watchdog_ms,
-            ..open_request("moog-mb-e", "stewart-utias")
-        })
-        .await
-        .expect("opens");
-    let driven = motion_client::drive::drive(
-        &mut client,
-        &opened.session_id,
-        &states[..2000],
-        motion_client::drive::Pacing::Lockstep,
-        |_| {},
-    )
-    .await
-    .expect("drives");
+    let (driven, _) = drive_watched(&server, &states[..2000]).await;
     assert!(
         !replay.is_finished(),
         "the replay was still waiting for the monitor while the live session ran"
@@ -277,10 +267,9 @@ async fn a_replay_waiting_for_a_stuck_subscriber_never_holds_up_a_live_session()
     assert!(live_rows == offline_rows, "every command, in order");
     let slowest_us = driven.round_trip_percentile_us(100.0);
     assert!(
-        slowest_us < f64::from(watchdog_ms) * 1e3,
+        slowest_us < f64::from(WATCHDOG_MS) * 1e3,
         "a command took {slowest_us:.0} µs: the live session waited behind the replay"
     );
-    client.close(&opened.session_id).await.expect("closes");
     // Released (or cut off by Zenoh), the monitor no longer holds the replay, which ends whole:
     // its own client read every command.
     drop(release);
