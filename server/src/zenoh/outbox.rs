@@ -54,6 +54,7 @@ pub struct Queued {
 }
 
 impl Queued {
+    /// A publisher with none of its messages queued yet.
     pub fn new(publisher: Publisher<'static>) -> Arc<Self> {
         Arc::new(Self {
             publisher,
