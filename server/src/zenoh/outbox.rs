@@ -109,30 +109,36 @@ impl Outbox {
     /// Queues a sealed command; never waits. Lost (and logged) when the queue is full or the key
     /// has [`WAITING_PER_KEY_AT_MOST`] waiting.
     pub fn put(&self, to: &Arc<Queued>, payload: Vec<u8>, proof: Vec<u8>) {
-        let queued = to.waiting.load(Ordering::Relaxed) < WAITING_PER_KEY_AT_MOST && {
-            to.waiting.fetch_add(1, Ordering::Relaxed);
-            let put = Outgoing::Put {
-                to: Arc::clone(to),
-                payload,
-                proof,
-            };
-            let queued = self.queue.try_send(put).is_ok();
-            if !queued {
-                to.waiting.fetch_sub(1, Ordering::Relaxed);
-            }
-            queued
-        };
-        if !queued {
-            let dropped = self.dropped.fetch_add(1, Ordering::Relaxed) + 1;
-            if dropped.is_power_of_two() {
-                tracing::warn!(
-                    key = %to.publisher.key_expr(),
-                    dropped,
-                    "commands lost: the queue to Zenoh's transmit thread is full \
-                     ({QUEUED_AT_MOST} messages, {WAITING_PER_KEY_AT_MOST} a key)"
-                );
-            }
+        if self.enqueue(to, payload, proof) {
+            return;
         }
+        let dropped = self.dropped.fetch_add(1, Ordering::Relaxed) + 1;
+        if dropped.is_power_of_two() {
+            tracing::warn!(
+                key = %to.publisher.key_expr(),
+                dropped,
+                "commands lost: the queue to Zenoh's transmit thread is full \
+                 ({QUEUED_AT_MOST} messages, {WAITING_PER_KEY_AT_MOST} a key)"
+            );
+        }
+    }
+
+    /// True if the command found room, in the queue and within its key's share.
+    fn enqueue(&self, to: &Arc<Queued>, payload: Vec<u8>, proof: Vec<u8>) -> bool {
+        if to.waiting.load(Ordering::Relaxed) >= WAITING_PER_KEY_AT_MOST {
+            return false;
+        }
+        to.waiting.fetch_add(1, Ordering::Relaxed);
+        let put = Outgoing::Put {
+            to: Arc::clone(to),
+            payload,
+            proof,
+        };
+        let queued = self.queue.try_send(put).is_ok();
+        if !queued {
+            to.waiting.fetch_sub(1, Ordering::Relaxed);
+        }
+        queued
     }
 
     /// Sends a session's end (a DELETE on its command key with `attachment`) after every command

@@ -251,8 +251,8 @@ async fn token_left(zenoh: &zenoh::Session, key: &str) -> bool {
 /// The command key.
 pub struct ZenohCommands {
     publisher: Arc<Queued>,
-    /// A live session's queue to Zenoh's transmit thread; a replay (none) puts itself.
-    outbox: Option<Outbox>,
+    /// Through the transmit thread's queue (live) or from here (a replay).
+    route: Route,
     /// Proves each command is the server's.
     owner: Arc<Owner>,
     failed: bool,
@@ -267,17 +267,18 @@ impl ZenohCommands {
     fn put(&mut self, command: &pb::PlatformCommand) {
         let mut payload = command.encode_to_vec();
         let proof = self.owner.seal_sent(What::Command, &mut payload).to_vec();
-        let Some(outbox) = &self.outbox else {
-            let publisher = self.publisher.publisher();
-            if let Err(e) = publisher.put(payload).attachment(proof).wait()
-                && !self.failed
-            {
-                self.failed = true;
-                tracing::warn!(key = %publisher.key_expr(), "publishing commands: {e}");
+        match &self.route {
+            Route::Live(outbox) => outbox.put(&self.publisher, payload, proof),
+            Route::Replay => {
+                let publisher = self.publisher.publisher();
+                if let Err(e) = publisher.put(payload).attachment(proof).wait()
+                    && !self.failed
+                {
+                    self.failed = true;
+                    tracing::warn!(key = %publisher.key_expr(), "publishing commands: {e}");
+                }
             }
-            return;
-        };
-        outbox.put(&self.publisher, payload, proof);
+        }
     }
 }
 
@@ -325,7 +326,7 @@ pub struct CommandSide {
 struct Ending {
     end_publisher: Arc<Queued>,
     /// A live session's end goes through its commands' queue, after them.
-    outbox: Option<Outbox>,
+    route: Route,
     owner: Arc<Owner>,
     token: zenoh::liveliness::LivelinessToken,
     status: tokio::sync::oneshot::Receiver<Option<ServiceError>>,
@@ -340,6 +341,7 @@ fn declare_failed(id: &str, what: &str) -> impl FnOnce(zenoh::Error) -> ServiceE
 const END_BEFORE_TOKEN: std::time::Duration = std::time::Duration::from_millis(500);
 
 /// How a session's commands go out.
+#[derive(Clone)]
 pub enum Route {
     /// A live session's: priority `RealTime`, congestion control `Drop` (it never waits for a
     /// subscriber), put from Zenoh's transmit thread through this queue.
@@ -359,9 +361,9 @@ impl CommandSide {
         id: &str,
         route: Route,
     ) -> Result<Self, ServiceError> {
-        let (commands, priority, outbox) = match route {
-            Route::Live(outbox) => (CongestionControl::Drop, Priority::RealTime, Some(outbox)),
-            Route::Replay => (CongestionControl::Block, Priority::DataHigh, None),
+        let (commands, priority) = match route {
+            Route::Live(_) => (CongestionControl::Drop, Priority::RealTime),
+            Route::Replay => (CongestionControl::Block, Priority::DataHigh),
         };
         let publisher = zenoh
             .declare_publisher(keys::command(id))
@@ -390,14 +392,14 @@ impl CommandSide {
         Ok(Self {
             sink: ZenohCommands {
                 publisher: Queued::new(publisher),
-                outbox: outbox.clone(),
+                route: route.clone(),
                 owner: Arc::clone(&owner),
                 failed: false,
                 status: status_tx,
             },
             ending: Ending {
                 end_publisher: Queued::new(end_publisher),
-                outbox,
+                route,
                 owner,
                 token,
                 status: status_rx,
@@ -415,7 +417,7 @@ impl CommandSide {
     ) -> ZenohCommands {
         let Ending {
             end_publisher,
-            outbox,
+            route,
             owner,
             token,
             status,
@@ -436,11 +438,11 @@ impl CommandSide {
                     let mut ended = ended_message(status, info).encode_to_vec();
                     let mut end = owner.seal_sent(What::Ended, &mut ended).to_vec();
                     end.extend_from_slice(&ended);
-                    let sent = match outbox {
-                        Some(outbox) => outbox.delete(end_publisher, end).await,
+                    let sent = match route {
+                        Route::Live(outbox) => outbox.delete(end_publisher, end).await,
                         // A replay's blocking put may wait for a congested subscriber: off the
                         // runtime's workers.
-                        None => tokio::task::spawn_blocking(move || {
+                        Route::Replay => tokio::task::spawn_blocking(move || {
                             end_publisher.publisher().delete().attachment(end).wait()
                         })
                         .await
