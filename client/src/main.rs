@@ -104,6 +104,12 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    // SAFETY: first thing in `main`, before any other thread exists (the runtime and every
+    // worker start later), so nothing reads the environment concurrently.
+    #[allow(unsafe_code)]
+    unsafe {
+        motion_client::zenoh::runtimes_by_default()
+    };
     let cli = Cli::parse();
     if cli.backtrace {
         capture_backtraces();

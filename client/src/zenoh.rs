@@ -17,6 +17,30 @@
 
 use std::time::Duration;
 
+/// Zenoh's runtimes for a simulator's process, as `motion-cli` and `motion-server` set them when
+/// `ZENOH_RUNTIME` is unset: set `ZENOH_RUNTIME` to this in the simulator's environment (Zenoh
+/// reads it once, at its first use).
+///
+/// By default Zenoh registers a link's socket with the runtime that opened it (`app` for a link
+/// it connected) and reads it on another (`rx`), so each command that arrives wakes one thread,
+/// which wakes another. Handing `rx` and `acc` over to `app` (two threads) reads each link on
+/// the thread its socket wakes: one hand-off fewer per command, some 30–40 µs on a 2-core
+/// machine.
+pub const RUNTIMES: &str = "(rx: (handover: app), acc: (handover: app), app: (worker_threads: 2))";
+
+/// Sets `ZENOH_RUNTIME` to [`RUNTIMES`] unless it is set already (what `motion-cli` does first).
+///
+/// # Safety
+/// As [`std::env::set_var`]: nothing else may read or write the environment meanwhile. Call it
+/// first thing in `main`, before any runtime or other thread starts.
+#[allow(unsafe_code)]
+pub unsafe fn runtimes_by_default() {
+    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+        // SAFETY: the caller's.
+        unsafe { std::env::set_var("ZENOH_RUNTIME", RUNTIMES) };
+    }
+}
+
 use motion_proto::keys;
 use motion_proto::proof::{PROOF_LEN, What};
 use prost::Message as _;

@@ -16,7 +16,10 @@
 //! One client process multiplexes the N sessions: gRPC streams on one HTTP/2 connection, or
 //! Zenoh sessions on one Zenoh session, through the client library as a simulator uses it
 //! (`--links K` spreads them round robin over K connections or Zenoh sessions, up to one each as
-//! a lab's simulators have; the default is one). One ticker thread sends every session its state
+//! a lab's simulators have; the default is one), with Zenoh's runtimes as `motion-cli` runs them
+//! unless `ZENOH_RUNTIME` says otherwise (`motion_client::zenoh::RUNTIMES`; the server inherits
+//! the variable, and sets the same when it is unset; `ZENOH_RUNTIME='()'` runs Zenoh's own
+//! defaults in both). One ticker thread sends every session its state
 //! at each tick of the rate (the bundled `b747_turn_entries.csv`, looped and re-timed): all at
 //! once by default, the worst case of simulators whose frames are in step; `--phases P` spreads
 //! the sessions round robin over P instants evenly spaced in each period, as simulators with
@@ -478,6 +481,13 @@ fn options() -> Options {
 }
 
 fn main() {
+    // Zenoh's runtimes as `motion-cli` and `motion-server` run them (the server's process sets
+    // its own), unless `ZENOH_RUNTIME` says otherwise.
+    // SAFETY: first thing in `main`, before any other thread exists.
+    #[allow(unsafe_code)]
+    unsafe {
+        motion_client::zenoh::runtimes_by_default()
+    };
     let options = options();
     let states = maneuver::read(
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("../client/maneuvers/b747_turn_entries.csv"),

@@ -94,6 +94,7 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    zenoh_runtimes_by_default();
     let cli = Cli::parse_serving_by_default();
     // Not while serving: a server keeps its default of errors, never signals.
     if !matches!(cli.command, None | Some(Command::Serve(_))) {
@@ -133,6 +134,22 @@ fn quiet_on_closed_stdout() {
     // SAFETY: sets a signal's disposition to its default; no handler of ours is involved.
     unsafe {
         libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+/// Zenoh's runtimes as [`motion_server::zenoh::RUNTIMES`] has them, unless `ZENOH_RUNTIME`
+/// already says how.
+#[allow(unsafe_code)]
+fn zenoh_runtimes_by_default() {
+    if std::env::var_os(zenoh_runtime::ZENOH_RUNTIME_ENV).is_none() {
+        // SAFETY: called first thing in `main`, before any other thread exists (the runtime and
+        // every worker start later), so nothing reads the environment concurrently.
+        unsafe {
+            std::env::set_var(
+                zenoh_runtime::ZENOH_RUNTIME_ENV,
+                motion_server::zenoh::RUNTIMES,
+            )
+        };
     }
 }
 

@@ -446,7 +446,13 @@ fn serving_line(command: &mut Command) -> Option<String> {
             .spawn()
             .expect("starts"),
     );
-    let mut log = std::io::BufReader::new(child.0.stderr.take().expect("stderr"));
+    until_serving(&mut child.0)
+}
+
+/// Reads `server`'s log (its piped stderr, at info) up to the line that says it serves: that
+/// line, or `None` if the server exited first.
+fn until_serving(server: &mut std::process::Child) -> Option<String> {
+    let mut log = std::io::BufReader::new(server.stderr.take().expect("stderr"));
     let mut line = String::new();
     loop {
         line.clear();
@@ -530,15 +536,10 @@ fn a_second_server_on_one_data_directory_is_refused_until_the_first_is_gone() {
             .spawn()
             .expect("starts"),
     );
-    let mut log = std::io::BufReader::new(first.0.stderr.take().expect("stderr"));
-    let mut line = String::new();
-    while !line.contains("serving grpc=") {
-        line.clear();
-        assert!(
-            std::io::BufRead::read_line(&mut log, &mut line).expect("reads") > 0,
-            "the first server exited"
-        );
-    }
+    assert!(
+        until_serving(&mut first.0).is_some(),
+        "the first server exited"
+    );
     let second = motion_server(&args);
     assert!(!second.status.success());
     assert!(
@@ -1369,5 +1370,63 @@ fn a_state_that_does_not_decode_is_damage_and_a_killed_writer_is_not() {
         stderr(&o).contains("--partial replays a damaged recording"),
         "{}",
         stderr(&o)
+    );
+}
+
+/// The names of a serving server's threads, with `ZENOH_RUNTIME` as `runtime` gives it (`None`:
+/// unset), once it has said it serves, Zenoh listening on a loopback port.
+#[cfg(target_os = "linux")]
+fn serving_threads(runtime: Option<&str>) -> Vec<String> {
+    let dir = TempDir::new("cli-zenoh-runtimes");
+    let (data, zenoh) = (
+        dir.path("data"),
+        format!("tcp/127.0.0.1:{}", process::free_port()),
+    );
+    let mut command = Command::new(env!("CARGO_BIN_EXE_motion-server"));
+    process::isolated(&mut command)
+        .args([
+            "serve",
+            "--grpc-addr",
+            "127.0.0.1:0",
+            "--http-addr",
+            "127.0.0.1:0",
+        ])
+        .args(["--zenoh-listen", &zenoh, "--data-dir", &data])
+        .env("RUST_LOG", "info")
+        .stderr(std::process::Stdio::piped());
+    match runtime {
+        Some(runtime) => command.env("ZENOH_RUNTIME", runtime),
+        None => command.env_remove("ZENOH_RUNTIME"),
+    };
+    let mut server = process::KillOnDrop(command.spawn().expect("starts"));
+    assert!(until_serving(&mut server.0).is_some(), "the server exited");
+    let tasks = format!("/proc/{}/task", server.0.id());
+    std::fs::read_dir(&tasks)
+        .expect("the server's threads")
+        .filter_map(|task| std::fs::read_to_string(task.ok()?.path().join("comm")).ok())
+        .map(|name| name.trim().to_owned())
+        .collect()
+}
+
+/// The server reads its Zenoh links on the threads their sockets wake: Zenoh's `app` runtime,
+/// two threads, and no `acc` or `rx` runtime to hand each message on to
+/// (`motion_server::zenoh::RUNTIMES`); a `ZENOH_RUNTIME` of the user's is kept.
+#[cfg(target_os = "linux")]
+#[test]
+fn zenoh_reads_its_links_where_their_sockets_wake_unless_zenoh_runtime_says_otherwise() {
+    let ours = serving_threads(None);
+    for name in ["app-0", "app-1"] {
+        assert!(ours.iter().any(|t| t == name), "{name} in {ours:?}");
+    }
+    assert!(
+        !ours
+            .iter()
+            .any(|t| t.starts_with("acc-") || t.starts_with("rx-")),
+        "no acceptor or receiving runtime of its own: {ours:?}"
+    );
+    let theirs = serving_threads(Some("(app: (worker_threads: 1))"));
+    assert!(
+        theirs.iter().any(|t| t == "acc-0") && !theirs.iter().any(|t| t == "app-1"),
+        "the user's runtimes: {theirs:?}"
     );
 }

@@ -6,6 +6,19 @@
 
 use std::path::{Path, PathBuf};
 
+/// Zenoh's runtimes in the server's process unless `ZENOH_RUNTIME` says otherwise (the server
+/// sets the variable first thing in `main`, before Zenoh reads it; Zenoh's own syntax, RON).
+///
+/// By default Zenoh registers a link's socket with the runtime that opened it (`acc` for a link
+/// it accepted, `app` for one it connected) and reads it on another (`rx`): each message that
+/// arrives wakes the first runtime's thread, which wakes the second's. On this project's 2-core
+/// test machine a thread that wakes another costs some 30–40 µs (2026-12-25, `perf sched`), and
+/// a lone session's round trip crossed seven such hand-offs. Handing `rx` and `acc` over to
+/// `app` (two threads) reads each link on the thread that its socket wakes: two hand-offs
+/// fewer per round trip. The transmit runtime (`tx`) keeps its one thread, which the commands'
+/// outbox relies on (`zenoh/outbox.rs`).
+pub const RUNTIMES: &str = "(rx: (handover: app), acc: (handover: app), app: (worker_threads: 2))";
+
 /// Where the server listens for Zenoh when nothing else is said.
 pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
 
@@ -194,6 +207,12 @@ mod tests {
 
     fn get(config: &zenoh::Config, key: &str) -> String {
         config.get_json(key).expect("key exists")
+    }
+
+    /// Simulators are told to run Zenoh's runtimes as the server does.
+    #[test]
+    fn the_client_library_recommends_the_servers_runtimes() {
+        assert_eq!(motion_client::zenoh::RUNTIMES, RUNTIMES);
     }
 
     #[test]

@@ -37,7 +37,8 @@ use zenoh::query::Query;
 
 pub use access::{has_own_access_control, restrict_links};
 pub use config::{
-    CREDENTIALS_FILE, DEFAULT_LISTEN, ZENOH_USER, ZenohConfigError, ZenohOptions, require_token,
+    CREDENTIALS_FILE, DEFAULT_LISTEN, RUNTIMES, ZENOH_USER, ZenohConfigError, ZenohOptions,
+    require_token,
 };
 
 use crate::sessions::{Registry, ServiceError, open, replay_service};
