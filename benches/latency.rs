@@ -9,10 +9,13 @@
 //! cargo bench -p motion-tests --bench latency
 //! ```
 //!
-//! Every server runs in-process on loopback (gRPC on 127.0.0.1:0, Zenoh peers on free
+//! Zenoh's runtimes are those `motion-server` and `motion-cli` set, unless `ZENOH_RUNTIME` says
+//! otherwise (`ZENOH_RUNTIME='()'`: Zenoh's own defaults); every Zenoh path in the process shares
+//! them. Every server runs in-process on loopback (gRPC on 127.0.0.1:0, Zenoh peers on free
 //! `tcp/127.0.0.1` ports, multicast scouting off). Each stream gets a state every millisecond and
 //! waits for its command before the next (a simulator that waits for its motion answer); the seven
-//! streams are interleaved a seventh of a period apart so all see the same machine. The baselines
+//! streams are interleaved a seventh of a period apart so all see the same machine, in an order
+//! that changes from period to period so that none always follows the same one ([`order`]). The baselines
 //! answer each state with a precomputed command of the real size, through the same machinery
 //! (tonic streams; a Zenoh subscriber feeding a task, or its callback, that publishes at
 //! `RealTime`, not express, as the service does; length-prefixed frames on a socket with
@@ -399,11 +402,30 @@ async fn watch(http: std::net::SocketAddr, id: String) -> usize {
     total
 }
 
+/// The order of the seven streams in period `k`: stream `(k + n·m) mod 7` in slot `n`, with a
+/// step `m` of 1 to 6 that changes every seven periods. Over 42 periods each stream takes every
+/// slot and follows every other stream equally often. A fixed order measured the order: a round
+/// trip right after another on the same threads finds them awake, and on this 2-core machine
+/// (2026-12-25) the Zenoh ping-pong answered in the callback, always right after the one through
+/// a task, measured 40–60 µs faster than the session right after the raw TCP echo, while run
+/// alone the two were 10 µs apart.
+fn order(k: usize) -> [usize; 7] {
+    let step = 1 + (k / 7) % 6;
+    std::array::from_fn(|n| (k + n * step) % 7)
+}
+
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[(((p / 100.0) * (sorted.len() - 1) as f64).round() as usize).min(sorted.len() - 1)]
 }
 
 fn main() {
+    // Zenoh's runtimes as `motion-cli` and `motion-server` run them (the server's process sets
+    // its own), unless `ZENOH_RUNTIME` says otherwise.
+    // SAFETY: first thing in `main`, before any other thread exists.
+    #[allow(unsafe_code)]
+    unsafe {
+        motion_client::zenoh::runtimes_by_default()
+    };
     let runtime = tokio::runtime::Runtime::new().expect("runtime");
     runtime.block_on(async {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -521,7 +543,7 @@ fn main() {
         tokio::time::sleep(Duration::from_millis(200)).await;
 
         // Interleaved, so all see the same machine: each stream in lock-step at 1 kHz, a seventh
-        // of a period after the one before.
+        // of a period after the one before, in an order that changes (`order`).
         let (mut session, mut echo) = (
             Lockstep::open(service_url.clone()).await,
             Lockstep::open(echo_url).await,
@@ -535,21 +557,19 @@ fn main() {
         let mut rtt: [Vec<f64>; 7] = std::array::from_fn(|_| Vec::with_capacity(SAMPLES));
         let start = tokio::time::Instant::now();
         for (k, state) in states.iter().enumerate() {
-            let slot = |n: u32| start + PERIOD * k as u32 + PERIOD * n / 7;
-            tokio::time::sleep_until(slot(0)).await;
-            rtt[0].push(session.round_trip(*state).await.0);
-            tokio::time::sleep_until(slot(1)).await;
-            rtt[1].push(echo.round_trip(*state).await.0);
-            tokio::time::sleep_until(slot(2)).await;
-            rtt[2].push(tcp.round_trip(*state).await);
-            tokio::time::sleep_until(slot(3)).await;
-            rtt[3].push(zenoh_session.round_trip(*state).await);
-            tokio::time::sleep_until(slot(4)).await;
-            rtt[4].push(zenoh_echo.round_trip(*state).await);
-            tokio::time::sleep_until(slot(5)).await;
-            rtt[5].push(zenoh_callback.round_trip(*state).await);
-            tokio::time::sleep_until(slot(6)).await;
-            rtt[6].push(watched.round_trip(*state).await.0);
+            for (n, stream) in order(k).into_iter().enumerate() {
+                tokio::time::sleep_until(start + PERIOD * k as u32 + PERIOD * n as u32 / 7).await;
+                let round_trip_us = match stream {
+                    0 => session.round_trip(*state).await.0,
+                    1 => echo.round_trip(*state).await.0,
+                    2 => tcp.round_trip(*state).await,
+                    3 => zenoh_session.round_trip(*state).await,
+                    4 => zenoh_echo.round_trip(*state).await,
+                    5 => zenoh_callback.round_trip(*state).await,
+                    _ => watched.round_trip(*state).await.0,
+                };
+                rtt[stream].push(round_trip_us);
+            }
         }
         session.close().await;
         watched.close().await;
