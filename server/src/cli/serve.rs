@@ -97,6 +97,10 @@ impl ServeArgs {
 pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     tracing_subscriber::fmt()
         .with_writer(std::io::stderr)
+        // A log that cannot be written (stderr closed: a pipe whose reader went away) is lost;
+        // by default the subscriber says so with `eprintln!`, which panics on that same stderr,
+        // in whatever task logged: every session's open failed so.
+        .log_internal_errors(false)
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
