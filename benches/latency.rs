@@ -9,9 +9,11 @@
 //! cargo bench -p motion-tests --bench latency
 //! ```
 //!
-//! Zenoh's runtimes are those `motion-server` and `motion-cli` set, unless `ZENOH_RUNTIME` says
-//! otherwise (`ZENOH_RUNTIME='()'`: Zenoh's own defaults); every Zenoh path in the process shares
-//! them. Every server runs in-process on loopback (gRPC on 127.0.0.1:0, Zenoh peers on free
+//! Zenoh's runtimes are the client library's (`motion_client::zenoh::RUNTIMES`, as `motion-cli`
+//! runs them) unless `ZENOH_RUNTIME` says otherwise (`ZENOH_RUNTIME='()'`: Zenoh's own defaults),
+//! shared by every Zenoh path of the process, the service's included: in one process they
+//! cannot be the server binary's own (all of Zenoh on one thread), which the capacity benchmark
+//! measures. Every server runs in-process on loopback (gRPC on 127.0.0.1:0, Zenoh peers on free
 //! `tcp/127.0.0.1` ports, multicast scouting off). Each stream gets a state every millisecond and
 //! waits for its command before the next (a simulator that waits for its motion answer); the seven
 //! streams are interleaved a seventh of a period apart so all see the same machine, in an order
@@ -419,8 +421,7 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 fn main() {
-    // Zenoh's runtimes as `motion-cli` and `motion-server` run them (the server's process sets
-    // its own), unless `ZENOH_RUNTIME` says otherwise.
+    // Zenoh's runtimes as `motion-cli` runs them, unless `ZENOH_RUNTIME` says otherwise.
     // SAFETY: first thing in `main`, before any other thread exists.
     #[allow(unsafe_code)]
     unsafe {

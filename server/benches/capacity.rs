@@ -17,9 +17,9 @@
 //! Zenoh sessions on one Zenoh session, through the client library as a simulator uses it
 //! (`--links K` spreads them round robin over K connections or Zenoh sessions, up to one each as
 //! a lab's simulators have; the default is one), with Zenoh's runtimes as `motion-cli` runs them
-//! unless `ZENOH_RUNTIME` says otherwise (`motion_client::zenoh::RUNTIMES`; the server inherits
-//! the variable, and sets the same when it is unset; `ZENOH_RUNTIME='()'` runs Zenoh's own
-//! defaults in both). One ticker thread sends every session its state
+//! (`motion_client::zenoh::RUNTIMES`) while the server runs its own
+//! (`motion_server::zenoh::RUNTIMES`), unless `ZENOH_RUNTIME` says otherwise for both
+//! (`ZENOH_RUNTIME='()'`: Zenoh's own defaults). One ticker thread sends every session its state
 //! at each tick of the rate (the bundled `b747_turn_entries.csv`, looped and re-timed): all at
 //! once by default, the worst case of simulators whose frames are in step; `--phases P` spreads
 //! the sessions round robin over P instants evenly spaced in each period, as simulators with
@@ -76,6 +76,12 @@ impl Server {
         if let Ok(workers) = std::env::var("CAPACITY_SERVER_WORKERS") {
             command.env("TOKIO_WORKER_THREADS", workers);
         }
+        // Zenoh's runtimes: the caller's `ZENOH_RUNTIME` if there was one, else the server's own
+        // default (not the client's, which this process set for itself).
+        match ZENOH_RUNTIME_GIVEN.get().and_then(Option::as_ref) {
+            Some(given) => command.env("ZENOH_RUNTIME", given),
+            None => command.env_remove("ZENOH_RUNTIME"),
+        };
         let child = command
             .arg("serve")
             .arg("--data-dir")
@@ -480,9 +486,14 @@ fn options() -> Options {
     options
 }
 
+/// The `ZENOH_RUNTIME` this benchmark was started with, if any (read before it sets its own).
+static ZENOH_RUNTIME_GIVEN: std::sync::OnceLock<Option<std::ffi::OsString>> =
+    std::sync::OnceLock::new();
+
 fn main() {
-    // Zenoh's runtimes as `motion-cli` and `motion-server` run them (the server's process sets
-    // its own), unless `ZENOH_RUNTIME` says otherwise.
+    let _ = ZENOH_RUNTIME_GIVEN.set(std::env::var_os("ZENOH_RUNTIME"));
+    // Zenoh's runtimes in this process as `motion-cli` runs them, unless `ZENOH_RUNTIME` says
+    // otherwise (the server sets its own; see `Server::start`).
     // SAFETY: first thing in `main`, before any other thread exists.
     #[allow(unsafe_code)]
     unsafe {

@@ -450,7 +450,8 @@ fn serving_line(command: &mut Command) -> Option<String> {
 }
 
 /// Reads `server`'s log (its piped stderr, at info) up to the line that says it serves: that
-/// line, or `None` if the server exited first.
+/// line, or `None` if the server exited first. The rest of the log is read on a thread of its
+/// own until the server exits, so the server never writes to a closed or full pipe.
 fn until_serving(server: &mut std::process::Child) -> Option<String> {
     let mut log = std::io::BufReader::new(server.stderr.take().expect("stderr"));
     let mut line = String::new();
@@ -460,6 +461,7 @@ fn until_serving(server: &mut std::process::Child) -> Option<String> {
             return None;
         }
         if line.contains("serving grpc=127.0.0.1:") {
+            std::thread::spawn(move || std::io::copy(&mut log, &mut std::io::sink()));
             return Some(line);
         }
     }
@@ -1374,7 +1376,8 @@ fn a_state_that_does_not_decode_is_damage_and_a_killed_writer_is_not() {
 }
 
 /// The names of a serving server's threads, with `ZENOH_RUNTIME` as `runtime` gives it (`None`:
-/// unset), once it has said it serves, Zenoh listening on a loopback port.
+/// unset), once it has said it serves (Zenoh listening on a loopback port) and a Zenoh client
+/// has connected.
 #[cfg(target_os = "linux")]
 fn serving_threads(runtime: Option<&str>) -> Vec<String> {
     let dir = TempDir::new("cli-zenoh-runtimes");
@@ -1400,6 +1403,15 @@ fn serving_threads(runtime: Option<&str>) -> Vec<String> {
     };
     let mut server = process::KillOnDrop(command.spawn().expect("starts"));
     assert!(until_serving(&mut server.0).is_some(), "the server exited");
+    // A client's link, so the server has one to read and transmit on.
+    let runtime = tokio::runtime::Runtime::new().expect("a runtime");
+    let _client = runtime.block_on(async {
+        let client = motion_client::zenoh::ZenohClient::connect(&zenoh)
+            .await
+            .expect("connects");
+        tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+        client
+    });
     let tasks = format!("/proc/{}/task", server.0.id());
     std::fs::read_dir(&tasks)
         .expect("the server's threads")
@@ -1408,25 +1420,103 @@ fn serving_threads(runtime: Option<&str>) -> Vec<String> {
         .collect()
 }
 
-/// The server reads its Zenoh links on the threads their sockets wake: Zenoh's `app` runtime,
-/// two threads, and no `acc` or `rx` runtime to hand each message on to
-/// (`motion_server::zenoh::RUNTIMES`); a `ZENOH_RUNTIME` of the user's is kept.
+/// The server runs Zenoh on its `app` runtime alone, which reads each link where its socket
+/// wakes and transmits there too: no `acc`, `rx` or `tx` runtime to hand each message on to
+/// (`motion_server::zenoh::RUNTIMES`), a client's link open; a `ZENOH_RUNTIME` of the user's is
+/// kept. (Thread names do not tell a runtime's workers from its blocking threads, so the count of
+/// `app` workers is not checked here.)
 #[cfg(target_os = "linux")]
 #[test]
-fn zenoh_reads_its_links_where_their_sockets_wake_unless_zenoh_runtime_says_otherwise() {
+fn zenoh_runs_on_one_thread_unless_zenoh_runtime_says_otherwise() {
     let ours = serving_threads(None);
-    for name in ["app-0", "app-1"] {
-        assert!(ours.iter().any(|t| t == name), "{name} in {ours:?}");
-    }
+    assert!(ours.iter().any(|t| t == "app-0"), "app-0 in {ours:?}");
     assert!(
         !ours
             .iter()
-            .any(|t| t.starts_with("acc-") || t.starts_with("rx-")),
-        "no acceptor or receiving runtime of its own: {ours:?}"
+            .any(|t| t.starts_with("acc-") || t.starts_with("rx-") || t.starts_with("tx-")),
+        "no other thread of Zenoh's: {ours:?}"
     );
-    let theirs = serving_threads(Some("(app: (worker_threads: 1))"));
+    let theirs = serving_threads(Some("(app: (worker_threads: 2))"));
+    for name in ["acc-0", "rx-0", "tx-0"] {
+        assert!(
+            theirs.iter().any(|t| t == name),
+            "the user's runtimes: {name} in {theirs:?}"
+        );
+    }
+}
+
+/// A server whose log goes nowhere any more (its stderr a pipe whose reader went away, as with
+/// `motion-server serve 2>&1 | head`) keeps serving: sessions open and stream over gRPC and
+/// Zenoh, their log lines lost.
+#[test]
+fn a_server_whose_log_is_closed_keeps_serving() {
+    let dir = TempDir::new("cli-closed-log");
+    let zenoh = format!("tcp/127.0.0.1:{}", process::free_port());
+    let mut command = Command::new(env!("CARGO_BIN_EXE_motion-server"));
+    process::isolated(&mut command)
+        .args([
+            "serve",
+            "--grpc-addr",
+            "127.0.0.1:0",
+            "--http-addr",
+            "127.0.0.1:0",
+        ])
+        .args(["--zenoh-listen", &zenoh, "--data-dir", &dir.path("data")])
+        .env("RUST_LOG", "info")
+        .stderr(std::process::Stdio::piped());
+    let mut server = process::KillOnDrop(command.spawn().expect("starts"));
+    let mut log = std::io::BufReader::new(server.0.stderr.take().expect("stderr"));
+    let mut line = String::new();
+    let grpc = loop {
+        line.clear();
+        assert!(
+            std::io::BufRead::read_line(&mut log, &mut line).expect("reads") > 0,
+            "the server exited"
+        );
+        if let Some(rest) = line.split("serving grpc=").nth(1) {
+            break format!(
+                "http://{}",
+                rest.split_whitespace().next().expect("address")
+            );
+        }
+    };
+    drop(log);
+    let states = motion_client::maneuver::read(Path::new(&maneuver("b747_turbulence.csv")))
+        .expect("reads")
+        .into_iter()
+        .take(200)
+        .collect::<Vec<_>>();
+    let runtime = tokio::runtime::Runtime::new().expect("a runtime");
+    runtime.block_on(async {
+        let connections = [
+            motion_client::Connection::Grpc(
+                motion_client::Client::connect(grpc)
+                    .await
+                    .expect("connects"),
+            ),
+            motion_client::Connection::Zenoh(
+                motion_client::zenoh::ZenohClient::connect(&zenoh)
+                    .await
+                    .expect("connects"),
+            ),
+        ];
+        for mut client in connections {
+            let opened = client.open(Default::default()).await.expect("opens");
+            let driven = motion_client::drive::drive(
+                &mut client,
+                &opened.session_id,
+                &states,
+                motion_client::drive::Pacing::Lockstep,
+                |_| {},
+            )
+            .await
+            .expect("drives");
+            assert!(driven.end.is_ok(), "{:?}", driven.end);
+            assert_eq!(driven.answers.len(), states.len());
+        }
+    });
     assert!(
-        theirs.iter().any(|t| t == "acc-0") && !theirs.iter().any(|t| t == "app-1"),
-        "the user's runtimes: {theirs:?}"
+        server.0.try_wait().expect("waits").is_none(),
+        "still serving"
     );
 }

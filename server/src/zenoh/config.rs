@@ -7,17 +7,22 @@
 use std::path::{Path, PathBuf};
 
 /// Zenoh's runtimes in the server's process unless `ZENOH_RUNTIME` says otherwise (the server
-/// sets the variable first thing in `main`, before Zenoh reads it; Zenoh's own syntax, RON).
+/// sets the variable first thing in `main`, before Zenoh reads it; Zenoh's own syntax, RON): every
+/// runtime handed over to `app`, with one thread.
 ///
 /// By default Zenoh registers a link's socket with the runtime that opened it (`acc` for a link
-/// it accepted, `app` for one it connected) and reads it on another (`rx`): each message that
-/// arrives wakes the first runtime's thread, which wakes the second's. On this project's 2-core
-/// test machine a thread that wakes another costs some 30–40 µs (2026-12-25, `perf sched`), and
-/// a lone session's round trip crossed seven such hand-offs. Handing `rx` and `acc` over to
-/// `app` (two threads) reads each link on the thread that its socket wakes: two hand-offs
-/// fewer per round trip. The transmit runtime (`tx`) keeps its one thread, which the commands'
-/// outbox relies on (`zenoh/outbox.rs`).
-pub const RUNTIMES: &str = "(rx: (handover: app), acc: (handover: app), app: (worker_threads: 2))";
+/// it accepted) and reads it on another (`rx`, two threads), and a link transmits on a third
+/// (`tx`): a state that arrives wakes `acc`'s thread, which wakes an `rx` thread, whose command
+/// wakes `tx`'s. On this project's 2-core test machine a thread that wakes another costs some
+/// 30–40 µs (2026-12-25, `perf sched`). On one thread a state is read, stepped in its callback,
+/// and its command put and written without a hand-off, and no two of Zenoh's threads meet at a
+/// link's batch (the commands' outbox, `zenoh/outbox.rs`, relies on its puts and the links'
+/// transmit tasks sharing one thread). The server's callbacks never wait (the sessions' rule), so
+/// nothing holds that thread but Zenoh's own work; the cost is that the server's Zenoh work fits
+/// on one core (`ZENOH_RUNTIME` gives it more, e.g. `(rx: (handover: app), acc: (handover: app),
+/// app: (worker_threads: 2))`, which keeps the transmit thread of its own).
+pub const RUNTIMES: &str =
+    "(rx: (handover: app), acc: (handover: app), tx: (handover: app), app: (worker_threads: 1))";
 
 /// Where the server listens for Zenoh when nothing else is said.
 pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
@@ -207,12 +212,6 @@ mod tests {
 
     fn get(config: &zenoh::Config, key: &str) -> String {
         config.get_json(key).expect("key exists")
-    }
-
-    /// Simulators are told to run Zenoh's runtimes as the server does.
-    #[test]
-    fn the_client_library_recommends_the_servers_runtimes() {
-        assert_eq!(motion_client::zenoh::RUNTIMES, RUNTIMES);
     }
 
     #[test]

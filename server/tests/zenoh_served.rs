@@ -1,0 +1,166 @@
+//! The `motion-server` binary over Zenoh with Zenoh's runtimes as it sets them
+//! (`motion_server::zenoh::RUNTIMES`): the other Zenoh tests run the server in their own process,
+//! on Zenoh's default runtimes, which every Zenoh session of a process shares. Here the server is
+//! a process of its own, and a monitor that stops reading, in this process, must not hold up its
+//! sessions.
+
+use std::io::BufRead as _;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use motion_client::drive::{Pacing, drive};
+use motion_client::zenoh::ZenohClient;
+use motion_client::{Connection, maneuver as read_maneuver, v1};
+use motion_proto::keys;
+
+#[path = "../../tests/support/process.rs"]
+mod process;
+
+use process::{KillOnDrop, TempDir, maneuver};
+
+/// How late a command may come: the sessions' watchdog, which a session that waited for the
+/// stuck monitor would pass.
+const WATCHDOG_MS: u32 = 2_000;
+
+/// Starts `motion-server serve` with Zenoh on a free loopback port, its side of every link with
+/// a small send buffer (so a reader that stops fills its link within a few dozen commands), on
+/// the runtimes it sets itself (`ZENOH_RUNTIME` removed); returns it and its Zenoh endpoint once
+/// it serves.
+fn serve(dir: &TempDir) -> (KillOnDrop, String) {
+    let endpoint = format!("tcp/127.0.0.1:{}", process::free_port());
+    let config = dir.path("zenoh.json5");
+    std::fs::write(
+        &config,
+        format!(
+            "{{ mode: \"peer\", listen: {{ endpoints: [\"{endpoint}\"] }}, \
+             transport: {{ link: {{ tcp: {{ so_sndbuf: 8192 }} }} }} }}"
+        ),
+    )
+    .expect("writes the Zenoh configuration");
+    let mut command = Command::new(env!("CARGO_BIN_EXE_motion-server"));
+    process::isolated(&mut command)
+        .args([
+            "serve",
+            "--grpc-addr",
+            "127.0.0.1:0",
+            "--http-addr",
+            "127.0.0.1:0",
+        ])
+        .args(["--zenoh-config", &config, "--data-dir", &dir.path("data")])
+        .env_remove("ZENOH_RUNTIME")
+        .env("RUST_LOG", "info")
+        .stderr(Stdio::piped());
+    let mut server = KillOnDrop(command.spawn().expect("starts"));
+    let mut log = std::io::BufReader::new(server.0.stderr.take().expect("stderr")).lines();
+    loop {
+        let line = log
+            .next()
+            .expect("the server logs before it exits")
+            .expect("a log line");
+        if line.contains("serving grpc=") {
+            break;
+        }
+    }
+    // Keep reading the log, so the server never waits on a full pipe.
+    std::thread::spawn(move || log.for_each(drop));
+    (server, endpoint)
+}
+
+/// Opens a session with a watchdog of [`WATCHDOG_MS`] on the server at `endpoint` and drives
+/// `states` in lock step (every state waits for its command), then closes it.
+async fn drive_watched(
+    endpoint: &str,
+    states: &[v1::VehicleState],
+) -> (motion_client::drive::Driven, v1::SessionInfo) {
+    let mut client = Connection::Zenoh(ZenohClient::connect(endpoint).await.expect("connects"));
+    let opened = client
+        .open(v1::OpenSessionRequest {
+            watchdog_timeout_ms: WATCHDOG_MS,
+            ..Default::default()
+        })
+        .await
+        .expect("opens");
+    let driven = drive(
+        &mut client,
+        &opened.session_id,
+        states,
+        Pacing::Lockstep,
+        |_| {},
+    )
+    .await
+    .expect("drives");
+    let info = client.close(&opened.session_id).await.expect("closes");
+    (driven, info)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_monitor_that_stops_reading_never_holds_up_the_served_sessions() {
+    let dir = TempDir::new("zenoh-served-stuck");
+    let (_server, endpoint) = serve(&dir);
+    // A monitor on every session's commands whose handler stops at the first one until released
+    // (it blocks one of this process's Zenoh receiving threads), with a small receive buffer.
+    let mut config = zenoh::Config::default();
+    for (key, value) in [
+        ("mode", "\"client\"".to_owned()),
+        ("scouting/multicast/enabled", "false".to_owned()),
+        (
+            "connect/endpoints",
+            format!("[\"{endpoint}#so_rcvbuf=4096\"]"),
+        ),
+    ] {
+        config.insert_json5(key, &value).expect("zenoh config");
+    }
+    let monitor = zenoh::open(config).await.expect("joins Zenoh");
+    let (release, released) = std::sync::mpsc::channel::<()>();
+    let released = std::sync::Mutex::new(released);
+    let stuck_at = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let stuck = std::sync::Arc::clone(&stuck_at);
+    let _stuck = monitor
+        .declare_subscriber(keys::ALL_COMMANDS)
+        .callback(move |_| {
+            stuck.store(true, std::sync::atomic::Ordering::Relaxed);
+            if let Ok(r) = released.lock() {
+                let _ = r.recv_timeout(Duration::from_secs(120));
+            }
+        })
+        .await
+        .expect("subscribes");
+
+    // Two sessions at once, each in lock step.
+    let states =
+        read_maneuver::read(std::path::Path::new(&maneuver("b747_turbulence.csv"))).expect("reads");
+    let results = futures::future::join_all([
+        drive_watched(&endpoint, &states),
+        drive_watched(&endpoint, &states),
+    ])
+    .await;
+    for (driven, info) in &results {
+        assert!(driven.end.is_ok(), "{:?}", driven.end);
+        assert_eq!(
+            driven.answers.len(),
+            states.len(),
+            "a command for every state"
+        );
+        assert!(
+            driven
+                .answers
+                .iter()
+                .zip(&states)
+                .all(|(command, state)| command.seq == state.seq),
+            "in order"
+        );
+        assert_eq!(info.end_reason, "the client ended its stream");
+        assert_eq!(info.sample_count, states.len() as u64);
+        let slowest_us = driven.round_trip_percentile_us(100.0);
+        assert!(
+            slowest_us < f64::from(WATCHDOG_MS) * 1e3,
+            "a command took {slowest_us:.0} µs: the session waited for the stuck monitor"
+        );
+    }
+    assert!(
+        stuck_at.load(std::sync::atomic::Ordering::Relaxed),
+        "the monitor got a command and stopped there"
+    );
+    drop(release);
+    monitor.close().await.expect("closes");
+}
