@@ -409,7 +409,7 @@ async fn watch(http: std::net::SocketAddr, id: String) -> usize {
 /// slot and follows every other stream equally often. A fixed order measured the order: a round
 /// trip right after another on the same threads finds them awake, and on this 2-core machine
 /// (2026-12-25) the Zenoh ping-pong answered in the callback, always right after the one through
-/// a task, measured 40–60 µs faster than the session right after the raw TCP echo, while run
+/// a task, measured 48–61 µs faster than the session right after the raw TCP echo, while run
 /// alone the two were 10 µs apart.
 fn order(k: usize) -> [usize; 7] {
     let step = 1 + (k / 7) % 6;

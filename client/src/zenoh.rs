@@ -17,9 +17,24 @@
 
 use std::time::Duration;
 
-/// Zenoh's runtimes for a simulator's process, as `motion-cli` and `motion-server` set them when
-/// `ZENOH_RUNTIME` is unset: set `ZENOH_RUNTIME` to this in the simulator's environment (Zenoh
-/// reads it once, at its first use).
+use motion_proto::keys;
+use motion_proto::proof::{PROOF_LEN, What};
+use prost::Message as _;
+use zenoh::Wait as _;
+use zenoh::bytes::Encoding;
+use zenoh::handlers::{FifoChannel, FifoChannelHandler};
+use zenoh::liveliness::LivelinessToken;
+use zenoh::pubsub::Subscriber;
+use zenoh::qos::{CongestionControl, Priority};
+use zenoh::query::{ConsolidationMode, QueryTarget};
+use zenoh::sample::{Sample, SampleKind};
+
+use crate::session_keys::SessionKeys;
+use crate::{ClientError, CommandStream, StateSender, v1};
+
+/// Zenoh's runtimes for a simulator's process, as `motion-cli` sets them when `ZENOH_RUNTIME` is
+/// unset: set `ZENOH_RUNTIME` to this in the simulator's environment (Zenoh reads it once, at its
+/// first use), or call [`runtimes_by_default`].
 ///
 /// By default Zenoh registers a link's socket with the runtime that opened it (`app` for a link
 /// it connected) and reads it on another (`rx`), so each command that arrives wakes one thread,
@@ -42,21 +57,6 @@ pub unsafe fn runtimes_by_default() {
         unsafe { std::env::set_var("ZENOH_RUNTIME", RUNTIMES) };
     }
 }
-
-use motion_proto::keys;
-use motion_proto::proof::{PROOF_LEN, What};
-use prost::Message as _;
-use zenoh::Wait as _;
-use zenoh::bytes::Encoding;
-use zenoh::handlers::{FifoChannel, FifoChannelHandler};
-use zenoh::liveliness::LivelinessToken;
-use zenoh::pubsub::Subscriber;
-use zenoh::qos::{CongestionControl, Priority};
-use zenoh::query::{ConsolidationMode, QueryTarget};
-use zenoh::sample::{Sample, SampleKind};
-
-use crate::session_keys::SessionKeys;
-use crate::{ClientError, CommandStream, StateSender, v1};
 
 /// The server's default Zenoh endpoint.
 pub const DEFAULT_ENDPOINT: &str = "tcp/127.0.0.1:7447";
