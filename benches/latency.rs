@@ -17,9 +17,9 @@
 //! `tcp/127.0.0.1` ports, multicast scouting off). Each stream gets a state every millisecond and
 //! waits for its command before the next (a simulator that waits for its motion answer); the seven
 //! streams are interleaved a seventh of a period apart so all see the same machine, in an order
-//! that changes from period to period so that none always follows the same one ([`order`]). The baselines
-//! answer each state with a precomputed command of the real size, through the same machinery
-//! (tonic streams; a Zenoh subscriber feeding a task, or its callback, that publishes at
+//! that changes from period to period so that none always follows the same one ([`order`]). The
+//! baselines answer each state with a precomputed command of the real size, through the same
+//! machinery (tonic streams; a Zenoh subscriber feeding a task, or its callback, that publishes at
 //! `RealTime`, not express, as the service does; length-prefixed frames on a socket with
 //! `TCP_NODELAY`, as every server socket here has), and the Zenoh clients of every Zenoh path are
 //! the same code, so each difference is what the service adds: validation, sealing and proofs,
@@ -406,11 +406,12 @@ async fn watch(http: std::net::SocketAddr, id: String) -> usize {
 
 /// The order of the seven streams in period `k`: stream `(k + n·m) mod 7` in slot `n`, with a
 /// step `m` of 1 to 6 that changes every seven periods. Over 42 periods each stream takes every
-/// slot and follows every other stream equally often. A fixed order measured the order: a round
-/// trip right after another on the same threads finds them awake, and on this 2-core machine
-/// (2026-12-25) the Zenoh ping-pong answered in the callback, always right after the one through
-/// a task, measured 48–61 µs faster than the session right after the raw TCP echo, while run
-/// alone the two were 10 µs apart.
+/// slot and, within a period, follows every other stream equally often (across a period's end,
+/// where `m` is 6, a stream follows itself: one period in six). A fixed order measured the
+/// order: a round trip right after another on the same threads finds them awake, and on this
+/// 2-core machine (2026-12-25) the Zenoh ping-pong answered in the callback, always right after
+/// the one through a task, measured 48–61 µs faster than the session right after the raw TCP
+/// echo, while run alone the two were 10 µs apart.
 fn order(k: usize) -> [usize; 7] {
     let step = 1 + (k / 7) % 6;
     std::array::from_fn(|n| (k + n * step) % 7)

@@ -40,9 +40,8 @@ use crate::{ClientError, CommandStream, StateSender, v1};
 /// it connected) and reads it on another (`rx`), so each command that arrives wakes one thread,
 /// which wakes another. Handing `rx` and `acc` over to `app` (two threads) reads each link on
 /// the thread its socket wakes: one hand-off fewer per command, some 30–40 µs on a 2-core
-/// machine. (The server goes further and runs all of Zenoh on one thread; a simulator keeps
-/// two, and its own transmit thread, because a callback of its own that waits would stall every
-/// Zenoh link of its process on one.)
+/// machine. `motion-server` runs the same. The transmit runtime keeps its own thread: Zenoh must
+/// never read a link on it (a read that waits for room would wait for itself).
 pub const RUNTIMES: &str = "(rx: (handover: app), acc: (handover: app), app: (worker_threads: 2))";
 
 /// Sets `ZENOH_RUNTIME` to [`RUNTIMES`] unless it is set already (what `motion-cli` does first).

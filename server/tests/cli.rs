@@ -1420,21 +1420,20 @@ fn serving_threads(runtime: Option<&str>) -> Vec<String> {
         .collect()
 }
 
-/// The server runs Zenoh on its `app` runtime alone, which reads each link where its socket
-/// wakes and transmits there too: no `acc`, `rx` or `tx` runtime to hand each message on to
+/// The server reads its Zenoh links on the threads their sockets wake, Zenoh's `app` runtime,
+/// with no `acc` or `rx` runtime to hand each message on to, and transmits on a thread of its own
 /// (`motion_server::zenoh::RUNTIMES`), a client's link open; a `ZENOH_RUNTIME` of the user's is
-/// kept. (Thread names do not tell a runtime's workers from its blocking threads, so the count of
-/// `app` workers is not checked here.)
+/// kept.
 #[cfg(target_os = "linux")]
 #[test]
-fn zenoh_runs_on_one_thread_unless_zenoh_runtime_says_otherwise() {
+fn zenoh_reads_links_where_their_sockets_wake_unless_zenoh_runtime_says_otherwise() {
     let ours = serving_threads(None);
-    assert!(ours.iter().any(|t| t == "app-0"), "app-0 in {ours:?}");
+    assert!(ours.iter().any(|t| t == "tx-0"), "tx-0 in {ours:?}");
     assert!(
         !ours
             .iter()
-            .any(|t| t.starts_with("acc-") || t.starts_with("rx-") || t.starts_with("tx-")),
-        "no other thread of Zenoh's: {ours:?}"
+            .any(|t| t.starts_with("acc-") || t.starts_with("rx-")),
+        "no acceptor or receiving runtime of its own: {ours:?}"
     );
     let theirs = serving_threads(Some("(app: (worker_threads: 2))"));
     for name in ["acc-0", "rx-0", "tx-0"] {

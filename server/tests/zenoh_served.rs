@@ -23,9 +23,8 @@ use process::{KillOnDrop, TempDir, maneuver};
 const WATCHDOG_MS: u32 = 2_000;
 
 /// Starts `motion-server serve` with Zenoh on a free loopback port, its side of every link with
-/// a small send buffer (so a reader that stops fills its link within a few dozen commands), on
-/// the runtimes it sets itself (`ZENOH_RUNTIME` removed); returns it and its Zenoh endpoint once
-/// it serves.
+/// a small send buffer, on the runtimes it sets itself (`ZENOH_RUNTIME` removed); returns it and
+/// its Zenoh endpoint once it serves.
 fn serve(dir: &TempDir) -> (KillOnDrop, String) {
     let endpoint = format!("tcp/127.0.0.1:{}", process::free_port());
     let config = dir.path("zenoh.json5");
@@ -113,12 +112,12 @@ async fn a_monitor_that_stops_reading_never_holds_up_the_served_sessions() {
     let monitor = zenoh::open(config).await.expect("joins Zenoh");
     let (release, released) = std::sync::mpsc::channel::<()>();
     let released = std::sync::Mutex::new(released);
-    let stuck_at = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let stuck = std::sync::Arc::clone(&stuck_at);
+    let received = std::sync::Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let counted = std::sync::Arc::clone(&received);
     let _stuck = monitor
         .declare_subscriber(keys::ALL_COMMANDS)
         .callback(move |_| {
-            stuck.store(true, std::sync::atomic::Ordering::Relaxed);
+            counted.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             if let Ok(r) = released.lock() {
                 let _ = r.recv_timeout(Duration::from_secs(120));
             }
@@ -157,10 +156,18 @@ async fn a_monitor_that_stops_reading_never_holds_up_the_served_sessions() {
             "a command took {slowest_us:.0} µs: the session waited for the stuck monitor"
         );
     }
-    assert!(
-        stuck_at.load(std::sync::atomic::Ordering::Relaxed),
-        "the monitor got a command and stopped there"
-    );
     drop(release);
+    // What was queued for the monitor comes in once it reads again. Its link was full while the
+    // sessions ran: the server queues at most 16 batches of 64 KiB for it, about a megabyte,
+    // and the two sessions sent it some 10,000 commands of a few hundred bytes, so it lost
+    // some (congestion control `Drop`), and had the sessions waited for it, they would have
+    // passed their watchdogs above.
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    let got = received.load(std::sync::atomic::Ordering::Relaxed);
+    assert!(
+        got > 0 && got < 2 * states.len(),
+        "the monitor got {got} of {} commands: its link never filled",
+        2 * states.len()
+    );
     monitor.close().await.expect("closes");
 }

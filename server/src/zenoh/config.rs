@@ -7,22 +7,20 @@
 use std::path::{Path, PathBuf};
 
 /// Zenoh's runtimes in the server's process unless `ZENOH_RUNTIME` says otherwise (the server
-/// sets the variable first thing in `main`, before Zenoh reads it; Zenoh's own syntax, RON): every
-/// runtime handed over to `app`, with one thread.
+/// sets the variable first thing in `main`, before Zenoh reads it; Zenoh's own syntax, RON):
+/// `rx` and `acc` handed over to `app`, with two threads; `tx` (and `net`) keep their own.
 ///
 /// By default Zenoh registers a link's socket with the runtime that opened it (`acc` for a link
-/// it accepted) and reads it on another (`rx`, two threads), and a link transmits on a third
-/// (`tx`): a state that arrives wakes `acc`'s thread, which wakes an `rx` thread, whose command
-/// wakes `tx`'s. On this project's 2-core test machine a thread that wakes another costs some
-/// 30–40 µs (2026-12-25, `perf sched`). On one thread a state is read, stepped in its callback,
-/// and its command put and written without a hand-off, and no two of Zenoh's threads meet at a
-/// link's batch (the commands' outbox, `zenoh/outbox.rs`, relies on its puts and the links'
-/// transmit tasks sharing one thread). The server's callbacks never wait (the sessions' rule), so
-/// nothing holds that thread but Zenoh's own work; the cost is that the server's Zenoh work fits
-/// on one core (`ZENOH_RUNTIME` gives it more, e.g. `(rx: (handover: app), acc: (handover: app),
-/// app: (worker_threads: 2))`, which keeps the transmit thread of its own).
-pub const RUNTIMES: &str =
-    "(rx: (handover: app), acc: (handover: app), tx: (handover: app), app: (worker_threads: 1))";
+/// it accepted) and reads it on another (`rx`): each message that arrives wakes `acc`'s thread,
+/// which wakes an `rx` thread. On this project's 2-core test machine a thread that wakes another
+/// costs some 30–40 µs (2026-12-25, `perf sched`). Handed over to `app`, a link is read on the
+/// thread its socket wakes. The transmit runtime keeps its one thread: the commands' outbox
+/// (`zenoh/outbox.rs`) needs its puts and the links' transmit tasks on one thread, and Zenoh
+/// itself must never read on its transmit runtime (`zenoh-transport`'s `link.rs`: "If this is
+/// on ZRuntime::TX, a deadlock would occur": a message pushed with `Block` on the read path to
+/// a full link would wait for the very thread that drains it). So all of Zenoh on one thread,
+/// which measured 10–40 % less server CPU per state, is not taken.
+pub const RUNTIMES: &str = "(rx: (handover: app), acc: (handover: app), app: (worker_threads: 2))";
 
 /// Where the server listens for Zenoh when nothing else is said.
 pub const DEFAULT_LISTEN: &str = "tcp/127.0.0.1:7447";
@@ -212,6 +210,12 @@ mod tests {
 
     fn get(config: &zenoh::Config, key: &str) -> String {
         config.get_json(key).expect("key exists")
+    }
+
+    /// Simulators are told to run Zenoh's runtimes as the server does.
+    #[test]
+    fn the_client_library_recommends_the_servers_runtimes() {
+        assert_eq!(motion_client::zenoh::RUNTIMES, RUNTIMES);
     }
 
     #[test]

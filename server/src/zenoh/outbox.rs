@@ -10,8 +10,8 @@
 //! often enough to hold a command for a millisecond or two in every hundred.
 //!
 //! Here every live command is put from one task on Zenoh's transmit runtime (`ZRuntime::TX`).
-//! That runtime has one thread unless `ZENOH_RUNTIME` gives it more (the server binary hands it,
-//! with every other of Zenoh's, to one thread: [`super::RUNTIMES`]): the puts and every link's
+//! That runtime has one thread unless `ZENOH_RUNTIME` gives it more (the server binary leaves it
+//! its own, [`super::RUNTIMES`]): the puts and every link's
 //! transmit task then take turns on that thread instead of meeting at the lock. (With more
 //! transmit threads the puts are still correct, only no longer kept apart from the transmit
 //! tasks.)

@@ -21,8 +21,8 @@
 //! final `SessionEnded` are sealed before they go out. Any client may subscribe to a command key,
 //! but only holders of the session key read it.
 //!
-//! Nothing here waits in Zenoh's receiving threads (in the server binary one thread serves every
-//! link, [`super::RUNTIMES`]):
+//! Nothing here waits in Zenoh's receiving threads (in the server binary two serve every link,
+//! [`super::RUNTIMES`]):
 //! the callback steps the session (about a microsecond), hands the pair to the recorder without
 //! waiting, and queues the command without waiting; Zenoh's transmit thread puts it, and the put
 //! never waits for a subscriber. A client that sends ahead
