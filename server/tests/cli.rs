@@ -454,17 +454,43 @@ fn serving_line(command: &mut Command) -> Option<String> {
 /// own until the server exits, so the server never writes to a closed or full pipe.
 fn until_serving(server: &mut std::process::Child) -> Option<String> {
     let mut log = std::io::BufReader::new(server.stderr.take().expect("stderr"));
+    let line = serving_in(&mut log)?;
+    std::thread::spawn(move || std::io::copy(&mut log, &mut std::io::sink()));
+    Some(line)
+}
+
+/// Reads `log` up to the line that says the server serves: that line, or `None` at its end.
+fn serving_in(log: &mut impl std::io::BufRead) -> Option<String> {
     let mut line = String::new();
     loop {
         line.clear();
-        if std::io::BufRead::read_line(&mut log, &mut line).expect("reads") == 0 {
+        if log.read_line(&mut line).expect("reads") == 0 {
             return None;
         }
         if line.contains("serving grpc=127.0.0.1:") {
-            std::thread::spawn(move || std::io::copy(&mut log, &mut std::io::sink()));
             return Some(line);
         }
     }
+}
+
+/// `motion-server serve` on loopback (gRPC and REST on any port, Zenoh on a free one, in a data
+/// directory of `dir`), logging at info to a piped stderr, without the caller's `MOTION_*`
+/// variables; and its Zenoh endpoint.
+fn serve_with_zenoh(dir: &TempDir) -> (Command, String) {
+    let zenoh = format!("tcp/127.0.0.1:{}", process::free_port());
+    let mut command = Command::new(env!("CARGO_BIN_EXE_motion-server"));
+    process::isolated(&mut command)
+        .args([
+            "serve",
+            "--grpc-addr",
+            "127.0.0.1:0",
+            "--http-addr",
+            "127.0.0.1:0",
+        ])
+        .args(["--zenoh-listen", &zenoh, "--data-dir", &dir.path("data")])
+        .env("RUST_LOG", "info")
+        .stderr(std::process::Stdio::piped());
+    (command, zenoh)
 }
 
 /// `motion-server` with `serve`'s options and no command serves, as its help says; another
@@ -1381,22 +1407,7 @@ fn a_state_that_does_not_decode_is_damage_and_a_killed_writer_is_not() {
 #[cfg(target_os = "linux")]
 fn serving_threads(runtime: Option<&str>) -> Vec<String> {
     let dir = TempDir::new("cli-zenoh-runtimes");
-    let (data, zenoh) = (
-        dir.path("data"),
-        format!("tcp/127.0.0.1:{}", process::free_port()),
-    );
-    let mut command = Command::new(env!("CARGO_BIN_EXE_motion-server"));
-    process::isolated(&mut command)
-        .args([
-            "serve",
-            "--grpc-addr",
-            "127.0.0.1:0",
-            "--http-addr",
-            "127.0.0.1:0",
-        ])
-        .args(["--zenoh-listen", &zenoh, "--data-dir", &data])
-        .env("RUST_LOG", "info")
-        .stderr(std::process::Stdio::piped());
+    let (mut command, zenoh) = serve_with_zenoh(&dir);
     match runtime {
         Some(runtime) => command.env("ZENOH_RUNTIME", runtime),
         None => command.env_remove("ZENOH_RUNTIME"),
@@ -1450,36 +1461,19 @@ fn zenoh_reads_links_where_their_sockets_wake_unless_zenoh_runtime_says_otherwis
 #[test]
 fn a_server_whose_log_is_closed_keeps_serving() {
     let dir = TempDir::new("cli-closed-log");
-    let zenoh = format!("tcp/127.0.0.1:{}", process::free_port());
-    let mut command = Command::new(env!("CARGO_BIN_EXE_motion-server"));
-    process::isolated(&mut command)
-        .args([
-            "serve",
-            "--grpc-addr",
-            "127.0.0.1:0",
-            "--http-addr",
-            "127.0.0.1:0",
-        ])
-        .args(["--zenoh-listen", &zenoh, "--data-dir", &dir.path("data")])
-        .env("RUST_LOG", "info")
-        .stderr(std::process::Stdio::piped());
+    let (mut command, zenoh) = serve_with_zenoh(&dir);
     let mut server = process::KillOnDrop(command.spawn().expect("starts"));
     let mut log = std::io::BufReader::new(server.0.stderr.take().expect("stderr"));
-    let mut line = String::new();
-    let grpc = loop {
-        line.clear();
-        assert!(
-            std::io::BufRead::read_line(&mut log, &mut line).expect("reads") > 0,
-            "the server exited"
-        );
-        if let Some(rest) = line.split("serving grpc=").nth(1) {
-            break format!(
-                "http://{}",
-                rest.split_whitespace().next().expect("address")
-            );
-        }
-    };
+    let serving = serving_in(&mut log).expect("the server serves");
     drop(log);
+    let grpc = format!(
+        "http://{}",
+        serving
+            .split("serving grpc=")
+            .nth(1)
+            .and_then(|rest| rest.split_whitespace().next())
+            .expect("the gRPC address")
+    );
     let states = motion_client::maneuver::read(Path::new(&maneuver("b747_turbulence.csv")))
         .expect("reads")
         .into_iter()
