@@ -27,21 +27,21 @@
 //! watched by eight live views ([`viewers`]) (`GET /sessions/{id}/live` at 60 frames a second, each read
 //! as it comes): its round trip over the unwatched session's is what viewers cost a session.
 
-use std::pin::Pin;
 use std::time::{Duration, Instant};
 
-use futures::{Stream, StreamExt as _};
 use motion_client::zenoh::ZenohClient;
 use motion_client::{Client, maneuver, v1};
 use motion_proto::keys;
-use motion_proto::v1::motion_cueing_server::{MotionCueing, MotionCueingServer};
 use prost::Message as _;
-use tonic::{Request, Response, Status, Streaming};
 use zenoh::Wait as _;
 use zenoh::handlers::{FifoChannel, FifoChannelHandler};
 use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::Sample;
+
+/// The tonic echo (the capacity benchmark's gRPC floor, the same code).
+#[path = "../server/benches/capacity/echo.rs"]
+mod echo;
 
 const SAMPLES: usize = 10_000;
 /// Live views of the watched session unless `MOTION_BENCH_VIEWERS` says how many (0: the second
@@ -53,63 +53,6 @@ fn viewers() -> usize {
         .unwrap_or(motion_server::sessions::MAX_VIEWERS_PER_SESSION)
 }
 const PERIOD: Duration = Duration::from_millis(1);
-
-/// The baseline: answers every state with a command of the real size, and nothing else.
-struct Echo {
-    command: v1::PlatformCommand,
-}
-
-type Commands = Pin<Box<dyn Stream<Item = Result<v1::PlatformCommand, Status>> + Send>>;
-
-#[tonic::async_trait]
-impl MotionCueing for Echo {
-    async fn open_session(
-        &self,
-        _: Request<v1::OpenSessionRequest>,
-    ) -> Result<Response<v1::OpenSessionResponse>, Status> {
-        Ok(Response::new(v1::OpenSessionResponse {
-            session_id: "echo".into(),
-            // A key of the right form: the client keeps it (and sends it back, unchecked here).
-            session_key: "00".repeat(32),
-            ..Default::default()
-        }))
-    }
-    type StreamSessionStream = Commands;
-    async fn stream_session(
-        &self,
-        request: Request<Streaming<v1::VehicleState>>,
-    ) -> Result<Response<Commands>, Status> {
-        let template = self.command.clone();
-        let answers = request.into_inner().map(move |state| {
-            let state = state?;
-            Ok(v1::PlatformCommand {
-                seq: state.seq,
-                time_s: state.time_s,
-                ..template.clone()
-            })
-        });
-        Ok(Response::new(Box::pin(answers)))
-    }
-    async fn close_session(
-        &self,
-        _: Request<v1::CloseSessionRequest>,
-    ) -> Result<Response<v1::SessionInfo>, Status> {
-        Ok(Response::new(v1::SessionInfo::default()))
-    }
-    async fn get_session(
-        &self,
-        _: Request<v1::GetSessionRequest>,
-    ) -> Result<Response<v1::SessionInfo>, Status> {
-        Ok(Response::new(v1::SessionInfo::default()))
-    }
-    type ReplaySessionStream = Commands;
-    async fn replay_session(
-        &self,
-        _: Request<v1::ReplaySessionRequest>,
-    ) -> Result<Response<Commands>, Status> {
-        Err(Status::unimplemented("the echo baseline replays nothing"))
-    }
-}
 
 /// An open lock-step stream.
 struct Lockstep {
@@ -489,7 +432,7 @@ fn main() {
         let echo_url = format!("http://{}", echo_listener.local_addr().expect("address"));
         tokio::spawn(
             tonic::transport::Server::builder()
-                .add_service(MotionCueingServer::new(Echo { command }))
+                .add_service(echo::service(command))
                 .serve_with_incoming(
                     tonic::transport::server::TcpIncoming::from(echo_listener)
                         .with_nodelay(Some(true)),

@@ -167,12 +167,20 @@ pub struct Options {
     pub foxglove: Option<std::net::SocketAddr>,
 }
 
+/// The gRPC server as this one is built, before TLS and services: its HTTP/2 windows (the
+/// capacity benchmark's echo floor is served with it too, so the two differ by the service alone).
+pub fn grpc_builder() -> tonic::transport::Server {
+    tonic::transport::Server::builder()
+        .initial_stream_window_size(Some(STREAM_WINDOW_BYTES))
+        .initial_connection_window_size(Some(CONNECTION_WINDOW_BYTES))
+}
+
 /// The gRPC listener's connections as accepted, each with `TCP_NODELAY`: a command is a few
 /// hundred bytes, which Nagle's algorithm would hold back until the client's delayed ACK (about
 /// 40 ms on Linux) whenever an earlier one is still unacknowledged. (tonic's own `tcp_nodelay`
 /// setting applies only to the listeners it binds.) Their writes are [`Coalesced`]: the commands
 /// ready together leave together.
-fn grpc_incoming(
+pub fn grpc_incoming(
     listener: TcpListener,
 ) -> impl futures::Stream<Item = std::io::Result<Coalesced<tokio::net::TcpStream>>> {
     use futures::StreamExt as _;
@@ -198,9 +206,7 @@ pub async fn run_with(
         foxglove,
     } = options;
     // TLS is set up before anything starts: a bad certificate stops the server at once.
-    let mut grpc_server = tonic::transport::Server::builder()
-        .initial_stream_window_size(Some(STREAM_WINDOW_BYTES))
-        .initial_connection_window_size(Some(CONNECTION_WINDOW_BYTES));
+    let mut grpc_server = grpc_builder();
     let mut rest_tls = None;
     if let Some(tls) = &tls {
         grpc_server = grpc_server

@@ -32,14 +32,24 @@
 //! of the window without their command), states the server refused (commands flagged
 //! `rejected`), server CPU per state, the client's CPU per state and how many cores the two used
 //! together (the machine's share: near its core count, the client competes with the server and
-//! the latencies are the machine's, not the server's), server RSS. At the end, per transport and rate, the largest
-//! N with p99 < 1 ms and nothing lost. Nothing is asserted on time.
+//! the latencies are the machine's, not the server's), server RSS. At the end, per transport and
+//! rate, the largest N with p99 < 1 ms and nothing lost, for the server and for its floor.
+//! Nothing is asserted on time.
 //!
 //! The baseline, measured first in the same run: the CPU a bare TCP echo server (a thread of its
 //! own, `TCP_NODELAY`, 4-byte length-prefixed frames of a state's and a command's size) spends
 //! per message for one lock-step client at each rate — the floor of a message-per-syscall
 //! transport on this machine, which a server answering each state as it comes cannot go under
 //! while nothing batches its writes. Each run's server CPU per state is given as a ratio to it.
+//!
+//! The floors, measured at every N right before the server's row (`--no-floors` leaves them
+//! out): the same transport with no session behind it, a bare gRPC echo of the service or a
+//! bare Zenoh callback echo, each in a process of its own ([`floor`]). Their rows say what the
+//! transport alone carries on this machine, and each server row gives its CPU per state as a
+//! ratio to its floor's at the same N ("÷ echo's"): what the sessions add.
+
+mod echo;
+mod floor;
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -47,6 +57,8 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use motion_client::{Client, Connection, maneuver, v1, zenoh::ZenohClient};
+use prost::Message as _;
+use zenoh::Wait as _;
 
 /// Warm-up before the measured window.
 const WARM_UP: Duration = Duration::from_millis(500);
@@ -58,12 +70,22 @@ const DEFAULT_SESSIONS: &[usize] = &[1, 8, 16, 32, 64, 128];
 
 const RATES_HZ: &[f64] = &[1000.0, 250.0];
 
-/// The server under test, in its own process.
+/// The server under test, or a floor, in its own process.
 struct Server {
     child: Child,
     grpc_url: String,
     zenoh_endpoint: String,
-    data_dir: std::path::PathBuf,
+    /// The server's data directory (a floor has none).
+    data_dir: Option<std::path::PathBuf>,
+}
+
+/// Passes the caller's `ZENOH_RUNTIME` to a child, if there was one, else none: the child runs
+/// its own default (not the client's, which this process set for itself).
+fn pass_zenoh_runtime(command: &mut Command) {
+    match ZENOH_RUNTIME_GIVEN.get().and_then(Option::as_ref) {
+        Some(given) => command.env("ZENOH_RUNTIME", given),
+        None => command.env_remove("ZENOH_RUNTIME"),
+    };
 }
 
 impl Server {
@@ -76,12 +98,7 @@ impl Server {
         if let Ok(workers) = std::env::var("CAPACITY_SERVER_WORKERS") {
             command.env("TOKIO_WORKER_THREADS", workers);
         }
-        // Zenoh's runtimes: the caller's `ZENOH_RUNTIME` if there was one, else the server's own
-        // default (not the client's, which this process set for itself).
-        match ZENOH_RUNTIME_GIVEN.get().and_then(Option::as_ref) {
-            Some(given) => command.env("ZENOH_RUNTIME", given),
-            None => command.env_remove("ZENOH_RUNTIME"),
-        };
+        pass_zenoh_runtime(&mut command);
         let child = command
             .arg("serve")
             .arg("--data-dir")
@@ -99,7 +116,40 @@ impl Server {
             child,
             grpc_url: format!("http://127.0.0.1:{grpc}"),
             zenoh_endpoint: format!("tcp/127.0.0.1:{zenoh}"),
-            data_dir,
+            data_dir: Some(data_dir),
+        }
+    }
+
+    /// The floor of `transport` ([`floor`]): this binary as an echo answering with `template`,
+    /// over Zenoh on the keys of `sessions` sessions.
+    fn echo(transport: Transport, template: &v1::PlatformCommand, sessions: usize) -> Self {
+        let port = free_port();
+        let (listen, grpc_url, zenoh_endpoint) = match transport {
+            Transport::Grpc => (
+                format!("127.0.0.1:{port}"),
+                format!("http://127.0.0.1:{port}"),
+                String::new(),
+            ),
+            Transport::Zenoh => (
+                format!("tcp/127.0.0.1:{port}"),
+                String::new(),
+                format!("tcp/127.0.0.1:{port}"),
+            ),
+        };
+        let mut command = Command::new(std::env::current_exe().expect("this benchmark's binary"));
+        pass_zenoh_runtime(&mut command);
+        let child = command
+            .args(["--echo-server", transport.arg(), "--listen", &listen])
+            .args(["--template", &floor::hex(&template.encode_to_vec())])
+            .args(["--echo-sessions", &sessions.to_string()])
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("starts the echo floor");
+        Self {
+            child,
+            grpc_url,
+            zenoh_endpoint,
+            data_dir: None,
         }
     }
 
@@ -127,7 +177,9 @@ impl Drop for Server {
     fn drop(&mut self) {
         let _ = self.child.kill();
         let _ = self.child.wait();
-        let _ = std::fs::remove_dir_all(&self.data_dir);
+        if let Some(dir) = &self.data_dir {
+            let _ = std::fs::remove_dir_all(dir);
+        }
     }
 }
 
@@ -161,6 +213,14 @@ impl Transport {
         match self {
             Transport::Grpc => "gRPC",
             Transport::Zenoh => "Zenoh",
+        }
+    }
+
+    /// Its name on the command line.
+    fn arg(self) -> &'static str {
+        match self {
+            Transport::Grpc => "grpc",
+            Transport::Zenoh => "zenoh",
         }
     }
 }
@@ -262,6 +322,95 @@ async fn tcp_echo_floor_us(rate_hz: f64, window: Duration) -> f64 {
     cpu_ns as f64 / 1e3 / messages.max(1) as f64
 }
 
+/// How a run's sessions reach the process under test, round robin over its links.
+enum Links<'a> {
+    /// Sessions opened through the client library (the server, or the gRPC echo).
+    Sessions(&'a mut [Connection]),
+    /// The Zenoh echo's keys, each link a Zenoh session of the client library's configuration.
+    ZenohEcho(&'a [ZenohClient]),
+}
+
+impl Links<'_> {
+    fn len(&self) -> usize {
+        match self {
+            Links::Sessions(connections) => connections.len(),
+            Links::ZenohEcho(clients) => clients.len(),
+        }
+    }
+}
+
+/// Where a session's states go.
+enum Sender {
+    Session(motion_client::StateSender),
+    Echo(zenoh::pubsub::Publisher<'static>),
+}
+
+impl Sender {
+    fn send(&self, runtime: &tokio::runtime::Handle, state: v1::VehicleState) {
+        match self {
+            Sender::Session(tx) => runtime.block_on(tx.send(state)).expect("sends"),
+            Sender::Echo(publisher) => publisher
+                .put(state.encode_to_vec())
+                .wait()
+                .expect("puts a state"),
+        }
+    }
+}
+
+/// Where a session's commands come from.
+enum Commands {
+    Session(motion_client::CommandStream),
+    Echo(zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>),
+}
+
+impl Commands {
+    /// The next command, `None` once there are no more (an echo's: never).
+    async fn next(&mut self) -> Option<v1::PlatformCommand> {
+        match self {
+            Commands::Session(stream) => stream.message().await.ok().flatten(),
+            Commands::Echo(subscriber) => loop {
+                let sample = subscriber.recv_async().await.ok()?;
+                let bytes = sample.payload().to_bytes();
+                if let Ok(command) = v1::PlatformCommand::decode(bytes.as_ref()) {
+                    return Some(command);
+                }
+            },
+        }
+    }
+}
+
+/// A Zenoh echo session's publisher and subscriber on `zenoh`, once the echo's subscriber is
+/// known (so no state of the warm-up is put to nobody).
+async fn echo_session(zenoh: &zenoh::Session, session: usize) -> (Sender, Commands) {
+    let commands = zenoh
+        .declare_subscriber(floor::command_key(session))
+        .with(zenoh::handlers::FifoChannel::new(
+            motion_client::zenoh::COMMAND_QUEUE,
+        ))
+        .await
+        .expect("subscribes to the echo's commands");
+    let publisher = zenoh
+        .declare_publisher(floor::state_key(session))
+        .express(true)
+        .priority(zenoh::qos::Priority::RealTime)
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .await
+        .expect("declares a state publisher");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !publisher
+        .matching_status()
+        .await
+        .is_ok_and(|status| status.matching())
+    {
+        assert!(
+            Instant::now() < deadline,
+            "the Zenoh echo does not subscribe"
+        );
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    (Sender::Echo(publisher), Commands::Echo(commands))
+}
+
 /// One session's log: when each state went out and when its command came back.
 struct Log {
     sent: Vec<Option<Instant>>,
@@ -271,7 +420,7 @@ struct Log {
 
 async fn run(
     server: &Server,
-    connections: &mut [Connection],
+    mut links: Links<'_>,
     states: &[v1::VehicleState],
     sessions: usize,
     (rate_hz, phases): (f64, usize),
@@ -279,24 +428,35 @@ async fn run(
 ) -> Run {
     let ticks = ((WARM_UP + window).as_secs_f64() * rate_hz).round() as usize;
     let first_measured = (WARM_UP.as_secs_f64() * rate_hz).round() as usize;
-    let links = connections.len();
+    let link_count = links.len();
     let mut ids = Vec::with_capacity(sessions);
-    for i in 0..sessions {
-        let opened = connections[i % links]
-            .open(v1::OpenSessionRequest {
-                nominal_rate_hz: rate_hz,
-                watchdog_timeout_ms: 2_000,
-                ..Default::default()
-            })
-            .await
-            .expect("opens");
-        ids.push(opened.session_id);
+    if let Links::Sessions(connections) = &mut links {
+        for i in 0..sessions {
+            let opened = connections[i % link_count]
+                .open(v1::OpenSessionRequest {
+                    nominal_rate_hz: rate_hz,
+                    watchdog_timeout_ms: 2_000,
+                    ..Default::default()
+                })
+                .await
+                .expect("opens");
+            ids.push(opened.session_id);
+        }
     }
     let mut senders = Vec::with_capacity(sessions);
     let mut logs = Vec::with_capacity(sessions);
     let mut readers = Vec::with_capacity(sessions);
-    for (i, id) in ids.iter().enumerate() {
-        let (tx, mut commands) = connections[i % links].stream(id).await.expect("streams");
+    for i in 0..sessions {
+        let (tx, mut commands) = match &mut links {
+            Links::Sessions(connections) => {
+                let (tx, commands) = connections[i % link_count]
+                    .stream(&ids[i])
+                    .await
+                    .expect("streams");
+                (Sender::Session(tx), Commands::Session(commands))
+            }
+            Links::ZenohEcho(clients) => echo_session(clients[i % link_count].session(), i).await,
+        };
         let log = Arc::new(Mutex::new(Log {
             sent: vec![None; ticks],
             answered: vec![None; ticks],
@@ -304,7 +464,7 @@ async fn run(
         }));
         let noted = Arc::clone(&log);
         readers.push(tokio::spawn(async move {
-            while let Ok(Some(command)) = commands.message().await {
+            while let Some(command) = commands.next().await {
                 let at = Instant::now();
                 let Ok(mut log) = noted.lock() else { return };
                 let seq = command.seq as usize;
@@ -326,14 +486,14 @@ async fn run(
     // The ticker: a thread of its own, since Tokio's timer counts whole milliseconds and the
     // phases of a 1 kHz period are fractions of one. Late, it sends at once (no tick skipped).
     let ticker = {
-        let (senders, logs, states) = (senders.clone(), logs.clone(), states.to_vec());
+        let (logs, states) = (logs.clone(), states.to_vec());
         let (server_pid, phases) = (server.pid().to_string(), phases.min(sessions).max(1));
-        // Session `i` is on link `i % links`: its phase counts along its link, so that each
+        // Session `i` is on link `i % link_count`: its phase counts along its link, so that each
         // link's sessions are spread over the phases too.
         let groups: Vec<Vec<usize>> = (0..phases)
             .map(|phase| {
                 (0..sessions)
-                    .filter(|i| (i / links) % phases == phase)
+                    .filter(|i| (i / link_count) % phases == phase)
                     .collect()
             })
             .collect();
@@ -363,14 +523,15 @@ async fn run(
                         if let Ok(mut log) = logs[i].lock() {
                             log.sent[k] = Some(Instant::now());
                         }
-                        handle.block_on(senders[i].send(state)).expect("sends");
+                        senders[i].send(&handle, state);
                     }
                 }
             }
-            (cpu_start, client_cpu_start, window_start)
+            (cpu_start, client_cpu_start, window_start, senders)
         })
     };
-    let (cpu_start, client_cpu_start, window_start) = ticker.await.expect("the ticker ran");
+    let (cpu_start, client_cpu_start, window_start, senders) =
+        ticker.await.expect("the ticker ran");
     // The window ends when its last states have had a little time to be answered.
     tokio::time::sleep(Duration::from_millis(20)).await;
     let cpu_end = server.cpu_ns();
@@ -378,16 +539,23 @@ async fn run(
     let window_s = window_start.elapsed().as_secs_f64();
     let rss_bytes = server.rss_bytes();
     drop(senders);
+    if let Links::ZenohEcho(_) = links {
+        // An echo's commands never end: what has not come by now is lost.
+        tokio::time::sleep(Duration::from_millis(100)).await;
+        readers.iter().for_each(tokio::task::JoinHandle::abort);
+    }
     for reader in readers {
         let _ = tokio::time::timeout(Duration::from_secs(60), reader).await;
     }
-    let closing = ids.iter().enumerate().map(|(i, id)| {
-        let mut connection = connections[i % links].clone();
-        async move {
-            let _ = connection.close(id).await;
-        }
-    });
-    futures::future::join_all(closing).await;
+    if let Links::Sessions(connections) = links {
+        let closing = ids.iter().enumerate().map(|(i, id)| {
+            let mut connection = connections[i % link_count].clone();
+            async move {
+                let _ = connection.close(id).await;
+            }
+        });
+        futures::future::join_all(closing).await;
+    }
 
     let mut round_trips_us = Vec::new();
     let (mut lost, mut refused) = (0, 0);
@@ -424,7 +592,7 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 }
 
 /// `--seconds S`, `--sessions 1,8,…`, `--transports grpc,zenoh`, `--rates 1000,250`,
-/// `--links K`, `--phases P`.
+/// `--links K`, `--phases P`, `--no-floors`.
 struct Options {
     window: Duration,
     sessions: Vec<usize>,
@@ -432,6 +600,16 @@ struct Options {
     rates_hz: Vec<f64>,
     links: usize,
     phases: usize,
+    floors: bool,
+}
+
+/// The value after `flag` on this process's command line.
+fn arg_value(flag: &str) -> Option<String> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    args.iter()
+        .position(|a| a == flag)
+        .and_then(|i| args.get(i + 1))
+        .cloned()
 }
 
 fn options() -> Options {
@@ -442,14 +620,9 @@ fn options() -> Options {
         rates_hz: RATES_HZ.to_vec(),
         links: 1,
         phases: 1,
+        floors: !std::env::args().any(|a| a == "--no-floors"),
     };
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let value = |flag: &str| {
-        args.iter()
-            .position(|a| a == flag)
-            .and_then(|i| args.get(i + 1))
-            .cloned()
-    };
+    let value = arg_value;
     if let Some(s) = value("--seconds") {
         options.window = Duration::from_secs_f64(s.parse().expect("--seconds: a number"));
     }
@@ -490,8 +663,142 @@ fn options() -> Options {
 static ZENOH_RUNTIME_GIVEN: std::sync::OnceLock<Option<std::ffi::OsString>> =
     std::sync::OnceLock::new();
 
+/// A command the server made, to answer with: the last of a few states of a fresh session.
+async fn real_command(server: &Server, states: &[v1::VehicleState]) -> v1::PlatformCommand {
+    let mut connection = connect(server, Transport::Grpc).await;
+    let id = connection
+        .open(v1::OpenSessionRequest {
+            nominal_rate_hz: 1000.0,
+            ..Default::default()
+        })
+        .await
+        .expect("opens")
+        .session_id;
+    let (tx, mut commands) = connection.stream(&id).await.expect("streams");
+    let mut last = None;
+    for (k, state) in states.iter().take(10).enumerate() {
+        let state = v1::VehicleState {
+            seq: k as u64,
+            time_s: k as f64 / 1000.0,
+            ..*state
+        };
+        tx.send(state).await.expect("sends");
+        last = commands.message().await.expect("a command");
+    }
+    drop(tx);
+    while let Ok(Some(_)) = commands.message().await {}
+    let _ = connection.close(&id).await;
+    let command = last.expect("a command");
+    assert_ne!(
+        command.phase,
+        v1::Phase::Parking as i32,
+        "a running session's command"
+    );
+    command
+}
+
+/// What a row of the table says, the label aside.
+struct Row {
+    p99_us: f64,
+    cpu_us_per_state: f64,
+    lost: u64,
+}
+
+/// Prints the row of run `r`, its server CPU per state over `tcp_floor_us` and, for a server,
+/// over its echo floor's `echo_cpu_us` at the same N.
+fn print_row(
+    label: &str,
+    rate_hz: f64,
+    n: usize,
+    r: &Run,
+    tcp_floor_us: f64,
+    echo_cpu_us: Option<f64>,
+) -> Row {
+    let (p50, p99, p999) = (
+        percentile(&r.round_trips_us, 50.0),
+        percentile(&r.round_trips_us, 99.0),
+        percentile(&r.round_trips_us, 99.9),
+    );
+    let cpu = r.cpu_ns as f64 / 1e3 / r.states as f64;
+    let over_echo = echo_cpu_us.map_or("–".to_owned(), |echo| format!("{:.2}", cpu / echo));
+    println!(
+        "| {label} | {rate_hz} Hz | {n} | {p50:.0} | {p99:.0} | {p999:.0} | {} | {} | {cpu:.1} | {:.2} | {over_echo} | {:.1} | {:.2} | {:.0} |",
+        r.lost,
+        r.refused,
+        cpu / tcp_floor_us,
+        r.client_cpu_ns as f64 / 1e3 / r.states as f64,
+        (r.cpu_ns + r.client_cpu_ns) as f64 / 1e9 / r.window_s,
+        r.rss_bytes as f64 / 1e6
+    );
+    Row {
+        p99_us: p99,
+        cpu_us_per_state: cpu,
+        lost: r.lost,
+    }
+}
+
+/// The floor of `transport` and how this process reaches it.
+struct Floor {
+    echo: Server,
+    connections: Vec<Connection>,
+    zenoh: Vec<ZenohClient>,
+}
+
+impl Floor {
+    async fn start(
+        transport: Transport,
+        template: &v1::PlatformCommand,
+        options: &Options,
+    ) -> Self {
+        let most = options.sessions.iter().copied().max().unwrap_or(1);
+        let echo = Server::echo(transport, template, most);
+        let (mut connections, mut zenoh) = (Vec::new(), Vec::new());
+        for _ in 0..options.links {
+            match connect(&echo, transport).await {
+                Connection::Zenoh(client) if transport == Transport::Zenoh => zenoh.push(client),
+                connection => connections.push(connection),
+            }
+        }
+        Self {
+            echo,
+            connections,
+            zenoh,
+        }
+    }
+
+    /// The echo, and its links for a run over `links` of them.
+    fn links(&mut self, links: usize) -> (&Server, Links<'_>) {
+        let links = if self.zenoh.is_empty() {
+            Links::Sessions(&mut self.connections[..links])
+        } else {
+            Links::ZenohEcho(&self.zenoh[..links])
+        };
+        (&self.echo, links)
+    }
+}
+
 fn main() {
     let _ = ZENOH_RUNTIME_GIVEN.set(std::env::var_os("ZENOH_RUNTIME"));
+    if let Some(transport) = arg_value("--echo-server") {
+        // A floor runs the server's Zenoh runtimes, as `motion-server` does, unless
+        // `ZENOH_RUNTIME` says otherwise.
+        if std::env::var_os("ZENOH_RUNTIME").is_none() {
+            // SAFETY: first thing in `main`, before any other thread exists.
+            #[allow(unsafe_code)]
+            unsafe {
+                std::env::set_var("ZENOH_RUNTIME", motion_server::zenoh::RUNTIMES)
+            };
+        }
+        floor::serve(floor::EchoArgs {
+            transport,
+            listen: arg_value("--listen").expect("--listen"),
+            template_hex: arg_value("--template").expect("--template"),
+            sessions: arg_value("--echo-sessions")
+                .and_then(|n| n.parse().ok())
+                .expect("--echo-sessions: a number"),
+        });
+        return;
+    }
     // Zenoh's runtimes in this process as `motion-cli` runs them, unless `ZENOH_RUNTIME` says
     // otherwise (the server sets its own; see `Server::start`).
     // SAFETY: first thing in `main`, before any other thread exists.
@@ -515,9 +822,9 @@ fn main() {
         options.phases
     );
     println!(
-        "| transport | rate | sessions | p50 µs | p99 µs | p99.9 µs | lost | refused | server CPU µs/state | ÷ TCP echo's | client CPU µs/state | both, cores | server RSS MB |"
+        "| transport | rate | sessions | p50 µs | p99 µs | p99.9 µs | lost | refused | server CPU µs/state | ÷ TCP echo's | ÷ echo's | client CPU µs/state | both, cores | server RSS MB |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let mut best = Vec::new();
     let floors: Vec<(f64, f64)> = runtime.block_on(async {
         let mut floors = Vec::new();
@@ -533,45 +840,68 @@ fn main() {
             .map_or(f64::NAN, |(_, f)| *f)
     };
     runtime.block_on(async {
+        let template = if options.floors {
+            Some(real_command(&server, &states).await)
+        } else {
+            None
+        };
         for &transport in &options.transports {
             let mut connections = Vec::with_capacity(options.links);
             for _ in 0..options.links {
                 connections.push(connect(&server, transport).await);
             }
+            let mut floor = match &template {
+                Some(template) => Some(Floor::start(transport, template, &options).await),
+                None => None,
+            };
+            let echo_label = format!("{} echo", transport.name());
             for &rate_hz in &options.rates_hz {
-                let mut largest = None;
+                let (mut largest, mut largest_echo) = (None, None);
                 for &n in &options.sessions {
                     let links = options.links.min(n);
+                    let mut echo_cpu = None;
+                    if let Some(floor) = &mut floor {
+                        let (echo, echo_links) = floor.links(links);
+                        let r = run(
+                            echo,
+                            echo_links,
+                            &states,
+                            n,
+                            (rate_hz, options.phases),
+                            options.window,
+                        )
+                        .await;
+                        let row = print_row(&echo_label, rate_hz, n, &r, floor_at(rate_hz), None);
+                        if row.p99_us < 1_000.0 && row.lost == 0 {
+                            largest_echo = Some(n);
+                        }
+                        echo_cpu = Some(row.cpu_us_per_state);
+                    }
                     let r = run(
                         &server,
-                        &mut connections[..links],
+                        Links::Sessions(&mut connections[..links]),
                         &states,
                         n,
                         (rate_hz, options.phases),
                         options.window,
                     )
                     .await;
-                    let (p50, p99, p999) = (
-                        percentile(&r.round_trips_us, 50.0),
-                        percentile(&r.round_trips_us, 99.0),
-                        percentile(&r.round_trips_us, 99.9),
-                    );
-                    println!(
-                        "| {} | {rate_hz} Hz | {n} | {p50:.0} | {p99:.0} | {p999:.0} | {} | {} | {:.1} | {:.2} | {:.1} | {:.2} | {:.0} |",
+                    let row = print_row(
                         transport.name(),
-                        r.lost,
-                        r.refused,
-                        r.cpu_ns as f64 / 1e3 / r.states as f64,
-                        r.cpu_ns as f64 / 1e3 / r.states as f64 / floor_at(rate_hz),
-                        r.client_cpu_ns as f64 / 1e3 / r.states as f64,
-                        (r.cpu_ns + r.client_cpu_ns) as f64 / 1e9 / r.window_s,
-                        r.rss_bytes as f64 / 1e6
+                        rate_hz,
+                        n,
+                        &r,
+                        floor_at(rate_hz),
+                        echo_cpu,
                     );
-                    if p99 < 1_000.0 && r.lost == 0 {
+                    if row.p99_us < 1_000.0 && row.lost == 0 {
                         largest = Some(n);
                     }
                 }
-                best.push((transport, rate_hz, largest));
+                if floor.is_some() {
+                    best.push((echo_label.clone(), rate_hz, largest_echo));
+                }
+                best.push((transport.name().to_owned(), rate_hz, largest));
             }
         }
     });
@@ -580,16 +910,12 @@ fn main() {
             "baseline at {rate_hz} Hz: a bare TCP echo server spends {floor:.1} µs of CPU per message"
         );
     }
-    for (transport, rate_hz, largest) in best {
+    for (label, rate_hz, largest) in best {
         match largest {
-            Some(n) => println!(
-                "{} at {rate_hz} Hz: largest N with p99 < 1 ms and nothing lost: {n}",
-                transport.name()
-            ),
-            None => println!(
-                "{} at {rate_hz} Hz: no N with p99 < 1 ms and nothing lost",
-                transport.name()
-            ),
+            Some(n) => {
+                println!("{label} at {rate_hz} Hz: largest N with p99 < 1 ms and nothing lost: {n}")
+            }
+            None => println!("{label} at {rate_hz} Hz: no N with p99 < 1 ms and nothing lost"),
         }
     }
 }
