@@ -11,9 +11,9 @@
 //!
 //! Zenoh's runtimes are the client library's (`motion_client::zenoh::RUNTIMES`, as `motion-cli`
 //! runs them) unless `ZENOH_RUNTIME` says otherwise (`ZENOH_RUNTIME='()'`: Zenoh's own defaults),
-//! shared by every Zenoh path of the process, the service's included: in one process they
-//! cannot be the server binary's own (all of Zenoh on one thread), which the capacity benchmark
-//! measures. Every server runs in-process on loopback (gRPC on 127.0.0.1:0, Zenoh peers on free
+//! shared by every Zenoh path of the process, the service's included (the server binary's own,
+//! `motion_server::zenoh::RUNTIMES`, are the same values; the capacity benchmark runs the
+//! binary in a process of its own). Every server runs in-process on loopback (gRPC on 127.0.0.1:0, Zenoh peers on free
 //! `tcp/127.0.0.1` ports, multicast scouting off). Each stream gets a state every millisecond and
 //! waits for its command before the next (a simulator that waits for its motion answer); the seven
 //! streams are interleaved a seventh of a period apart so all see the same machine, in an order
@@ -39,7 +39,8 @@ use zenoh::pubsub::{Publisher, Subscriber};
 use zenoh::qos::{CongestionControl, Priority};
 use zenoh::sample::Sample;
 
-/// The tonic echo (the capacity benchmark's gRPC floor, the same code).
+/// The tonic echo: the capacity benchmark's gRPC floor, the same service, here served with
+/// tonic's defaults.
 #[path = "../server/benches/capacity/echo.rs"]
 mod echo;
 

@@ -1,7 +1,8 @@
 //! The gRPC echo baseline of the benchmarks: the service's gRPC interface answering every state
 //! with one command of the real size (its `seq` and `time_s` the state's) and doing nothing
-//! else. The capacity benchmark serves it as its gRPC floor ([`super::floor`]), the latency
-//! benchmark (`benches/latency.rs`, which includes this file) as its tonic echo.
+//! else. The capacity benchmark serves it as its gRPC floor (`floor.rs`, served as
+//! `motion-server` serves gRPC), the latency benchmark (`benches/latency.rs`, which includes this
+//! file) as its tonic echo (served with tonic's defaults).
 
 use std::pin::Pin;
 use std::sync::atomic::{AtomicU64, Ordering};

@@ -6,31 +6,38 @@
 //!   `motion-server` serves it ([`motion_server::server::grpc_builder`]'s
 //!   HTTP/2 windows, [`motion_server::server::grpc_incoming`]'s `TCP_NODELAY` and coalesced
 //!   writes) and driven by the same client code as the sessions.
-//! - **Zenoh echo**: a peer with the server's Zenoh configuration and runtimes that answers each
-//!   state inside its subscriber's callback, as Zenoh's own `z_pong` does, on a publisher set as
-//!   the server's command publishers are (`RealTime`, not express, dropping when a link is full).
-//!   Its client is this benchmark's: per session a publisher set as the client library's state
-//!   publisher (`RealTime`, express, blocking) and a subscriber read through a queue of the
-//!   library's size. It seals and proves nothing, so next to a session it leaves out the
-//!   client's sealing as well as the server's work.
+//! - **Zenoh echo**: a peer with the server's Zenoh configuration, access-control rules and
+//!   runtimes, on sessions' keys, that answers each state inside its subscriber's callback, as
+//!   Zenoh's own `z_pong` does, on a publisher set as the server's command publishers are
+//!   (`RealTime`, not express, dropping when a link is full, the same encoding). Its client is
+//!   this benchmark's: per session a publisher set as the client library's state publisher
+//!   (`RealTime`, express, blocking, the same encoding) and a subscriber read through a queue of
+//!   the library's size. It seals and proves nothing, so next to a session it leaves out the
+//!   client's sealing as well as the server's work. It is Zenoh as its own examples use it, not
+//!   a lower bound: the server puts its commands from Zenoh's transmit runtime instead of the
+//!   callback (`server/src/zenoh/outbox.rs` says why), and can spend less per state than this
+//!   echo.
 //!
 //! Each floor is this benchmark's own binary in a process of its own (`--echo-server grpc` or
 //! `--echo-server zenoh`, see [`serve`]), so that its CPU and memory are its own, as the server's
 //! are.
 
 use motion_client::v1;
+use motion_proto::keys;
 use prost::Message as _;
 use zenoh::Wait as _;
+use zenoh::bytes::Encoding;
 use zenoh::qos::{CongestionControl, Priority};
 
-/// The key a Zenoh echo session's states are put on.
+/// The key a Zenoh echo session's states are put on: a session's key, so that the server's
+/// access-control rules check it as they check a session's.
 pub fn state_key(session: usize) -> String {
-    format!("capacity/echo/{session}/state")
+    keys::state(&format!("echo-{session}"))
 }
 
 /// The key a Zenoh echo session's commands come back on.
 pub fn command_key(session: usize) -> String {
-    format!("capacity/echo/{session}/command")
+    keys::command(&format!("echo-{session}"))
 }
 
 /// What a floor's process is told on its command line.
@@ -85,9 +92,9 @@ async fn serve_zenoh(listen: &str, template: v1::PlatformCommand, sessions: usiz
         listen: vec![listen.to_owned()],
         ..Default::default()
     };
-    let zenoh = zenoh::open(options.config().expect("the server's Zenoh configuration"))
-        .await
-        .expect("the Zenoh echo opens");
+    let mut config = options.config().expect("the server's Zenoh configuration");
+    motion_server::zenoh::restrict_links(&mut config).expect("the server's access control");
+    let zenoh = zenoh::open(config).await.expect("the Zenoh echo opens");
     let mut held = Vec::with_capacity(sessions);
     for session in 0..sessions {
         let publisher = zenoh
@@ -95,6 +102,7 @@ async fn serve_zenoh(listen: &str, template: v1::PlatformCommand, sessions: usiz
             .express(false)
             .priority(Priority::RealTime)
             .congestion_control(CongestionControl::Drop)
+            .encoding(Encoding::APPLICATION_PROTOBUF.with_schema(keys::PLATFORM_COMMAND_SCHEMA))
             .await
             .expect("declares a command publisher");
         let template = template.clone();

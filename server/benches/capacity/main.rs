@@ -79,6 +79,14 @@ struct Server {
     data_dir: Option<std::path::PathBuf>,
 }
 
+/// The async worker threads of a child (the server or a floor), to compare:
+/// `CAPACITY_SERVER_WORKERS` as the child's `TOKIO_WORKER_THREADS`, which tokio reads.
+fn pass_workers(command: &mut Command) {
+    if let Ok(workers) = std::env::var("CAPACITY_SERVER_WORKERS") {
+        command.env("TOKIO_WORKER_THREADS", workers);
+    }
+}
+
 /// Passes the caller's `ZENOH_RUNTIME` to a child, if there was one, else none: the child runs
 /// its own default (not the client's, which this process set for itself).
 fn pass_zenoh_runtime(command: &mut Command) {
@@ -94,10 +102,7 @@ impl Server {
         let _ = std::fs::remove_dir_all(&data_dir);
         let (grpc, http, zenoh) = (free_port(), free_port(), free_port());
         let mut command = Command::new(env!("CARGO_BIN_EXE_motion-server"));
-        // The server's async worker threads, to compare (tokio reads TOKIO_WORKER_THREADS).
-        if let Ok(workers) = std::env::var("CAPACITY_SERVER_WORKERS") {
-            command.env("TOKIO_WORKER_THREADS", workers);
-        }
+        pass_workers(&mut command);
         pass_zenoh_runtime(&mut command);
         let child = command
             .arg("serve")
@@ -137,6 +142,7 @@ impl Server {
             ),
         };
         let mut command = Command::new(std::env::current_exe().expect("this benchmark's binary"));
+        pass_workers(&mut command);
         pass_zenoh_runtime(&mut command);
         let child = command
             .args(["--echo-server", transport.arg(), "--listen", &listen])
@@ -238,7 +244,13 @@ async fn connect(server: &Server, transport: Transport) -> Connection {
         };
         match connected {
             Ok(c) => return c,
-            Err(e) if Instant::now() > deadline => panic!("the server does not answer: {e}"),
+            Err(e) if Instant::now() > deadline => {
+                let at = match transport {
+                    Transport::Grpc => &server.grpc_url,
+                    Transport::Zenoh => &server.zenoh_endpoint,
+                };
+                panic!("nothing answers on {at}: {e}")
+            }
             Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
         }
     }
@@ -364,7 +376,7 @@ enum Commands {
 }
 
 impl Commands {
-    /// The next command, `None` once there are no more (an echo's: never).
+    /// The next command, `None` once there are no more (the Zenoh echo's: never).
     async fn next(&mut self) -> Option<v1::PlatformCommand> {
         match self {
             Commands::Session(stream) => stream.message().await.ok().flatten(),
@@ -394,6 +406,10 @@ async fn echo_session(zenoh: &zenoh::Session, session: usize) -> (Sender, Comman
         .express(true)
         .priority(zenoh::qos::Priority::RealTime)
         .congestion_control(zenoh::qos::CongestionControl::Block)
+        .encoding(
+            zenoh::bytes::Encoding::APPLICATION_PROTOBUF
+                .with_schema(motion_proto::keys::VEHICLE_STATE_SCHEMA),
+        )
         .await
         .expect("declares a state publisher");
     let deadline = Instant::now() + Duration::from_secs(30);
@@ -540,8 +556,13 @@ async fn run(
     let rss_bytes = server.rss_bytes();
     drop(senders);
     if let Links::ZenohEcho(_) = links {
-        // An echo's commands never end: what has not come by now is lost.
-        tokio::time::sleep(Duration::from_millis(100)).await;
+        // The Zenoh echo's commands never end: its readers stop once every state of the window
+        // is answered or after the wait a session's reader gets at most (what has not come by
+        // then is lost).
+        let deadline = Instant::now() + Duration::from_secs(60);
+        while Instant::now() < deadline && !all_answered(&logs, first_measured..ticks) {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
         readers.iter().for_each(tokio::task::JoinHandle::abort);
     }
     for reader in readers {
@@ -582,6 +603,14 @@ async fn run(
         window_s,
         rss_bytes,
     }
+}
+
+/// Whether every session's states of `ticks` have their commands.
+fn all_answered(logs: &[Arc<Mutex<Log>>], ticks: std::ops::Range<usize>) -> bool {
+    logs.iter().all(|log| {
+        log.lock()
+            .is_ok_and(|log| log.answered[ticks.clone()].iter().all(Option::is_some))
+    })
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -737,9 +766,11 @@ fn print_row(
     }
 }
 
-/// The floor of `transport` and how this process reaches it.
+/// The floor of `transport` and how this process reaches it: the gRPC echo through the client
+/// library's connections, the Zenoh echo through its Zenoh sessions.
 struct Floor {
     echo: Server,
+    transport: Transport,
     connections: Vec<Connection>,
     zenoh: Vec<ZenohClient>,
 }
@@ -755,12 +786,13 @@ impl Floor {
         let (mut connections, mut zenoh) = (Vec::new(), Vec::new());
         for _ in 0..options.links {
             match connect(&echo, transport).await {
-                Connection::Zenoh(client) if transport == Transport::Zenoh => zenoh.push(client),
+                Connection::Zenoh(client) => zenoh.push(client),
                 connection => connections.push(connection),
             }
         }
         Self {
             echo,
+            transport,
             connections,
             zenoh,
         }
@@ -768,10 +800,9 @@ impl Floor {
 
     /// The echo, and its links for a run over `links` of them.
     fn links(&mut self, links: usize) -> (&Server, Links<'_>) {
-        let links = if self.zenoh.is_empty() {
-            Links::Sessions(&mut self.connections[..links])
-        } else {
-            Links::ZenohEcho(&self.zenoh[..links])
+        let links = match self.transport {
+            Transport::Grpc => Links::Sessions(&mut self.connections[..links]),
+            Transport::Zenoh => Links::ZenohEcho(&self.zenoh[..links]),
         };
         (&self.echo, links)
     }
