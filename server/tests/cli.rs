@@ -8,7 +8,7 @@ use motion_proto::recording::RecordingWriter;
 #[path = "../../tests/support/process.rs"]
 mod process;
 
-use process::{TempDir, maneuver, stderr, stdout};
+use process::{TempDir, maneuver, serving_in, stderr, stdout, until_serving};
 
 fn motion_server(args: &[&str]) -> Output {
     process::run(env!("CARGO_BIN_EXE_motion-server"), args)
@@ -449,44 +449,13 @@ fn serving_line(command: &mut Command) -> Option<String> {
     until_serving(&mut child.0)
 }
 
-/// Reads `server`'s log (its piped stderr, at info) up to the line that says it serves: that
-/// line, or `None` if the server exited first. The rest of the log is read on a thread of its
-/// own until the server exits, so the server never writes to a closed or full pipe.
-fn until_serving(server: &mut std::process::Child) -> Option<String> {
-    let mut log = std::io::BufReader::new(server.stderr.take().expect("stderr"));
-    let line = serving_in(&mut log)?;
-    std::thread::spawn(move || std::io::copy(&mut log, &mut std::io::sink()));
-    Some(line)
-}
-
-/// Reads `log` up to the line that says the server serves: that line, or `None` at its end.
-fn serving_in(log: &mut impl std::io::BufRead) -> Option<String> {
-    let mut line = String::new();
-    loop {
-        line.clear();
-        if log.read_line(&mut line).expect("reads") == 0 {
-            return None;
-        }
-        if line.contains("serving grpc=127.0.0.1:") {
-            return Some(line);
-        }
-    }
-}
-
 /// `motion-server serve` on loopback (gRPC and REST on any port, Zenoh on a free one, in a data
 /// directory of `dir`), logging at info to a piped stderr, without the caller's `MOTION_*`
 /// variables; and its Zenoh endpoint.
 fn serve_with_zenoh(dir: &TempDir) -> (Command, String) {
     let zenoh = format!("tcp/127.0.0.1:{}", process::free_port());
     let mut command = Command::new(env!("CARGO_BIN_EXE_motion-server"));
-    process::isolated(&mut command)
-        .args([
-            "serve",
-            "--grpc-addr",
-            "127.0.0.1:0",
-            "--http-addr",
-            "127.0.0.1:0",
-        ])
+    process::serve_on_loopback(process::isolated(&mut command))
         .args(["--zenoh-listen", &zenoh, "--data-dir", &dir.path("data")])
         .env("RUST_LOG", "info")
         .stderr(std::process::Stdio::piped());
@@ -1466,14 +1435,7 @@ fn a_server_whose_log_is_closed_keeps_serving() {
     let mut log = std::io::BufReader::new(server.0.stderr.take().expect("stderr"));
     let serving = serving_in(&mut log).expect("the server serves");
     drop(log);
-    let grpc = format!(
-        "http://{}",
-        serving
-            .split("serving grpc=")
-            .nth(1)
-            .and_then(|rest| rest.split_whitespace().next())
-            .expect("the gRPC address")
-    );
+    let grpc = process::grpc_url(&serving);
     let states = motion_client::maneuver::read(Path::new(&maneuver("b747_turbulence.csv")))
         .expect("reads")
         .into_iter()

@@ -26,37 +26,17 @@ struct Server {
 /// Starts `motion-server serve` on a free loopback port and reads the address it logs.
 fn start(data_dir: &Path) -> Server {
     let zenoh = format!("tcp/127.0.0.1:{}", process::free_port());
-    let mut child = Command::new(env!("CARGO_BIN_EXE_motion-server"))
-        .args([
-            "serve",
-            "--grpc-addr",
-            "127.0.0.1:0",
-            "--http-addr",
-            "127.0.0.1:0",
-        ])
-        .args(["--zenoh-listen", &zenoh, "--data-dir"])
-        .arg(data_dir)
-        .env("RUST_LOG", "info")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("starts");
-    let stderr = child.stderr.take().expect("stderr");
-    let mut lines = BufReader::new(stderr).lines();
-    let url = loop {
-        let line = lines
-            .next()
-            .expect("logs before exiting")
-            .expect("utf-8 log");
-        if let Some(rest) = line.split("grpc=").nth(1) {
-            break format!(
-                "http://{}",
-                rest.split_whitespace().next().expect("address")
-            );
-        }
-    };
-    // Keep draining the log so the server never blocks on a full pipe.
-    std::thread::spawn(move || lines.for_each(drop));
+    let mut child =
+        process::serve_on_loopback(&mut Command::new(env!("CARGO_BIN_EXE_motion-server")))
+            .args(["--zenoh-listen", &zenoh, "--data-dir"])
+            .arg(data_dir)
+            .env("RUST_LOG", "info")
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("starts");
+    let serving = process::until_serving(&mut child).expect("logs that it serves before exiting");
+    let url = process::grpc_url(&serving);
     Server {
         _process: process::KillOnDrop(child),
         url,

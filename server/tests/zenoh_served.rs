@@ -4,7 +4,6 @@
 //! a process of its own, and a monitor that stops reading, in this process, must not hold up its
 //! sessions.
 
-use std::io::BufRead as _;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -37,31 +36,13 @@ fn serve(dir: &TempDir) -> (KillOnDrop, String) {
     )
     .expect("writes the Zenoh configuration");
     let mut command = Command::new(env!("CARGO_BIN_EXE_motion-server"));
-    process::isolated(&mut command)
-        .args([
-            "serve",
-            "--grpc-addr",
-            "127.0.0.1:0",
-            "--http-addr",
-            "127.0.0.1:0",
-        ])
+    process::serve_on_loopback(process::isolated(&mut command))
         .args(["--zenoh-config", &config, "--data-dir", &dir.path("data")])
         .env_remove("ZENOH_RUNTIME")
         .env("RUST_LOG", "info")
         .stderr(Stdio::piped());
     let mut server = KillOnDrop(command.spawn().expect("starts"));
-    let mut log = std::io::BufReader::new(server.0.stderr.take().expect("stderr")).lines();
-    loop {
-        let line = log
-            .next()
-            .expect("the server logs before it exits")
-            .expect("a log line");
-        if line.contains("serving grpc=") {
-            break;
-        }
-    }
-    // Keep reading the log, so the server never waits on a full pipe.
-    std::thread::spawn(move || log.for_each(drop));
+    process::until_serving(&mut server.0).expect("the server logs that it serves before it exits");
     (server, endpoint)
 }
 

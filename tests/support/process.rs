@@ -103,6 +103,53 @@ pub fn isolated(command: &mut Command) -> &mut Command {
     command
 }
 
+/// `command` (a `motion-server`) told to `serve` with gRPC and REST on loopback ports of the
+/// system's choosing: the addresses it took are in the line its log says it serves with
+/// ([`until_serving`]).
+pub fn serve_on_loopback(command: &mut Command) -> &mut Command {
+    command.args([
+        "serve",
+        "--grpc-addr",
+        "127.0.0.1:0",
+        "--http-addr",
+        "127.0.0.1:0",
+    ])
+}
+
+/// Reads `server`'s log (its piped stderr, at info) up to the line that says it serves: that
+/// line, or `None` if the server exited first. The rest of the log is read on a thread of its
+/// own until the server exits, so the server never writes to a closed or full pipe.
+pub fn until_serving(server: &mut std::process::Child) -> Option<String> {
+    let mut log = std::io::BufReader::new(server.stderr.take().expect("stderr"));
+    let line = serving_in(&mut log)?;
+    std::thread::spawn(move || std::io::copy(&mut log, &mut std::io::sink()));
+    Some(line)
+}
+
+/// Reads `log` up to the line that says the server serves: that line, or `None` at its end.
+pub fn serving_in(log: &mut impl std::io::BufRead) -> Option<String> {
+    let mut line = String::new();
+    loop {
+        line.clear();
+        if log.read_line(&mut line).expect("reads") == 0 {
+            return None;
+        }
+        if line.contains("serving grpc=127.0.0.1:") {
+            return Some(line);
+        }
+    }
+}
+
+/// The gRPC URL of the server that logged `serving` (its [`serving_in`] line).
+pub fn grpc_url(serving: &str) -> String {
+    let address = serving
+        .split("serving grpc=")
+        .nth(1)
+        .and_then(|rest| rest.split_whitespace().next())
+        .expect("the gRPC address");
+    format!("http://{address}")
+}
+
 /// A child process killed (and reaped) on drop, so a failing test leaves no server behind.
 pub struct KillOnDrop(pub std::process::Child);
 
