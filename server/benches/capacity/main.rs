@@ -766,13 +766,16 @@ fn print_row(
     }
 }
 
-/// The floor of `transport` and how this process reaches it: the gRPC echo through the client
+/// The floor of a transport and how this process reaches it: the gRPC echo through the client
 /// library's connections, the Zenoh echo through its Zenoh sessions.
 struct Floor {
     echo: Server,
-    transport: Transport,
-    connections: Vec<Connection>,
-    zenoh: Vec<ZenohClient>,
+    links: FloorLinks,
+}
+
+enum FloorLinks {
+    Grpc(Vec<Connection>),
+    Zenoh(Vec<ZenohClient>),
 }
 
 impl Floor {
@@ -783,26 +786,27 @@ impl Floor {
     ) -> Self {
         let most = options.sessions.iter().copied().max().unwrap_or(1);
         let echo = Server::echo(transport, template, most);
-        let (mut connections, mut zenoh) = (Vec::new(), Vec::new());
+        let mut links = match transport {
+            Transport::Grpc => FloorLinks::Grpc(Vec::new()),
+            Transport::Zenoh => FloorLinks::Zenoh(Vec::new()),
+        };
         for _ in 0..options.links {
-            match connect(&echo, transport).await {
-                Connection::Zenoh(client) => zenoh.push(client),
-                connection => connections.push(connection),
+            match (&mut links, connect(&echo, transport).await) {
+                (FloorLinks::Zenoh(clients), Connection::Zenoh(client)) => clients.push(client),
+                (FloorLinks::Grpc(connections), connection) => connections.push(connection),
+                (FloorLinks::Zenoh(_), Connection::Grpc(_)) => {
+                    unreachable!("a Zenoh echo is reached over Zenoh")
+                }
             }
         }
-        Self {
-            echo,
-            transport,
-            connections,
-            zenoh,
-        }
+        Self { echo, links }
     }
 
     /// The echo, and its links for a run over `links` of them.
     fn links(&mut self, links: usize) -> (&Server, Links<'_>) {
-        let links = match self.transport {
-            Transport::Grpc => Links::Sessions(&mut self.connections[..links]),
-            Transport::Zenoh => Links::ZenohEcho(&self.zenoh[..links]),
+        let links = match &mut self.links {
+            FloorLinks::Grpc(connections) => Links::Sessions(&mut connections[..links]),
+            FloorLinks::Zenoh(clients) => Links::ZenohEcho(&clients[..links]),
         };
         (&self.echo, links)
     }
